@@ -1,0 +1,334 @@
+"""A skin rig: rest force field, the three force models and per-frame evaluation.
+
+Force models (paper section 2):
+  LINEAR         eq. 1: forces follow the bones through the 3x3 part of M_g M_r^-1,
+                 blended with per-node weights.
+  INTERPOLATION  eq. 2: rest and final-pose fields, blended by theta / theta_f
+                 (clamped to [0, 1]).
+  EXTRAPOLATION  eq. 2 with the pose adjacent to rest in place of the final pose,
+                 used beyond theta_a (optionally limited).
+
+Formulations (how a patch's curves are carried by the skeleton):
+  JOINT_FRAME    (default) the ODE is solved in a frame that turns about the joint with a
+                 smooth profile spanning the patch; the solved curves are carried by it.
+                 Keeps the joint's volume and does not fold.
+  PLAIN          the paper as written: key rings and tangents move rigidly with their
+                 bones, forces are transformed, the ODE is solved in world space.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import beam, layout as lay, transforms as tf
+
+FORMULATIONS = ("JOINT_FRAME", "PLAIN")
+MODELS = ("LINEAR", "INTERPOLATION", "EXTRAPOLATION")
+MIN_TARGET_ANGLE = 1e-3  # radians: a final/adjacent pose must bend a joint by more
+
+
+class RigError(ValueError):
+    """Raised for input that cannot be bound."""
+
+
+def profile(u, joint_u, width: float) -> np.ndarray:
+    """Blend weight of the child bone along a patch: 0 at u = 0, 1/2 at the joint, 1 at u = 1.
+
+    u is remapped by a power law so that the joint sits at 1/2, then a smoothstep of
+    the given width (1 = the whole patch) gives a C1 weight with zero slope at the ends.
+    """
+    u = np.clip(np.asarray(u, float), 0.0, 1.0)
+    ju = np.clip(np.asarray(joint_u, float), 0.05, 0.95)
+    gamma = np.log(0.5) / np.log(ju)
+    t = u ** gamma
+    w = max(float(width), 1e-3)
+    t = np.clip((t - 0.5) / w + 0.5, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+@dataclass
+class Rig:
+    rest_rings: np.ndarray      # (K, M, 3) rest skin, world space
+    heads: np.ndarray           # (nb, 3) rest bone heads
+    tails: np.ndarray           # (nb, 3) rest bone tails
+    rest_pose: np.ndarray       # (nb, 4, 4) rest bone matrices M_r (world)
+    D_bind: float               # flexural rigidity the force fields were computed with
+    formulation: str = "JOINT_FRAME"
+    blend_width: float = 1.0
+    model: str = "LINEAR"
+    limit: float = 0.0          # extrapolation: largest theta / theta_a (0 = none)
+    layout: lay.Layout = field(init=False, repr=False)
+    key_pos: np.ndarray = field(init=False, repr=False)
+    key_tan: np.ndarray = field(init=False, repr=False)
+    rest_force: np.ndarray = field(init=False, repr=False)
+    d_key_pos: np.ndarray = field(init=False, repr=False)
+    d_key_tan: np.ndarray = field(init=False, repr=False)
+    d_force: np.ndarray = field(init=False, repr=False)
+    joint_axis: np.ndarray = field(init=False, repr=False)
+    joint_theta: np.ndarray = field(init=False, repr=False)
+
+    # ------------------------------------------------------------------ bind
+    def __post_init__(self):
+        if self.formulation not in FORMULATIONS:
+            raise RigError(f"unknown formulation {self.formulation!r}")
+        if self.model not in MODELS:
+            raise RigError(f"unknown model {self.model!r}")
+        if not np.isfinite(self.D_bind) or self.D_bind <= 0:
+            raise RigError("flexural rigidity must be positive")
+        self.rest_rings = lay.check_rings(self.rest_rings)
+        self.rest_pose = np.asarray(self.rest_pose, float).reshape(-1, 4, 4)
+        if not np.all(np.isfinite(self.rest_pose)):
+            raise RigError("bone matrices contain NaN or infinite values")
+        if np.any(np.abs(np.linalg.det(self.rest_pose[:, :3, :3])) < 1e-12):
+            raise RigError("a bone matrix is singular (zero scale)")
+        self.layout = lay.plan(self.rest_rings, self.heads, self.tails)
+        L = self.layout
+        self.key_pos = self.rest_rings[L.key_rings]
+        self.key_tan = lay.tangents(self.rest_rings, L.s, L.key_rings)
+        self.rest_force = self._invert(self.rest_rings[L.slot_ring], self.key_pos, self.key_tan)
+        nb = len(self.rest_pose)
+        self.d_key_pos = np.zeros_like(self.key_pos)
+        self.d_key_tan = np.zeros_like(self.key_tan)
+        self.d_force = np.zeros_like(self.rest_force)
+        self.joint_axis = np.zeros((nb, 3))
+        self.joint_theta = np.zeros(nb)
+
+    @property
+    def size(self) -> float:
+        return float(np.ptp(self.rest_rings.reshape(-1, 3), axis=0).max())
+
+    def _invert(self, slot_pos, key_pos, key_tan) -> np.ndarray:
+        """Nodal forces reproducing slot positions, patch by patch (the inverse problem)."""
+        L = self.layout
+        lengths = L.patch_length()
+        F = np.zeros_like(slot_pos)
+        for p, sl in enumerate(L.patch_slots):
+            F[sl] = beam.rest_force(
+                L.slot_u[sl], slot_pos[sl], key_pos[p], key_tan[p] * lengths[p],
+                key_pos[p + 1], key_tan[p + 1] * lengths[p], self.D_bind)
+        return F
+
+    # ------------------------------------------------------------- skeleton
+    def relative(self, pose: np.ndarray) -> np.ndarray:
+        """M_g M_r^-1 for each bone."""
+        pose = np.asarray(pose, float).reshape(-1, 4, 4)
+        if pose.shape != self.rest_pose.shape:
+            raise RigError(f"expected {len(self.rest_pose)} bone matrices, got {len(pose)}")
+        return pose @ np.linalg.inv(self.rest_pose)
+
+    def joint_rotvecs(self, Mrel: np.ndarray) -> np.ndarray:
+        """Rotation vector of each bone relative to its parent in the chain (row 0: zero)."""
+        R = Mrel[:, :3, :3]
+        rv = np.zeros((len(R), 3))
+        if len(R) > 1:
+            Q = np.linalg.inv(R[:-1]) @ R[1:]
+            rv[1:] = tf.log_rotation(_orthonormal(Q))
+        return rv
+
+    def frames(self, Mrel: np.ndarray, rv: np.ndarray, patch: np.ndarray, u: np.ndarray):
+        """Rigid frames turning about each patch's joint: rotation (n, 3, 3), offset (n, 3)."""
+        L = self.layout
+        a = L.patch_parent[patch]
+        b = L.patch_child[patch]
+        w = profile(u, L.joint_u[patch], self.blend_width)
+        jrv = np.where((a != b)[:, None], rv[b], 0.0)
+        Ra = Mrel[a, :3, :3]
+        R = Ra @ tf.exp_rotation(w[:, None] * jrv)
+        J = L.joint_point[patch]
+        Ja = np.einsum("nij,nj->ni", Mrel[a, :3, :3], J) + Mrel[a, :3, 3]
+        Jb = np.einsum("nij,nj->ni", Mrel[b, :3, :3], J) + Mrel[b, :3, 3]
+        t = (1 - w)[:, None] * Ja + w[:, None] * Jb - np.einsum("nij,nj->ni", R, J)
+        return R, t
+
+    def slot_force_matrices(self, Mrel: np.ndarray) -> np.ndarray:
+        """Blended 3x3 force transforms per slot: sum_j w_j (M_gj M_rj^-1)_3x3 (eq. 1)."""
+        L = self.layout
+        w = profile(L.slot_u, L.joint_u[L.slot_patch], self.blend_width)
+        Ra = Mrel[L.patch_parent[L.slot_patch], :3, :3]
+        Rb = Mrel[L.patch_child[L.slot_patch], :3, :3]
+        return (1 - w)[:, None, None] * Ra + w[:, None, None] * Rb
+
+    # --------------------------------------------------------------- target
+    def set_target(self, rings, pose, model: str, limit: float = 0.0) -> None:
+        """Final (INTERPOLATION) or adjacent (EXTRAPOLATION) skin at a known pose."""
+        if model not in ("INTERPOLATION", "EXTRAPOLATION"):
+            raise RigError("a target shape is used by the interpolation and extrapolation models")
+        rings = lay.check_rings(rings)
+        if rings.shape != self.rest_rings.shape:
+            raise RigError(
+                f"the {'final' if model == 'INTERPOLATION' else 'adjacent'} shape has "
+                f"{rings.shape[0]} rings x {rings.shape[1]} points, the rest shape "
+                f"{self.rest_rings.shape[0]} x {self.rest_rings.shape[1]}")
+        if len(self.rest_pose) < 2:
+            raise RigError("the interpolation and extrapolation models need at least two bones")
+        L = self.layout
+        Mrel = self.relative(pose)
+        rv = self.joint_rotvecs(Mrel)
+        theta = np.linalg.norm(rv, axis=1)
+        if theta.max() < MIN_TARGET_ANGLE:
+            raise RigError("the target pose does not bend any joint; pick the frame where "
+                           "the armature holds the final or adjacent pose")
+        axis = np.where(theta[:, None] > MIN_TARGET_ANGLE, rv / np.maximum(theta, 1e-300)[:, None], 0.0)
+        Minv = np.linalg.inv(Mrel)
+        B_t = rings[L.key_rings]
+        T_t = lay.tangents(rings, L.s, L.key_rings)
+        kb = L.key_bone
+        B_loc = tf.apply(Minv[kb], B_t)
+        T_loc = tf.rotate(Minv[kb, :3, :3], T_t)
+        if self.formulation == "PLAIN":
+            F_t = self._invert(rings[L.slot_ring], B_t, T_t)
+            F_loc = tf.rotate(np.linalg.inv(self.slot_force_matrices(Mrel)), F_t)
+        else:
+            R, t = self.frames(Mrel, rv, L.slot_patch, L.slot_u)
+            P = rings[L.slot_ring] - t[:, None, :]
+            P_loc = tf.rotate(np.linalg.inv(R), P)
+            F_loc = self._invert(P_loc, B_loc, T_loc)
+        self.d_key_pos = B_loc - self.key_pos
+        self.d_key_tan = T_loc - self.key_tan
+        self.d_force = F_loc - self.rest_force
+        self.joint_axis = axis
+        self.joint_theta = theta
+        self.model = model
+        self.limit = float(limit)
+
+    def ratios(self, rv: np.ndarray):
+        """theta / theta_f per patch and per key ring for the current joint rotations."""
+        L = self.layout
+        if self.model == "LINEAR":
+            return np.zeros(L.n_patches), np.zeros(len(L.key_rings))
+        th = self.joint_theta
+        valid = th > MIN_TARGET_ANGLE
+        signed = np.einsum("ij,ij->i", rv, self.joint_axis)
+        r = np.where(valid, signed / np.where(valid, th, 1.0), 0.0)
+        dominant = int(np.argmax(th))
+        r = np.where(valid, r, r[dominant])
+        hi = 1.0 if self.model == "INTERPOLATION" else (self.limit if self.limit > 0 else np.inf)
+        r = np.clip(r, 0.0, hi)
+        pr = r[np.maximum(L.patch_joint, 0)]
+        kr = np.empty(len(L.key_rings))
+        kr[0], kr[-1] = pr[0], pr[-1]
+        kr[1:-1] = 0.5 * (pr[:-1] + pr[1:])
+        return pr, kr
+
+    # ------------------------------------------------------------ storage
+    def to_arrays(self) -> dict:
+        K, M, _ = self.rest_rings.shape
+        return {
+            "shape": np.array([K, M, len(self.rest_pose)], dtype=np.int32),
+            "rest_rings": self.rest_rings, "heads": np.asarray(self.heads, float),
+            "tails": np.asarray(self.tails, float), "rest_pose": self.rest_pose,
+            "D_bind": np.array([self.D_bind]), "blend_width": np.array([self.blend_width]),
+            "limit": np.array([self.limit]),
+            "formulation": np.array([FORMULATIONS.index(self.formulation)], dtype=np.int32),
+            "model": np.array([MODELS.index(self.model)], dtype=np.int32),
+            "rest_force": self.rest_force, "key_tan": self.key_tan,
+            "d_key_pos": self.d_key_pos, "d_key_tan": self.d_key_tan, "d_force": self.d_force,
+            "joint_axis": self.joint_axis, "joint_theta": self.joint_theta,
+        }
+
+    @classmethod
+    def from_arrays(cls, d: dict) -> "Rig":
+        """Rebuild a bound rig from stored arrays (no inversion is redone for targets)."""
+        K, M, nb = (int(v) for v in np.asarray(d["shape"]).reshape(-1))
+        rig = cls(
+            rest_rings=np.asarray(d["rest_rings"], float).reshape(K, M, 3),
+            heads=np.asarray(d["heads"], float).reshape(nb, 3),
+            tails=np.asarray(d["tails"], float).reshape(nb, 3),
+            rest_pose=np.asarray(d["rest_pose"], float).reshape(nb, 4, 4),
+            D_bind=float(d["D_bind"][0]), formulation=FORMULATIONS[int(d["formulation"][0])],
+            blend_width=float(d["blend_width"][0]))
+        rig.rest_force = np.asarray(d["rest_force"], float).reshape(rig.rest_force.shape)
+        rig.key_tan = np.asarray(d["key_tan"], float).reshape(rig.key_tan.shape)
+        rig.d_key_pos = np.asarray(d["d_key_pos"], float).reshape(rig.key_pos.shape)
+        rig.d_key_tan = np.asarray(d["d_key_tan"], float).reshape(rig.key_tan.shape)
+        rig.d_force = np.asarray(d["d_force"], float).reshape(rig.rest_force.shape)
+        rig.joint_axis = np.asarray(d["joint_axis"], float).reshape(-1, 3)
+        rig.joint_theta = np.asarray(d["joint_theta"], float).reshape(-1)
+        rig.model = MODELS[int(d["model"][0])]
+        rig.limit = float(d["limit"][0])
+        return rig
+
+
+def _orthonormal(Q: np.ndarray) -> np.ndarray:
+    """Nearest rotations (removes scale left by scaled armatures)."""
+    U, _, Vt = np.linalg.svd(Q)
+    R = U @ Vt
+    neg = np.linalg.det(R) < 0
+    if np.any(neg):
+        U[neg, :, -1] *= -1
+        R = U @ Vt
+    return R
+
+
+class Evaluator:
+    """Per-frame evaluation of a rig at a fixed output resolution.
+
+    All matrices that depend only on the layout and resolution are built once;
+    a frame is a few small matrix products and one batched rotation.
+    """
+
+    def __init__(self, rig: Rig, subdivisions: int = 4):
+        self.rig = rig
+        L = rig.layout
+        self.sampling = S = lay.sample(L, subdivisions)
+        nr, nk, ns = len(S.row_u), len(L.key_rings), len(L.slot_u)
+        H = beam.hermite_basis(S.row_u)
+        lengths = L.patch_length()[S.row_patch]
+        rows = np.arange(nr)
+        Hm = np.zeros((nr, nk))
+        Hd = np.zeros((nr, nk))
+        Hm[rows, S.row_patch] = H[:, 0]
+        Hm[rows, S.row_patch + 1] = H[:, 2]
+        Hd[rows, S.row_patch] = H[:, 1] * lengths
+        Hd[rows, S.row_patch + 1] = H[:, 3] * lengths
+        Ag = np.zeros((nr, ns))
+        for p, sl in enumerate(L.patch_slots):
+            r = S.row_patch == p
+            Ag[np.ix_(r, np.arange(ns)[sl])] = beam.load_matrix(S.row_u[r], L.slot_u[sl])
+        self.Hm, self.Hd, self.Ag = Hm, Hd, Ag
+        self.W = np.hstack([Hm, Hd, Ag])
+        self.M = rig.rest_rings.shape[1]
+        self._static_local = None
+        self._static_D = None
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.sampling.row_u)
+
+    def _solve(self, B, T, F, D):
+        stacked = np.concatenate([B, T, F / D], axis=0).reshape(self.W.shape[1], -1)
+        return (self.W @ stacked).reshape(self.n_rows, self.M, 3)
+
+    def evaluate(self, pose, D: float | None = None) -> np.ndarray:
+        """Skin positions (rows, M, 3) in world space for bone matrices `pose` (nb, 4, 4)."""
+        rig = self.rig
+        L = rig.layout
+        D = rig.D_bind if D is None else float(D)
+        if not np.isfinite(D) or D <= 0:
+            raise RigError("flexural rigidity must be positive")
+        Mrel = rig.relative(pose)
+        if not np.all(np.isfinite(Mrel)):
+            raise RigError("bone matrices contain NaN or infinite values")
+        rv = rig.joint_rotvecs(Mrel)
+        pr, kr = rig.ratios(rv)
+        sr = pr[L.slot_patch]
+        B = rig.key_pos + kr[:, None, None] * rig.d_key_pos
+        T = rig.key_tan + kr[:, None, None] * rig.d_key_tan
+        F = rig.rest_force + sr[:, None, None] * rig.d_force
+        if rig.formulation == "PLAIN":
+            kb = L.key_bone
+            B = tf.apply(Mrel[kb], B)
+            T = tf.rotate(Mrel[kb, :3, :3], T)
+            F = tf.rotate(rig.slot_force_matrices(Mrel), F)
+            return self._solve(B, T, F, D)
+        if rig.model == "LINEAR":
+            if self._static_local is None or self._static_D != D:
+                self._static_local = self._solve(B, T, F, D)
+                self._static_D = D
+            local = self._static_local
+        else:
+            local = self._solve(B, T, F, D)
+        S = self.sampling
+        R, t = rig.frames(Mrel, rv, S.row_patch, S.row_u)
+        return np.matmul(local, np.swapaxes(R, -1, -2)) + t[:, None, :]

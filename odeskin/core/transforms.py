@@ -1,0 +1,63 @@
+"""Rigid-transform helpers for bone matrices (4x4, column vectors, numpy only)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def apply(M: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Apply 4x4 matrices M (..., 4, 4) to points P (..., n, 3)."""
+    return P @ np.swapaxes(M[..., :3, :3], -1, -2) + M[..., None, :3, 3]
+
+
+def rotate(R: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Apply 3x3 matrices R (..., 3, 3) to vectors V (..., n, 3)."""
+    return V @ np.swapaxes(R, -1, -2)
+
+
+def log_rotation(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors (axis * angle) of rotation matrices R (..., 3, 3)."""
+    R = np.asarray(R, float)
+    tr = np.trace(R, axis1=-2, axis2=-1)
+    cos = np.clip((tr - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    w = np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+        axis=-1,
+    )
+    sin = np.sin(angle)
+    small = sin < 1e-6
+    scale = np.where(small, 0.5 + angle ** 2 / 12.0, angle / (2.0 * np.where(small, 1.0, sin)))
+    rv = w * scale[..., None]
+    # Near pi the antisymmetric part vanishes: take the axis from R + I.
+    near_pi = (angle > np.pi - 1e-4)
+    if np.any(near_pi):
+        Rp = R[near_pi]
+        S = (Rp + np.eye(3)) / 2.0
+        idx = np.argmax(np.diagonal(S, axis1=-2, axis2=-1), axis=-1)
+        axis = S[np.arange(len(Rp)), :, idx]
+        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+        # keep the sign consistent with the (small) antisymmetric part
+        sgn = np.sign(np.sum(axis * w[near_pi], axis=-1))
+        sgn[sgn == 0] = 1.0
+        rv[near_pi] = axis * (angle[near_pi] * sgn)[..., None]
+    return rv
+
+
+def exp_rotation(rv: np.ndarray) -> np.ndarray:
+    """Rotation matrices of rotation vectors rv (..., 3) (Rodrigues)."""
+    rv = np.asarray(rv, float)
+    angle = np.linalg.norm(rv, axis=-1)
+    safe = np.where(angle < 1e-12, 1.0, angle)
+    k = rv / safe[..., None]
+    K = np.zeros(rv.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2] = -k[..., 2], k[..., 1]
+    K[..., 1, 0], K[..., 1, 2] = k[..., 2], -k[..., 0]
+    K[..., 2, 0], K[..., 2, 1] = -k[..., 1], k[..., 0]
+    s = np.sin(angle)[..., None, None]
+    c = (1.0 - np.cos(angle))[..., None, None]
+    return np.eye(3) + s * K + c * (K @ K)
+
+
+def rigid_inverse(M: np.ndarray) -> np.ndarray:
+    """Inverse of affine 4x4 matrices (general linear part)."""
+    return np.linalg.inv(M)

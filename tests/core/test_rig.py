@@ -1,0 +1,157 @@
+"""Force models on a skeleton: rigid motion, rest, final and adjacent poses, continuity."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from odeskin.core import Rig, Evaluator, RigError, demo, transforms as tf
+from odeskin.core.layout import LayoutError
+
+FORMS = ("JOINT_FRAME", "PLAIN")
+
+
+def limb(n_bones=2, n_rings=17, n_points=24):
+    rings, h, t, m = demo.tube([1.0] * n_bones, n_rings=n_rings, n_points=n_points,
+                               radius=0.15, bulge=0.35)
+    return rings, h, t, m
+
+
+def sculpt(rings, heads, amount=0.04):
+    """A target shape: a bulge around the elbow that is not a rigid motion."""
+    z = rings[..., 2]
+    c = rings.mean(axis=1, keepdims=True)
+    radial = rings - c
+    bump = amount * np.exp(-((z - heads[1][2]) / 0.2) ** 2)[..., None]
+    out = rings + radial * bump / 0.15
+    out[..., 0] += 0.5 * bump[..., 0] * np.sin(3 * rings[..., 1] / 0.15)
+    return out
+
+
+def rigid(rotvec, trans):
+    M = np.eye(4)
+    M[:3, :3] = tf.exp_rotation(np.asarray(rotvec))
+    M[:3, 3] = trans
+    return M
+
+
+vec3 = st.tuples(*[st.floats(-3.0, 3.0, allow_nan=False)] * 3)
+
+
+@settings(max_examples=40, deadline=None)
+@given(rv=vec3, tr=vec3, form=st.sampled_from(FORMS), bend=st.floats(-2.0, 2.0),
+       model=st.sampled_from(["LINEAR", "INTERPOLATION", "EXTRAPOLATION"]))
+def test_rigid_motion_of_all_bones_moves_skin_rigidly(rv, tr, form, bend, model):
+    rings, h, t, m = limb(3)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    if model != "LINEAR":
+        pose_t = demo.bend_pose(m, h, [0, 0.8, 0.4])
+        target = Evaluator(rig, 1).evaluate(pose_t)
+        rig.set_target(sculpt(target, h), pose_t, model)
+    ev = Evaluator(rig, 3)
+    base_pose = demo.bend_pose(m, h, [0, bend, -0.5 * bend])
+    G = rigid(rv, tr)
+    a = ev.evaluate(base_pose)
+    b = ev.evaluate(G @ base_pose)
+    assert np.abs(tf.apply(G, a) - b).max() <= 1e-9 * rig.size
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("n_bones", [1, 2, 4])
+def test_rest_pose_reproduces_rest_rings(form, n_bones):
+    rings, h, t, m = limb(n_bones, n_rings=8 * n_bones + 1)
+    rig = Rig(rings, h, t, m, D_bind=3.0, formulation=form)
+    for sub in (1, 5):
+        ev = Evaluator(rig, sub)
+        out = ev.evaluate(m)
+        assert np.abs(out[ev.sampling.ring_rows] - rings).max() <= 1e-9 * rig.size
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_interpolation_hits_rest_and_final_and_moves_continuously(form):
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    theta_f = 1.4
+    pose_f = demo.bend_pose(m, h, [0, theta_f])
+    final = sculpt(Evaluator(rig, 1).evaluate(pose_f), h)
+    rig.set_target(final, pose_f, "INTERPOLATION")
+    ev = Evaluator(rig, 4)
+    rr = ev.sampling.ring_rows
+    assert np.abs(ev.evaluate(m)[rr] - rings).max() <= 1e-9 * rig.size
+    assert np.abs(ev.evaluate(pose_f)[rr] - final).max() <= 1e-9 * rig.size
+    # between: continuous in theta (small steps give small changes), and beyond theta_f clamped
+    thetas = np.linspace(0, theta_f, 57)
+    shapes = np.array([ev.evaluate(demo.bend_pose(m, h, [0, th])) for th in thetas])
+    steps = np.abs(np.diff(shapes, axis=0)).max(axis=(1, 2, 3))
+    assert steps.max() < 4 * np.median(steps) and steps.max() < 0.05 * rig.size
+    # halfway the sculpt is half applied: different from both the linear model and the final
+    lin = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    mid = demo.bend_pose(m, h, [0, theta_f / 2])
+    assert np.abs(ev.evaluate(mid) - Evaluator(lin, 4).evaluate(mid)).max() > 1e-3
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_extrapolation_hits_adjacent_and_continues_beyond(form):
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    theta_a = 0.35
+    pose_a = demo.bend_pose(m, h, [0, theta_a])
+    adjacent = sculpt(Evaluator(rig, 1).evaluate(pose_a), h, amount=0.01)
+    rig.set_target(adjacent, pose_a, "EXTRAPOLATION")
+    ev = Evaluator(rig, 2)
+    rr = ev.sampling.ring_rows
+    assert np.abs(ev.evaluate(m)[rr] - rings).max() <= 1e-9 * rig.size
+    assert np.abs(ev.evaluate(pose_a)[rr] - adjacent).max() <= 1e-9 * rig.size
+    # beyond theta_a the sculpt keeps growing linearly with theta
+    lin = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation=form), 2)
+    dev = []
+    for k in (1, 2, 3):
+        p = demo.bend_pose(m, h, [0, k * theta_a])
+        dev.append(np.abs(ev.evaluate(p) - lin.evaluate(p)).max())
+    assert dev[0] < dev[1] < dev[2]
+    # an optional limit stops the growth
+    rig.limit = 2.0
+    ev2 = Evaluator(rig, 2)
+    p2, p3 = (demo.bend_pose(m, h, [0, k * theta_a]) for k in (2, 3))
+    d2 = np.abs(ev2.evaluate(p2) - lin.evaluate(p2)).max()
+    d3 = np.abs(ev2.evaluate(p3) - lin.evaluate(p3)).max()
+    assert d3 < dev[2] and abs(d2 - dev[1]) < 1e-12
+
+
+def test_stiffness_scales_the_sculpt():
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=2.0)
+    ev = Evaluator(rig, 2)
+    zero_force = Rig(rings, h, t, m, D_bind=2.0)
+    zero_force.rest_force[:] = 0
+    base = Evaluator(zero_force, 2).evaluate(m)
+    sculpt_1 = ev.evaluate(m) - base
+    sculpt_2 = ev.evaluate(m, D=4.0) - base
+    assert np.allclose(sculpt_2, sculpt_1 / 2.0, atol=1e-12)
+
+
+def test_storage_round_trip_is_identical():
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=1.0)
+    pose_f = demo.bend_pose(m, h, [0, 1.0])
+    rig.set_target(sculpt(Evaluator(rig, 1).evaluate(pose_f), h), pose_f, "INTERPOLATION")
+    back = Rig.from_arrays({k: np.asarray(v).reshape(-1) for k, v in rig.to_arrays().items()})
+    p = demo.bend_pose(m, h, [0, 0.6])
+    assert np.array_equal(Evaluator(rig, 3).evaluate(p), Evaluator(back, 3).evaluate(p))
+
+
+@pytest.mark.parametrize("bad, msg", [
+    (lambda r: r[:3], "at least 4"),
+    (lambda r: r[:, :2], "at least 3 points"),
+    (lambda r: np.where(np.arange(r.shape[0])[:, None, None] == 3, np.nan, r), "NaN"),
+    (lambda r: np.concatenate([r[:5], r[4:5], r[5:]]), "coincide"),
+])
+def test_bad_rings_are_reported(bad, msg):
+    rings, h, t, m = limb(2)
+    with pytest.raises(LayoutError, match=msg):
+        Rig(bad(rings), h, t, m, D_bind=1.0)
+
+
+def test_target_that_does_not_bend_is_reported():
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=1.0)
+    with pytest.raises(RigError, match="does not bend"):
+        rig.set_target(rings, m, "INTERPOLATION")
