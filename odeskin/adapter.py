@@ -1,0 +1,149 @@
+"""Blender data <-> numpy: curves to rings, bones to matrices, rig storage, mesh writes."""
+from __future__ import annotations
+
+import numpy as np
+
+DATA_KEY = "odeskin_rig"
+
+
+class InputError(ValueError):
+    """Input the user can fix; the message is shown in reports and the panel."""
+
+
+# ---------------------------------------------------------------- curves
+def _spline_points(spline) -> np.ndarray:
+    if spline.type == "BEZIER":
+        pts = spline.bezier_points
+        co = np.empty(len(pts) * 3)
+        pts.foreach_get("co", co)
+        return co.reshape(-1, 3)
+    pts = spline.points
+    co = np.empty(len(pts) * 4)
+    pts.foreach_get("co", co)
+    return co.reshape(-1, 4)[:, :3]
+
+
+def read_rings(curve_obj, matrix_world=None, shape_key: str = "") -> np.ndarray:
+    """Cross-section rings (K, M, 3) in world space from a curve object's splines.
+
+    Each spline is one ring, root to tip; poly, NURBS or Bezier (control points).
+    With `shape_key`, the points of that shape key are read instead.
+    """
+    if curve_obj is None:
+        raise InputError("no curve object is set")
+    if curve_obj.type != "CURVE":
+        raise InputError(f"'{curve_obj.name}' is a {curve_obj.type.lower()}, not a curve object")
+    splines = curve_obj.data.splines
+    if len(splines) == 0:
+        raise InputError(f"curve '{curve_obj.name}' is empty: add one closed spline per cross-section ring")
+    if len(splines) == 1:
+        raise InputError(f"curve '{curve_obj.name}' has one spline; it needs one spline per "
+                         "cross-section ring (at least 4), ordered root to tip")
+    counts = [len(s.bezier_points) if s.type == "BEZIER" else len(s.points) for s in splines]
+    if len(set(counts)) != 1:
+        raise InputError(f"curve '{curve_obj.name}': every ring needs the same number of points, "
+                         f"found {sorted(set(counts))} (ring sizes {counts[:12]}{'...' if len(counts) > 12 else ''})")
+    if shape_key:
+        keys = curve_obj.data.shape_keys
+        if keys is None or shape_key not in keys.key_blocks:
+            raise InputError(f"curve '{curve_obj.name}' has no shape key '{shape_key}'")
+        data = keys.key_blocks[shape_key].data
+        co = np.empty(len(data) * 3)
+        data.foreach_get("co", co)
+        pts = co.reshape(len(splines), counts[0], 3)
+    else:
+        pts = np.stack([_spline_points(s) for s in splines])
+    mw = np.array(curve_obj.matrix_world if matrix_world is None else matrix_world, dtype=float)
+    world = pts @ mw[:3, :3].T + mw[:3, 3]
+    if not np.all(np.isfinite(world)):
+        raise InputError(f"curve '{curve_obj.name}' has NaN or infinite coordinates")
+    return world
+
+
+# ----------------------------------------------------------------- bones
+def bone_chain(arm_obj, root: str = "", names: str = "") -> list[str]:
+    """Bone names from root to tip: an explicit comma-separated list, or a root and its children."""
+    if arm_obj is None:
+        raise InputError("no armature is set")
+    if arm_obj.type != "ARMATURE":
+        raise InputError(f"'{arm_obj.name}' is not an armature")
+    bones = arm_obj.data.bones
+    if names.strip():
+        chain = [n.strip() for n in names.split(",") if n.strip()]
+        missing = [n for n in chain if n not in bones]
+        if missing:
+            raise InputError(f"armature '{arm_obj.name}' has no bone {', '.join(map(repr, missing))}")
+        return chain
+    if not root:
+        roots = [b for b in bones if b.parent is None]
+        if len(roots) != 1:
+            raise InputError("set the root bone of the limb's chain")
+        root = roots[0].name
+    if root not in bones:
+        raise InputError(f"armature '{arm_obj.name}' has no bone '{root}'")
+    chain = [root]
+    b = bones[root]
+    while b.children:
+        tail = np.array(b.tail_local)
+        b = min(b.children, key=lambda c: (not c.use_connect, np.linalg.norm(np.array(c.head_local) - tail)))
+        chain.append(b.name)
+    return chain
+
+
+def rest_bones(arm_obj, chain):
+    """Rest heads, tails (nb, 3) and matrices (nb, 4, 4) in world space."""
+    mw = np.array(arm_obj.matrix_world)
+    bones = arm_obj.data.bones
+    mats = np.stack([mw @ np.array(bones[n].matrix_local) for n in chain])
+    heads = np.stack([np.array(bones[n].head_local) for n in chain]) @ mw[:3, :3].T + mw[:3, 3]
+    tails = np.stack([np.array(bones[n].tail_local) for n in chain]) @ mw[:3, :3].T + mw[:3, 3]
+    return heads, tails, mats
+
+
+def pose_matrices(arm_eval, chain) -> np.ndarray:
+    """Posed bone matrices M_g (nb, 4, 4) in world space from an (evaluated) armature object."""
+    mw = np.array(arm_eval.matrix_world)
+    pbs = arm_eval.pose.bones
+    missing = [n for n in chain if n not in pbs]
+    if missing:
+        raise InputError(f"armature '{arm_eval.name}' has no bone {', '.join(map(repr, missing))} "
+                         "(renamed or deleted?): rename it back or bind again")
+    return np.stack([mw @ np.array(pbs[n].matrix) for n in chain])
+
+
+# --------------------------------------------------------------- storage
+def store(obj, arrays: dict) -> None:
+    obj[DATA_KEY] = {k: np.ascontiguousarray(v).reshape(-1) for k, v in arrays.items()}
+
+
+def load(obj) -> dict | None:
+    group = obj.get(DATA_KEY)
+    if group is None:
+        return None
+    out = {}
+    for k in group.keys():
+        v = group[k]
+        out[k] = np.array(v) if not isinstance(v, (int, float)) else np.array([v])
+    return out
+
+
+# ------------------------------------------------------------------ mesh
+def build_topology(mesh, n_rows, M, loops, starts, uvs) -> None:
+    """Replace the mesh geometry with a fixed grid; materials are kept."""
+    mesh.clear_geometry()
+    mesh.vertices.add(n_rows * M)
+    mesh.loops.add(len(loops))
+    mesh.polygons.add(len(starts))
+    mesh.loops.foreach_set("vertex_index", loops)
+    mesh.polygons.foreach_set("loop_start", starts)
+    mesh.update(calc_edges=True)
+    uv = mesh.uv_layers.new(name="UVMap")
+    uv.data.foreach_set("uv", uvs.reshape(-1))
+    mesh.polygons.foreach_set("use_smooth", np.ones(len(starts), dtype=bool))
+
+
+def write_positions(mesh, points: np.ndarray) -> None:
+    """One position write for the whole mesh (float32)."""
+    mesh.attributes["position"].data.foreach_set(
+        "vector", np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
+    mesh.update()

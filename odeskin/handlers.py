@@ -1,0 +1,93 @@
+"""The modifier-like part: rebuild every live skin on frame changes and while posing.
+
+Handlers are persistent (they survive file loads), hold no references to Blender
+data across calls, never raise, and guard against re-entry.
+"""
+import bpy
+from bpy.app.handlers import persistent
+
+from . import skin as skin_mod
+
+_busy = False
+
+
+def _run(scene, depsgraph, only_armatures=None):
+    global _busy
+    if _busy or scene is None or depsgraph is None:
+        return
+    _busy = True
+    try:
+        for ob in scene.objects:
+            try:
+                if not skin_mod.is_skin(ob) or not ob.odeskin.live:
+                    continue
+                arm = ob.odeskin.armature
+                if only_armatures is not None and (arm is None or arm.name not in only_armatures):
+                    continue
+            except ReferenceError:
+                continue
+            skin_mod.evaluate_safely(ob, depsgraph)
+    except Exception as e:  # never raise from a handler
+        print(f"odeskin: skipped a frame update: {e}")
+    finally:
+        _busy = False
+
+
+@persistent
+def on_frame_change_post(scene, depsgraph=None):
+    _run(scene, depsgraph)
+
+
+@persistent
+def on_depsgraph_update_post(scene, depsgraph=None):
+    if _busy or depsgraph is None:
+        return
+    try:
+        names = {u.id.original.name for u in depsgraph.updates
+                 if isinstance(u.id, bpy.types.Object) and u.id.type == "ARMATURE"}
+    except Exception:
+        return
+    if names:
+        _run(scene, depsgraph, names)
+
+
+@persistent
+def on_load_post(*_args):
+    skin_mod.clear_cache()
+
+
+@persistent
+def on_render_init(scene, *_args):
+    try:
+        if skin_mod.skins_in(scene) and not scene.render.use_lock_interface:
+            print("odeskin: Render > Lock Interface is off; the skin is rebuilt during the render, "
+                  "turn it on to keep the viewport from drawing while it changes")
+    except Exception:
+        pass
+
+
+_HANDLERS = (
+    ("frame_change_post", on_frame_change_post),
+    ("depsgraph_update_post", on_depsgraph_update_post),
+    ("load_post", on_load_post),
+    ("render_init", on_render_init),
+)
+
+
+def _remove_all():
+    for attr, fn in _HANDLERS:
+        lst = getattr(bpy.app.handlers, attr)
+        for h in list(lst):
+            if getattr(h, "__name__", None) == fn.__name__ and getattr(h, "__module__", "").endswith(".handlers"):
+                lst.remove(h)
+
+
+def register():
+    _remove_all()
+    for attr, fn in _HANDLERS:
+        getattr(bpy.app.handlers, attr).append(fn)
+
+
+def unregister():
+    _remove_all()
+    skin_mod.clear_cache()

@@ -1,0 +1,160 @@
+"""Operators: bind, unbind, rebuild. Scriptable by name, or from the panel's selection."""
+from types import SimpleNamespace
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
+
+from . import skin as skin_mod
+from .adapter import InputError
+from .props import FORMULATION_ITEMS, MODEL_ITEMS, SETTINGS
+
+
+def _progress(context):
+    """window_manager progress in the UI, printed lines headless."""
+    wm = context.window_manager
+    if bpy.app.background:
+        return (lambda value, text: print(f"odeskin: {value * 100:3.0f}% {text}", flush=True)), (lambda: None)
+    wm.progress_begin(0, 100)
+
+    def step(value, text):
+        wm.progress_update(int(value * 100))
+    return step, wm.progress_end
+
+
+class ODESKIN_OT_bind(bpy.types.Operator):
+    """Bind a skin to armature bones: compute key rings, weights and force fields, and build the skin mesh"""
+    bl_idname = "odeskin.bind"
+    bl_label = "Bind ODE Skin"
+    bl_options = {"REGISTER", "UNDO"}
+
+    armature: StringProperty(name="Armature", description="Armature object name (default: the panel's)")
+    root_bone: StringProperty(name="Root Bone", description="First bone of the chain (default: the panel's)")
+    bones: StringProperty(name="Bone Chain", description="Comma-separated bone names, root to tip")
+    curve: StringProperty(name="Rest Curves", description="Curve object name (default: the panel's)")
+    model: EnumProperty(items=MODEL_ITEMS, name="Force Model", description="Force model (default: the panel's)")
+    formulation: EnumProperty(items=FORMULATION_ITEMS, name="Formulation",
+                              description="Patch formulation (default: the panel's)")
+    target_curve: StringProperty(name="Target Curves", description="Curve object with the final/adjacent skin")
+    target_shape_key: StringProperty(name="Target Shape Key", description="Shape key with the final/adjacent skin")
+    target_frame: IntProperty(name="Target Frame", description="Frame of the final/adjacent pose")
+    subdivisions: IntProperty(name="Resolution", min=1, max=512, default=4,
+                              description="Skin rings per cross-section interval")
+    skin: StringProperty(name="Skin Object", description="Name of the output mesh object (default: <curve>.skin)")
+
+    @classmethod
+    def poll(cls, context):
+        if context.scene is None:
+            cls.poll_message_set("No scene")
+            return False
+        if context.mode not in {"OBJECT", "POSE"}:
+            cls.poll_message_set("Switch to Object or Pose Mode to bind")
+            return False
+        return True
+
+    def _params(self, context):
+        tpl = context.scene.odeskin
+        p = SimpleNamespace(**{n: getattr(tpl, n) for n in SETTINGS})
+        # selection fills what the panel leaves empty
+        for ob in context.selected_objects if hasattr(context, "selected_objects") else ():
+            if ob.type == "ARMATURE" and p.armature is None:
+                p.armature = ob
+            elif ob.type == "CURVE" and p.curve is None:
+                p.curve = ob
+        for name in ("armature", "curve", "target_curve"):
+            if self.properties.is_property_set(name) and getattr(self, name):
+                ob = bpy.data.objects.get(getattr(self, name))
+                if ob is None:
+                    raise InputError(f"no object named '{getattr(self, name)}'")
+                setattr(p, name, ob)
+        for name in ("root_bone", "bones", "model", "formulation", "target_shape_key",
+                     "target_frame", "subdivisions"):
+            if self.properties.is_property_set(name):
+                setattr(p, name, getattr(self, name))
+        return p
+
+    def execute(self, context):
+        step, end = _progress(context)
+        try:
+            params = self._params(context)
+            skin = skin_mod.bind(context, params, self.skin, progress=step)
+        except InputError as e:
+            self.report({"ERROR"}, f"odeskin: {e}")
+            context.scene.odeskin.status = f"Error: {e}"
+            return {"CANCELLED"}
+        finally:
+            end()
+        context.scene.odeskin.status = skin.odeskin.status
+        self.report({"INFO"}, f"odeskin: '{skin.name}' {skin.odeskin.status}")
+        return {"FINISHED"}
+
+
+def _target_skin(op, context):
+    if op.skin:
+        return bpy.data.objects.get(op.skin)
+    return context.active_object
+
+
+class ODESKIN_OT_unbind(bpy.types.Operator):
+    """Remove the rig from the active skin (the armature and curves are left as they are)"""
+    bl_idname = "odeskin.unbind"
+    bl_label = "Unbind ODE Skin"
+    bl_options = {"REGISTER", "UNDO"}
+
+    skin: StringProperty(name="Skin Object", description="Skin object name (default: the active object)")
+    keep_mesh: BoolProperty(name="Keep Mesh", default=False,
+                            description="Keep the skin as a plain mesh instead of deleting it")
+
+    @classmethod
+    def poll(cls, context):
+        if not skin_mod.is_skin(context.active_object):
+            cls.poll_message_set("The active object is not an ODE skin")
+            return False
+        return True
+
+    def execute(self, context):
+        ob = _target_skin(self, context)
+        if not skin_mod.is_skin(ob):
+            self.report({"ERROR"}, f"odeskin: '{self.skin or getattr(ob, 'name', '')}' is not an ODE skin")
+            return {"CANCELLED"}
+        name = ob.name
+        skin_mod.unbind(ob, self.keep_mesh)
+        self.report({"INFO"}, f"odeskin: unbound '{name}'")
+        return {"FINISHED"}
+
+
+class ODESKIN_OT_rebuild(bpy.types.Operator):
+    """Bind the active skin again from its armature and curves with its current settings"""
+    bl_idname = "odeskin.rebuild"
+    bl_label = "Rebuild ODE Skin"
+    bl_options = {"REGISTER", "UNDO"}
+
+    skin: StringProperty(name="Skin Object", description="Skin object name (default: the active object)")
+
+    @classmethod
+    def poll(cls, context):
+        if not skin_mod.is_skin(context.active_object):
+            cls.poll_message_set("The active object is not an ODE skin")
+            return False
+        return True
+
+    def execute(self, context):
+        ob = _target_skin(self, context)
+        if not skin_mod.is_skin(ob):
+            self.report({"ERROR"}, f"odeskin: '{self.skin or getattr(ob, 'name', '')}' is not an ODE skin")
+            return {"CANCELLED"}
+        step, end = _progress(context)
+        try:
+            params = SimpleNamespace(**{n: getattr(ob.odeskin, n) for n in SETTINGS})
+            skin_mod.bind(context, params, ob.name, progress=step)
+        except InputError as e:
+            ob.odeskin.status = f"Error: {e}"
+            self.report({"ERROR"}, f"odeskin: {e}")
+            return {"CANCELLED"}
+        finally:
+            end()
+        self.report({"INFO"}, f"odeskin: '{ob.name}' {ob.odeskin.status}")
+        return {"FINISHED"}
+
+
+classes = (ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild)
+register, unregister = bpy.utils.register_classes_factory(classes)

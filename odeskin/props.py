@@ -1,0 +1,131 @@
+"""Rig settings, stored in the .blend: on each skin object, and on the scene as the template for Bind."""
+import bpy
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
+                       StringProperty)
+
+MODEL_ITEMS = [
+    ("LINEAR", "Linear Transformation",
+     "Rest forces follow the bones (paper eq. 1); needs only the rest skin"),
+    ("INTERPOLATION", "Interpolation",
+     "Blend the rest and final-pose force fields by theta / theta_f (paper eq. 2); "
+     "needs a final-pose shape"),
+    ("EXTRAPOLATION", "Extrapolation",
+     "Continue from the rest pose through a pose adjacent to it and beyond; "
+     "needs an adjacent-pose shape"),
+]
+FORMULATION_ITEMS = [
+    ("JOINT_FRAME", "Joint Frame",
+     "Solve each patch in a frame that turns smoothly about its joint: keeps volume, no folds"),
+    ("PLAIN", "Plain",
+     "The paper as written: key rings move rigidly, forces are transformed, solved in world space"),
+]
+STIFFNESS_ITEMS = [
+    ("MATERIAL", "Material", "Flexural rigidity from Young's modulus, thickness and Poisson's ratio"),
+    ("DIRECT", "Rigidity", "Set the flexural rigidity D directly"),
+]
+# settings copied from the scene template to a skin at bind time
+SETTINGS = ("armature", "root_bone", "bones", "curve", "model", "formulation", "target_curve",
+            "target_shape_key", "target_frame", "extrapolation_limit", "stiffness_mode",
+            "youngs_modulus", "thickness", "poisson_ratio", "rigidity", "subdivisions",
+            "blend_width", "use_caps", "live")
+
+
+def _is_armature(self, obj):
+    return obj.type == "ARMATURE"
+
+
+def _is_curve(self, obj):
+    return obj.type == "CURVE"
+
+
+def _live_update(self, context):
+    """Re-evaluate a bound skin when a live setting changes."""
+    if not self.is_bound:
+        return
+    from . import skin
+    skin.evaluate_safely(self.id_data, context.evaluated_depsgraph_get())
+
+
+class ODESKIN_PG_rig(bpy.types.PropertyGroup):
+    armature: PointerProperty(type=bpy.types.Object, poll=_is_armature, name="Armature",
+                              description="Armature whose bones drive the skin")
+    root_bone: StringProperty(name="Root Bone",
+                              description="First bone of the limb; its children are followed to the tip")
+    bones: StringProperty(name="Bone Chain",
+                          description="Optional comma-separated bone names from root to tip "
+                                      "(used instead of following the root bone's children)")
+    curve: PointerProperty(type=bpy.types.Object, poll=_is_curve, name="Rest Curves",
+                           description="Curve object with one closed spline per cross-section ring, "
+                                       "root to tip, all with the same point count (never modified)")
+    model: EnumProperty(items=MODEL_ITEMS, name="Force Model", default="LINEAR",
+                        description="How the sculpting-force field changes from the rest pose")
+    formulation: EnumProperty(items=FORMULATION_ITEMS, name="Formulation", default="JOINT_FRAME",
+                              description="How the ODE curves of a patch are carried across its joint")
+    target_curve: PointerProperty(type=bpy.types.Object, poll=_is_curve, name="Target Curves",
+                                  description="Curve object holding the final (interpolation) or "
+                                              "adjacent (extrapolation) skin, same layout as the rest curves")
+    target_shape_key: StringProperty(name="Target Shape Key",
+                                     description="Shape key of the rest curves holding the final or "
+                                                 "adjacent skin (used when no target curve is set)")
+    target_frame: IntProperty(name="Target Frame", default=1,
+                              description="Frame at which the armature holds the final or adjacent pose")
+    extrapolation_limit: FloatProperty(name="Limit", default=0.0, min=0.0, soft_max=10.0,
+                                       description="Largest theta / theta_a the extrapolation model "
+                                                   "reaches (0 = no limit)")
+    stiffness_mode: EnumProperty(items=STIFFNESS_ITEMS, name="Stiffness", default="MATERIAL",
+                                 description="How the curves' flexural rigidity is given",
+                                 update=_live_update)
+    youngs_modulus: FloatProperty(name="Young's Modulus (E)", default=1000.0, min=1e-6, soft_max=1e6,
+                                  description="Stiffness of the skin material; a stiffer skin shows "
+                                              "less of the sculpted bulges than at bind time",
+                                  update=_live_update)
+    thickness: FloatProperty(name="Thickness (h)", default=0.1, min=1e-6, soft_max=10.0,
+                             description="Skin thickness; rigidity grows with its cube",
+                             update=_live_update)
+    poisson_ratio: FloatProperty(name="Poisson's Ratio (nu)", default=0.3, min=0.0, max=0.499,
+                                 description="Poisson's ratio of the skin material, in [0, 0.5)",
+                                 update=_live_update)
+    rigidity: FloatProperty(name="Rigidity (D)", default=0.0916, min=1e-9, soft_max=1e6,
+                            description="Flexural rigidity D = E h^3 / (12 (1 - nu^2))",
+                            update=_live_update)
+    subdivisions: IntProperty(name="Resolution", default=4, min=1, soft_max=64, max=512,
+                              description="Skin rings per cross-section interval along u "
+                                          "(1 = only the input rings); changing it rebuilds the topology",
+                              update=_live_update)
+    blend_width: FloatProperty(name="Blend Width", default=1.0, min=0.05, max=1.0, subtype="FACTOR",
+                               description="Share of each patch over which the joint turns "
+                                           "(1 = mid-bone to mid-bone); used at bind")
+    use_caps: BoolProperty(name="End Caps", default=False,
+                           description="Close both ends of the skin with a polygon",
+                           update=_live_update)
+    live: BoolProperty(name="Live Update", default=True,
+                       description="Rebuild the skin on frame changes and while posing",
+                       update=_live_update)
+    # state written by the add-on
+    is_bound: BoolProperty(name="Bound", default=False, options={"HIDDEN"},
+                           description="This object is a skin made by odeskin")
+    bound_chain: StringProperty(name="Bound Bones", options={"HIDDEN"},
+                                description="Bone chain the skin was bound to, one name per line")
+    bind_id: IntProperty(name="Bind Id", options={"HIDDEN"}, description="Identifies the stored bind")
+    topology: StringProperty(name="Topology", options={"HIDDEN"},
+                             description="Resolution the mesh topology was built for")
+    status: StringProperty(name="Status", description="Last result of binding or evaluating the skin")
+
+
+classes = (ODESKIN_PG_rig,)
+
+
+def register():
+    for c in classes:
+        bpy.utils.register_class(c)
+    bpy.types.Object.odeskin = PointerProperty(type=ODESKIN_PG_rig, name="ODE Skin",
+                                               description="odeskin rig settings of this skin")
+    bpy.types.Scene.odeskin = PointerProperty(type=ODESKIN_PG_rig, name="ODE Skin Template",
+                                              description="Settings used by Bind for a new skin")
+
+
+def unregister():
+    del bpy.types.Scene.odeskin
+    del bpy.types.Object.odeskin
+    for c in reversed(classes):
+        bpy.utils.unregister_class(c)

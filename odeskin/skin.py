@@ -1,0 +1,226 @@
+"""Binding and evaluating skins: a thin shell between Blender data and odeskin.core."""
+from __future__ import annotations
+
+import random
+import time
+
+import bpy
+import numpy as np
+
+from . import adapter
+from .adapter import InputError
+from .core import Evaluator, Rig, RigError, LayoutError, flexural_rigidity
+from .core import layout as lay
+from .props import SETTINGS
+
+# skin name -> (bind_id, subdivisions, Evaluator); rebuilt from the stored arrays when stale
+_evaluators: dict = {}
+# skin name -> last evaluation time in milliseconds
+timings: dict = {}
+
+
+def clear_cache() -> None:
+    _evaluators.clear()
+    timings.clear()
+
+
+def stiffness(settings) -> float:
+    if settings.stiffness_mode == "DIRECT":
+        if not settings.rigidity > 0:
+            raise InputError("rigidity D must be positive")
+        return float(settings.rigidity)
+    try:
+        return flexural_rigidity(settings.youngs_modulus, settings.thickness, settings.poisson_ratio)
+    except ValueError as e:
+        raise InputError(str(e)) from None
+
+
+def is_skin(obj) -> bool:
+    return obj is not None and obj.type == "MESH" and obj.odeskin.is_bound
+
+
+def skins_in(scene):
+    return [o for o in scene.objects if is_skin(o)]
+
+
+def _log(progress, value, text):
+    if progress is not None:
+        progress(value, text)
+
+
+# ------------------------------------------------------------------ bind
+def bind(context, params, skin_name: str = "", progress=None):
+    """Bind a skin from `params` (anything with the SETTINGS attributes). Returns the skin object."""
+    t0 = time.perf_counter()
+    scene = context.scene
+    arm, curve = params.armature, params.curve
+    if arm is None:
+        raise InputError("choose the armature whose bones drive the skin")
+    if curve is None:
+        raise InputError("choose the curve object with the cross-section rings")
+    chain = adapter.bone_chain(arm, params.root_bone, params.bones)
+    _log(progress, 0.1, f"reading {len(chain)} bones and the rings of '{curve.name}'")
+    heads, tails, mats = adapter.rest_bones(arm, chain)
+    rings = adapter.read_rings(curve)
+    reverse = (np.linalg.norm(rings[0].mean(0) - heads[0])
+               > np.linalg.norm(rings[-1].mean(0) - heads[0]))
+    if reverse:
+        rings = rings[::-1].copy()
+    D = stiffness(params)
+    try:
+        _log(progress, 0.3, "computing the rest force field")
+        rig = Rig(rings, heads, tails, mats, D_bind=D, formulation=params.formulation,
+                  blend_width=params.blend_width)
+        if params.model != "LINEAR":
+            _log(progress, 0.5, "computing the target force field")
+            target, pose = _read_target(context, params, curve, arm, chain)
+            if reverse:
+                target = target[::-1].copy()
+            rig.set_target(target, pose, params.model, params.extrapolation_limit)
+    except (LayoutError, RigError) as e:
+        raise InputError(str(e)) from None
+    _log(progress, 0.8, "building the skin mesh")
+    skin = _skin_object(context, curve, skin_name)
+    s = skin.odeskin
+    for name in SETTINGS:
+        setattr(s, name, getattr(params, name))
+    adapter.store(skin, rig.to_arrays())
+    s.bound_chain = "\n".join(chain)
+    s.bind_id = random.randrange(1, 2 ** 31 - 1)
+    s.topology = ""
+    s.is_bound = True
+    _evaluators.pop(skin.name, None)
+    evaluate(skin, context.evaluated_depsgraph_get())
+    if not scene.render.use_lock_interface:
+        scene.render.use_lock_interface = True
+    ms = (time.perf_counter() - t0) * 1000
+    s.status = (f"Bound to {len(chain)} bones, {rings.shape[0]} rings x {rings.shape[1]} points, "
+                f"{rig.layout.n_patches} patches ({ms:.0f} ms)")
+    _log(progress, 1.0, s.status)
+    return skin
+
+
+def _read_target(context, params, curve, arm, chain):
+    """The final/adjacent skin and the armature's pose at the target frame."""
+    what = "final" if params.model == "INTERPOLATION" else "adjacent"
+    scene = context.scene
+    frame = scene.frame_current
+    subframe = scene.frame_subframe
+    try:
+        scene.frame_set(params.target_frame)
+        dg = context.evaluated_depsgraph_get()
+        pose = adapter.pose_matrices(arm.evaluated_get(dg), chain)
+        if params.target_curve is not None:
+            tgt = params.target_curve
+            rings = adapter.read_rings(tgt, tgt.evaluated_get(dg).matrix_world)
+        elif params.target_shape_key:
+            rings = adapter.read_rings(curve, curve.evaluated_get(dg).matrix_world,
+                                       shape_key=params.target_shape_key)
+        else:
+            raise InputError(f"the {params.model.lower()} model needs the {what}-pose skin: "
+                             "set Target Curves or a Target Shape Key")
+    finally:
+        scene.frame_set(frame, subframe=subframe)
+    return rings, pose
+
+
+def _skin_object(context, curve, skin_name):
+    """Reuse this curve's skin (or the named mesh object), else make one beside the curves."""
+    name = skin_name or f"{curve.name}.skin"
+    obj = bpy.data.objects.get(name)
+    if obj is not None and obj.type == "MESH" and obj.library is None and (
+            skin_name or obj.odeskin.curve == curve or obj.odeskin.is_bound):
+        if obj.name not in context.scene.objects:
+            context.scene.collection.objects.link(obj)
+        return obj
+    mesh = bpy.data.meshes.new(name)
+    obj = bpy.data.objects.new(name, mesh)
+    cols = [c for c in curve.users_collection if c.library is None and c.override_library is None]
+    (cols[0] if cols else context.scene.collection).objects.link(obj)
+    return obj
+
+
+def unbind(skin, keep_mesh: bool = False) -> None:
+    """Remove the rig from a skin; delete the generated object unless `keep_mesh`."""
+    _evaluators.pop(skin.name, None)
+    timings.pop(skin.name, None)
+    if keep_mesh:
+        if adapter.DATA_KEY in skin:
+            del skin[adapter.DATA_KEY]
+        skin.odeskin.is_bound = False
+        skin.odeskin.status = "Unbound"
+        return
+    mesh = skin.data
+    bpy.data.objects.remove(skin)
+    if mesh is not None and mesh.users == 0:
+        bpy.data.meshes.remove(mesh)
+
+
+# -------------------------------------------------------------- evaluate
+def _evaluator(skin) -> Evaluator:
+    s = skin.odeskin
+    key = (s.bind_id, s.subdivisions)
+    hit = _evaluators.get(skin.name)
+    if hit is not None and hit[0] == key:
+        return hit[1]
+    arrays = adapter.load(skin)
+    if arrays is None:
+        raise InputError("the skin has lost its rig data: bind again")
+    try:
+        ev = Evaluator(Rig.from_arrays(arrays), s.subdivisions)
+    except (KeyError, ValueError) as e:
+        raise InputError(f"the stored rig data is unreadable ({e}): bind again") from None
+    _evaluators[skin.name] = (key, ev)
+    return ev
+
+
+def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
+    """Solve the skin for the armature's evaluated pose and write the mesh positions."""
+    t0 = time.perf_counter()
+    s = skin.odeskin
+    arm = s.armature
+    if arm is None:
+        raise InputError("the armature was deleted: set it again and bind")
+    chain = [n for n in s.bound_chain.split("\n") if n]
+    ev = _evaluator(skin)
+    if len(chain) != len(ev.rig.rest_pose):
+        raise InputError("the stored bone chain does not match the rig data: bind again")
+    pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), chain)
+    if not np.all(np.isfinite(pose)):
+        raise InputError("the armature's pose has NaN or infinite values")
+    pts = ev.evaluate(pose, stiffness(s))
+    M = pts.shape[1]
+    mesh = skin.data
+    topo = f"{s.subdivisions}:{int(s.use_caps)}:{ev.n_rows}x{M}"
+    if rebuild_topology or s.topology != topo:
+        flip = lay.outward_flip(ev.rig.rest_rings)
+        loops, starts, _ = lay.grid_topology(ev.n_rows, M, s.use_caps, flip)
+        uvs = lay.grid_uvs(ev.sampling.row_s, M, s.use_caps, flip)
+        adapter.build_topology(mesh, ev.n_rows, M, loops, starts, uvs)
+        s.topology = topo
+    elif len(mesh.vertices) != ev.n_rows * M:
+        raise InputError("the skin mesh's topology was edited: press Rebuild to restore it")
+    mw = np.array(skin.evaluated_get(depsgraph).matrix_world)
+    inv = np.linalg.inv(mw)
+    local = pts.reshape(-1, 3) @ inv[:3, :3].T + inv[:3, 3]
+    adapter.write_positions(mesh, local)
+    timings[skin.name] = (time.perf_counter() - t0) * 1000
+
+
+def evaluate_safely(skin, depsgraph, rebuild_topology: bool = False) -> bool:
+    """evaluate(), with any error shown in the skin's status instead of raised."""
+    try:
+        evaluate(skin, depsgraph, rebuild_topology)
+    except Exception as e:  # a handler must never raise
+        msg = f"Error: {e}"
+        try:
+            if skin.odeskin.status != msg:
+                skin.odeskin.status = msg
+        except Exception:
+            pass
+        return False
+    else:
+        s = skin.odeskin
+        if s.status.startswith("Error"):
+            s.status = "Bound"
+        return True

@@ -1,0 +1,75 @@
+"""The animator's panel: View3D > Sidebar > ODE Skin."""
+import bpy
+
+from . import skin as skin_mod
+
+
+def _settings_ui(layout, s, bound):
+    col = layout.column()
+    col.prop(s, "armature")
+    if s.armature is not None and s.armature.type == "ARMATURE":
+        col.prop_search(s, "root_bone", s.armature.data, "bones")
+    else:
+        col.prop(s, "root_bone")
+    col.prop(s, "bones")
+    col.prop(s, "curve")
+    col.prop(s, "model")
+    col.prop(s, "formulation")
+    if s.model != "LINEAR":
+        box = col.box()
+        box.label(text="Final Pose" if s.model == "INTERPOLATION" else "Adjacent Pose")
+        box.prop(s, "target_curve")
+        if s.curve is not None and s.curve.data.shape_keys is not None:
+            box.prop_search(s, "target_shape_key", s.curve.data.shape_keys, "key_blocks")
+        else:
+            box.prop(s, "target_shape_key")
+        box.prop(s, "target_frame")
+        if s.model == "EXTRAPOLATION":
+            box.prop(s, "extrapolation_limit")
+    col.prop(s, "blend_width")
+    col.separator()
+    col.prop(s, "stiffness_mode")
+    if s.stiffness_mode == "MATERIAL":
+        col.prop(s, "youngs_modulus")
+        col.prop(s, "thickness")
+        col.prop(s, "poisson_ratio")
+    else:
+        col.prop(s, "rigidity")
+    col.prop(s, "subdivisions")
+    col.prop(s, "use_caps")
+    col.prop(s, "live")
+
+
+class VIEW3D_PT_odeskin(bpy.types.Panel):
+    bl_label = "ODE Skin"
+    bl_idname = "VIEW3D_PT_odeskin"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "ODE Skin"
+
+    def draw(self, context):
+        layout = self.layout
+        ob = context.active_object
+        if skin_mod.is_skin(ob):
+            s = ob.odeskin
+            layout.label(text=f"Skin: {ob.name}", icon="MOD_SKIN")
+            _settings_ui(layout, s, True)
+            box = layout.box()
+            box.label(text=s.status or "Bound", icon="ERROR" if s.status.startswith("Error") else "CHECKMARK")
+            ms = skin_mod.timings.get(ob.name)
+            if ms is not None:
+                box.label(text=f"Last evaluation: {ms:.2f} ms")
+            row = layout.row(align=True)
+            row.operator("odeskin.rebuild", icon="FILE_REFRESH")
+            row.operator("odeskin.unbind", icon="X")
+        else:
+            s = context.scene.odeskin
+            layout.label(text="New skin")
+            _settings_ui(layout, s, False)
+            if s.status:
+                layout.label(text=s.status, icon="ERROR" if s.status.startswith("Error") else "INFO")
+            layout.operator("odeskin.bind", icon="ARMATURE_DATA")
+
+
+classes = (VIEW3D_PT_odeskin,)
+register, unregister = bpy.utils.register_classes_factory(classes)
