@@ -1,22 +1,34 @@
-"""odeskin: skeleton-driven skin from ODE-solved curves and time-varying force fields."""
+"""odeskin: skeleton-driven skin from ODE-solved curves and time-varying force fields.
 
-if "bpy" in locals():  # Reload Scripts
-    import importlib
-    for _m in (core, adapter, props, skin, operators, handlers, ui):  # noqa: F821
-        importlib.reload(_m)
+`odeskin.core` is pure numpy and imports without Blender; the Blender side is
+imported when the add-on registers.
+"""
+import importlib
+import sys
 
-import bpy  # noqa: E402
+# Blender-side modules in dependency order (core first), for registering and reloading.
+_SUBMODULES = ("core.transforms", "core.beam", "core.layout", "core.rig", "core.demo", "core",
+               "adapter", "props", "skin", "operators", "ui", "handlers")
+_REGISTERED = ("props", "operators", "ui", "handlers")
 
-from . import core, adapter, props, skin, operators, handlers, ui  # noqa: E402
 
-_modules = (props, operators, ui, handlers)
+def reload_submodules():
+    """Reload already-imported submodules (Blender's Reload Scripts, add-on refresh)."""
+    for name in _SUBMODULES:
+        mod = sys.modules.get(f"{__name__}.{name}")
+        if mod is not None:
+            importlib.reload(mod)
+
+
+def _modules():
+    return [importlib.import_module(f"{__name__}.{name}") for name in _REGISTERED]
 
 
 def register():
-    for m in _modules:
+    for m in _modules():
         m.register()
 
 
 def unregister():
-    for m in reversed(_modules):
+    for m in reversed(_modules()):
         m.unregister()

@@ -51,13 +51,14 @@ def scene(addon):
     bpy.ops.wm.read_homefile(use_empty=True)
     if not hasattr(bpy.types, "ODESKIN_OT_bind"):
         addon_utils.enable(MODULE, default_set=True)
+    bpy.ops.ed.undo_push(message="empty scene")  # background mode starts without an undo system
     return bpy.context.scene
 
 
 def run_fresh(script: str, *args, timeout=600) -> dict:
     """Run a script in a new Blender (bpy) process with the add-on enabled; it prints one JSON line."""
     prelude = (
-        "import sys, json, addon_utils, bpy\n"
+        "import sys, json, bpy, addon_utils\n"
         f"sys.path.insert(0, {str(ROOT)!r}); sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
         f"addon_utils.enable({MODULE!r}, default_set=True)\n"
         "ARGS = sys.argv[1:]\n"

@@ -1,0 +1,282 @@
+"""Skin rigs in real Blender: bind, scrub, pose, save/reopen, undo, unbind, render."""
+import json
+
+import bpy
+import numpy as np
+import pytest
+
+import scenes
+from conftest import run_fresh
+from odeskin.core import Evaluator, Rig, flexural_rigidity
+
+
+def _bind(arm, curve, names, **kw):
+    res = bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name, **kw)
+    assert res == {"FINISHED"}
+    return bpy.data.objects[kw.get("skin") or curve.name + ".skin"]
+
+
+def _rings(curve, K, M):
+    mw = np.array(curve.matrix_world)
+    return (scenes.curve_points(curve).reshape(K, M, -1)[..., :3]) @ mw[:3, :3].T + mw[:3, 3]
+
+
+def _core_reference(arm, curve, names, K, M, subdivisions=4):
+    """An evaluator built here from Blender's own bone and curve data."""
+    mw = np.array(arm.matrix_world)
+    bones = arm.data.bones
+    mats = np.stack([mw @ np.array(bones[n].matrix_local) for n in names])
+    heads = np.stack([mw @ np.array(list(bones[n].head_local) + [1]) for n in names])[:, :3]
+    tails = np.stack([mw @ np.array(list(bones[n].tail_local) + [1]) for n in names])[:, :3]
+    D = flexural_rigidity(1000.0, 0.1, 0.3)
+    return Evaluator(Rig(_rings(curve, K, M), heads, tails, mats, D_bind=D), subdivisions)
+
+
+def _pose(arm, names):
+    ob = arm.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mw = np.array(ob.matrix_world)
+    return np.stack([mw @ np.array(ob.pose.bones[n].matrix) for n in names])
+
+
+@pytest.fixture
+def limb(scene):
+    arm, curve, names = scenes.make_limb(n_rings=17, n_points=24)
+    scenes.key_rotation(arm, names[1], 1, 0.0)
+    scenes.key_rotation(arm, names[1], 20, 1.6)
+    scenes.key_rotation(arm, names[0], 1, 0.0)
+    scenes.key_rotation(arm, names[0], 20, -0.4, axis=2)
+    scene.frame_start, scene.frame_end = 1, 20
+    scene.frame_set(1)
+    return arm, curve, names
+
+
+def test_bind_rest_passes_through_curve_vertices_and_matches_core(limb):
+    arm, curve, names = limb
+    skin = _bind(arm, curve, names)
+    v = scenes.skin_vertices(skin).reshape(-1, 24, 3)
+    rings = _rings(curve, 17, 24)
+    size = np.ptp(rings.reshape(-1, 3), axis=0).max()
+    assert np.abs(v[::4] - rings).max() <= 1e-6 * size
+    ref = _core_reference(arm, curve, names, 17, 24).evaluate(_pose(arm, names))
+    assert np.abs(v - ref).max() <= 1e-6 * size
+    assert skin.data.uv_layers.get("UVMap") is not None
+    assert all(p.use_smooth for p in skin.data.polygons)
+    assert skin.odeskin.status.startswith("Bound")
+
+
+def test_scrubbing_matches_core_at_posed_frames(limb):
+    arm, curve, names = limb
+    skin = _bind(arm, curve, names)
+    ev = _core_reference(arm, curve, names, 17, 24)
+    size = 2.3
+    prev = None
+    for f in (5, 12, 20, 3):
+        bpy.context.scene.frame_set(f)
+        v = scenes.skin_vertices(skin)
+        ref = ev.evaluate(_pose(arm, names)).reshape(-1, 3)
+        assert np.abs(v - ref).max() <= 1e-5 * size, f
+        if prev is not None:
+            assert np.abs(v - prev).max() > 1e-3  # it moved
+        prev = v
+
+
+def test_posing_in_pose_mode_updates_live(limb):
+    arm, curve, names = limb
+    skin = _bind(arm, curve, names)
+    arm.animation_data_clear()
+    before = scenes.skin_vertices(skin)
+    arm.pose.bones[names[1]].rotation_euler = (0.9, 0, 0)
+    bpy.context.view_layer.update()  # fires depsgraph_update_post
+    after = scenes.skin_vertices(skin)
+    ref = _core_reference(arm, curve, names, 17, 24).evaluate(_pose(arm, names)).reshape(-1, 3)
+    assert np.abs(after - before).max() > 1e-2
+    assert np.abs(after - ref).max() <= 1e-5 * 2.3
+
+
+def test_several_rigs_are_independent(scene):
+    rigs = []
+    for i in range(3):
+        arm, curve, names = scenes.make_limb(name=f"F{i}", location=(i * 1.0, 0, 0))
+        scenes.key_rotation(arm, names[1], 1, 0.0)
+        scenes.key_rotation(arm, names[1], 10, 0.5 * (i + 1))
+        rigs.append((arm, curve, names))
+    scene.frame_set(1)
+    skins = [_bind(*r) for r in rigs]
+    scene.frame_set(10)
+    for (arm, curve, names), skin in zip(rigs, skins):
+        ref = _core_reference(arm, curve, names, 17, 24).evaluate(_pose(arm, names)).reshape(-1, 3)
+        assert np.abs(scenes.skin_vertices(skin) - ref).max() <= 1e-5 * 2.3
+
+
+def test_user_additions_survive_rebuild_and_resolution_change(limb):
+    arm, curve, names = limb
+    skin = _bind(arm, curve, names)
+    mat = bpy.data.materials.new("SkinMat")
+    skin.data.materials.append(mat)
+    skin.modifiers.new("Subdiv", "SUBSURF")
+    skin.location = (0.5, 0.0, 0.0)
+    skin.odeskin.subdivisions = 2  # topology rebuild
+    bpy.context.scene.frame_set(12)
+    assert len(skin.data.vertices) == (16 * 2 + 1) * 24
+    bpy.context.view_layer.objects.active = skin
+    assert bpy.ops.odeskin.rebuild() == {"FINISHED"}
+    assert skin.data.materials[0] == mat and "Subdiv" in skin.modifiers
+    assert tuple(skin.location) == (0.5, 0.0, 0.0)
+    # world-locked to the skeleton whatever the skin object's transform
+    ev = _core_reference(arm, curve, names, 17, 24, subdivisions=2)
+    ob = skin.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    co = np.empty(len(skin.data.vertices) * 3)
+    skin.data.vertices.foreach_get("co", co)
+    world = co.reshape(-1, 3) + np.array([0.5, 0, 0])
+    assert np.abs(world - ev.evaluate(_pose(arm, names)).reshape(-1, 3)).max() <= 1e-5 * 2.3
+    assert ob.data.uv_layers.get("UVMap") is not None
+
+
+def test_interpolation_from_shape_key_hits_final_shape(limb):
+    arm, curve, names = limb
+    scene = bpy.context.scene
+    # final skin: the rest rings moved by the frame-20 pose plus a flexor bulge, as a shape key
+    ev = _core_reference(arm, curve, names, 17, 24, subdivisions=1)
+    scene.frame_set(20)
+    final = ev.evaluate(_pose(arm, names))
+    z = _rings(curve, 17, 24)[..., 2]
+    bump = 0.03 * np.exp(-((z - 1.0) / 0.25) ** 2)
+    c = final.mean(axis=1, keepdims=True)
+    final = final + (final - c) * (bump / 0.15)[..., None]
+    scene.frame_set(1)
+    curve.shape_key_add(name="Basis")
+    key = curve.shape_key_add(name="Final")
+    key.data.foreach_set("co", final.reshape(-1))  # curve at the origin: world == local
+    rest_before = scenes.curve_points(curve)
+    skin = _bind(arm, curve, names, model="INTERPOLATION", target_shape_key="Final", target_frame=20)
+    assert np.array_equal(scenes.curve_points(curve), rest_before)
+    scene.frame_set(20)
+    v = scenes.skin_vertices(skin).reshape(-1, 24, 3)
+    assert np.abs(v[::4] - final).max() <= 1e-5 * 2.3
+    scene.frame_set(1)
+    v = scenes.skin_vertices(skin).reshape(-1, 24, 3)
+    assert np.abs(v[::4] - _rings(curve, 17, 24)).max() <= 1e-5 * 2.3
+
+
+def test_undo_after_bind_and_unbind_leaves_sources(limb):
+    arm, curve, names = limb
+    pts = scenes.curve_points(curve).copy()
+    n_obj = len(bpy.data.objects)
+    bpy.ops.ed.undo_push(message="before bind")
+    _bind(arm, curve, names)
+    # operators called from Python do not push undo steps themselves; the UI does it after
+    # every operator with the UNDO option, as this does
+    assert "UNDO" in bpy.types.ODESKIN_OT_bind.bl_options
+    bpy.ops.ed.undo_push(message="Bind ODE Skin")
+    assert len(bpy.data.objects) == n_obj + 1
+    bpy.ops.ed.undo()
+    assert len(bpy.data.objects) == n_obj
+    assert "LimbRings.skin" not in bpy.data.objects
+    curve = bpy.data.objects["LimbRings"]
+    arm = bpy.data.objects["LimbArm"]
+    assert np.array_equal(scenes.curve_points(curve), pts)
+    bpy.ops.ed.redo()
+    assert "LimbRings.skin" in bpy.data.objects
+    skin = bpy.data.objects["LimbRings.skin"]
+    bpy.context.scene.frame_set(7)  # the redone rig still evaluates
+    assert skin.odeskin.status.startswith("Bound")
+    bpy.context.view_layer.objects.active = skin
+    assert bpy.ops.odeskin.unbind() == {"FINISHED"}
+    assert "LimbRings.skin" not in bpy.data.objects
+    assert np.array_equal(scenes.curve_points(bpy.data.objects["LimbRings"]), pts)
+    assert [b.name for b in bpy.data.objects["LimbArm"].data.bones] == names
+
+
+def test_save_and_reopen_in_fresh_process_scrubs_identically(limb, tmp_path):
+    arm, curve, names = limb
+    skin = _bind(arm, curve, names)
+    frames = [1, 6, 13, 20]
+    here = {}
+    for f in frames:
+        bpy.context.scene.frame_set(f)
+        here[f] = scenes.skin_vertices(skin)
+    bind_id = skin.odeskin.bind_id
+    path = tmp_path / "rig.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    out = run_fresh(
+        "import numpy as np, scenes\n"
+        "bpy.ops.wm.open_mainfile(filepath=ARGS[0])\n"
+        "skin = bpy.data.objects['LimbRings.skin']\n"
+        "res = {'bind_id': skin.odeskin.bind_id, 'status': skin.odeskin.status}\n"
+        "for f in (1, 6, 13, 20):\n"
+        "    bpy.context.scene.frame_set(f)\n"
+        "    res[str(f)] = scenes.skin_vertices(skin).tolist()\n"
+        "print(json.dumps(res))\n", path)
+    assert out["bind_id"] == bind_id and out["status"].startswith("Bound")
+    for f in frames:
+        assert np.abs(np.array(out[str(f)]) - here[f]).max() <= 1e-6, f
+    assert "Traceback" not in out["_stderr"]
+
+
+def _read_png(path):
+    img = bpy.data.images.load(str(path), check_existing=False)
+    px = np.array(img.pixels[:]).reshape(img.size[1], img.size[0], img.channels)
+    bpy.data.images.remove(img)
+    return px
+
+
+def test_headless_animation_render_matches_single_frames(limb, tmp_path):
+    arm, curve, names = limb
+    scene = bpy.context.scene
+    _bind(arm, curve, names)
+    cam_data = bpy.data.cameras.new("Cam")
+    cam = bpy.data.objects.new("Cam", cam_data)
+    scene.collection.objects.link(cam)
+    cam.location = (4.0, -4.0, 1.5)
+    cam.rotation_euler = (1.45, 0.0, 0.78)
+    scene.camera = cam
+    light = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    scene.collection.objects.link(light)
+    r = scene.render
+    r.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = 4
+    scene.cycles.use_denoising = False
+    r.resolution_x, r.resolution_y, r.resolution_percentage = 96, 72, 100
+    r.image_settings.file_format = "PNG"
+    scene.frame_start, scene.frame_end = 1, 20
+    scene.frame_step = 19
+    r.filepath = str(tmp_path / "anim_")
+    scene.frame_set(10)  # the render must not depend on the frame it started from
+    bpy.ops.render.render(animation=True)
+    a1, a20 = _read_png(tmp_path / "anim_0001.png"), _read_png(tmp_path / "anim_0020.png")
+    assert np.abs(a1 - a20).max() > 0.2  # the limb moved
+    for f, anim in ((1, a1), (20, a20)):
+        scene.frame_set(f)
+        r.filepath = str(tmp_path / f"still_{f}.png")
+        bpy.ops.render.render(write_still=True)
+        still = _read_png(tmp_path / f"still_{f}.png")
+        assert np.abs(still - anim).max() < 1e-6, f
+    assert scene.render.use_lock_interface
+
+
+def test_scenes_without_rigs_are_untouched(scene):
+    from bl_ext.user_default.odeskin.odeskin import handlers
+    bpy.ops.mesh.primitive_cube_add()
+    for f in range(1, 5):
+        scene.frame_set(f)
+    dg = bpy.context.evaluated_depsgraph_get()
+    handlers.on_frame_change_post(scene, dg)
+    handlers.on_depsgraph_update_post(scene, dg)
+    handlers.on_frame_change_post(None, None)
+    handlers.on_depsgraph_update_post(scene, None)
+
+
+def test_bind_reports_bad_input(limb):
+    arm, curve, names = limb
+    with pytest.raises(RuntimeError, match="no bone 'nope'"):
+        bpy.ops.odeskin.bind(armature=arm.name, root_bone="nope", curve=curve.name)
+    with pytest.raises(RuntimeError, match="needs the final-pose skin"):
+        bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name,
+                             model="INTERPOLATION")
+    cu = curve.data
+    scenes.add_spline(cu, np.random.default_rng(0).normal(size=(7, 3)))
+    with pytest.raises(RuntimeError, match="same number of points"):
+        bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name)
+    assert "LimbRings.skin" not in bpy.data.objects
+    assert bpy.context.scene.odeskin.status.startswith("Error")
