@@ -1,0 +1,112 @@
+"""The paper's three examples: open, scrub, hit the sculpted poses, regenerate, render."""
+import json
+import subprocess
+import sys
+
+import bpy
+import numpy as np
+import pytest
+
+import scenes
+from conftest import ENV, ROOT, run_fresh
+
+SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
+
+
+def _open(name):
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
+    return bpy.context.scene
+
+
+def _skins(scene):
+    return sorted((o for o in scene.objects if o.type == "MESH" and o.odeskin.is_bound), key=lambda o: o.name)
+
+
+def _curve_rings(curve, M):
+    mw = np.array(curve.matrix_world)
+    pts = scenes.curve_points(curve).reshape(-1, M, 4)[..., :3]
+    return pts @ mw[:3, :3].T + mw[:3, 3]
+
+
+@pytest.mark.parametrize("name", SAMPLES)
+def test_sample_opens_bound_and_scrubs_every_frame(addon, name, capfd):
+    scene = _open(name)
+    skins = _skins(scene)
+    assert skins, "no bound skin"
+    expected_model = {"fingers": "LINEAR", "horse_front_leg": "INTERPOLATION",
+                      "horse_rear_leg": "EXTRAPOLATION"}[name]
+    assert all(s.odeskin.model == expected_model for s in skins)
+    if name == "fingers":
+        assert len(skins) >= 2 and all(len(s.odeskin.bound_chain.split("\n")) == 4 for s in skins)
+    prev = None
+    for f in range(scene.frame_start, scene.frame_end + 1):
+        scene.frame_set(f)
+        for s in skins:
+            assert not s.odeskin.status.startswith("Error"), (f, s.odeskin.status)
+        v = np.concatenate([scenes.skin_vertices(s) for s in skins])
+        assert np.all(np.isfinite(v))
+        prev = v
+    out = capfd.readouterr()
+    assert "odeskin: skipped" not in out.out and "Traceback" not in out.err
+    assert "Warning" not in out.err
+
+
+@pytest.mark.parametrize("name, frame, target", [
+    ("horse_front_leg", 40, "FrontLeg.final"),
+    ("horse_front_leg", 1, "FrontLeg.rest"),
+    ("horse_rear_leg", 10, "RearLeg.adjacent"),
+    ("horse_rear_leg", 1, "RearLeg.rest"),
+])
+def test_leg_hits_its_sculpted_shape(addon, name, frame, target):
+    scene = _open(name)
+    skin = _skins(scene)[0]
+    scene.frame_set(frame)
+    M = len(skin.odeskin.curve.data.splines[0].points)
+    want = _curve_rings(bpy.data.objects[target], M)
+    got = scenes.skin_vertices(skin).reshape(-1, M, 3)[::skin.odeskin.subdivisions]
+    arm = skin.odeskin.armature
+    length = sum(b.length for b in arm.data.bones)
+    assert np.abs(got - want).max() <= 1e-4 * length
+
+
+def test_generator_reproduces_committed_samples(addon, tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "tools" / "samples.py"), "--out", str(tmp_path)],
+                       capture_output=True, text=True, env=dict(ENV, PATH="/usr/bin:/bin"), timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    for name in SAMPLES:
+        frames = []
+        for path in (ROOT / "sample_blends" / f"{name}.blend", tmp_path / f"{name}.blend"):
+            bpy.ops.wm.open_mainfile(filepath=str(path))
+            scene = bpy.context.scene
+            got = []
+            for f in (scene.frame_start, (scene.frame_start + scene.frame_end) // 2, scene.frame_end):
+                scene.frame_set(f)
+                got.append(np.concatenate([scenes.skin_vertices(s) for s in _skins(scene)]))
+            frames.append(got)
+        for a, b in zip(*frames):
+            assert a.shape == b.shape and np.abs(a - b).max() <= 1e-6, name
+
+
+def test_main_job_writes_contact_sheets_with_distinct_panels(addon, tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "tools" / "render_samples.py"), str(tmp_path),
+                        "--step", "20"], capture_output=True, text=True,
+                       env=dict(ENV, PATH="/usr/bin:/bin"), timeout=900)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "blender -b sample_blends/fingers.blend" in p.stdout
+    for name in SAMPLES:
+        sheet = tmp_path / f"{name}_sheet.png"
+        assert sheet.exists()
+        img = bpy.data.images.load(str(sheet))
+        w, h = img.size
+        px = np.array(img.pixels[:]).reshape(h, w, 4)
+        bpy.data.images.remove(img)
+        panels = sorted((tmp_path / name).glob("panel_*.png"))
+        assert len(panels) >= 4
+        pw = (w - 6 * (len(panels) - 1)) // len(panels)
+        tiles = [px[:, i * (pw + 6): i * (pw + 6) + pw, :3] for i in range(len(panels))]
+        for i in range(len(tiles)):
+            for j in range(i + 1, len(tiles)):
+                assert np.abs(tiles[i] - tiles[j]).mean() > 1e-3, (name, i, j)
+        # something was drawn: not a blank background
+        assert tiles[0].std() > 0.02
+        assert list((tmp_path / name).glob("frame_*.png"))

@@ -1,0 +1,113 @@
+"""The main job: render each sample blend's animation headless, plus a labelled contact sheet.
+
+    python tools/render_samples.py [--out out] [--samples fingers ...] [--step 1]
+
+For users with a Blender program, the same frames come from
+    blender -b sample_blends/<name>.blend -o //out/<name>/frame_#### -a
+(with odeskin installed and enabled).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import bpy  # noqa: E402
+
+SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
+
+
+def enable_addon():
+    if not hasattr(bpy.types, "ODESKIN_OT_bind"):
+        import odeskin
+        odeskin.register()
+
+
+def read_png(path):
+    img = bpy.data.images.load(str(path), check_existing=False)
+    w, h, ch = img.size[0], img.size[1], img.channels
+    px = np.empty(w * h * ch, dtype=np.float32)
+    img.pixels.foreach_get(px)
+    bpy.data.images.remove(img)
+    return px.reshape(h, w, ch)
+
+
+def write_png(path, px):
+    h, w, _ = px.shape
+    img = bpy.data.images.new(Path(path).stem, w, h, alpha=True)
+    img.pixels.foreach_set(np.ascontiguousarray(px, dtype=np.float32).reshape(-1))
+    img.filepath_raw = str(path)
+    img.file_format = "PNG"
+    img.save()
+    bpy.data.images.remove(img)
+
+
+def sheet_panels(scene):
+    text = scene.get("odeskin_sheet", "")
+    out = []
+    for item in filter(None, text.split(";")):
+        f, label = item.split("=", 1)
+        out.append((int(f), label))
+    return out or [(scene.frame_start, "(a) start"), (scene.frame_end, "(b) end")]
+
+
+def render_sample(name, out_dir, step=1, log=print):
+    blend = ROOT / "sample_blends" / f"{name}.blend"
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    enable_addon()
+    scene = bpy.context.scene
+    r = scene.render
+    folder = Path(out_dir) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    frames = list(range(scene.frame_start, scene.frame_end + 1, step))
+    r.use_stamp = False
+    t0 = time.perf_counter()
+    for i, f in enumerate(frames):
+        scene.frame_set(f)
+        r.filepath = str(folder / f"frame_{f:04d}.png")
+        bpy.ops.render.render(write_still=True)
+        log(f"[{name}] frame {f} ({i + 1}/{len(frames)})")
+    panels = []
+    r.use_stamp = True
+    for f, label in sheet_panels(scene):
+        scene.frame_set(f)
+        r.stamp_note_text = label
+        path = folder / f"panel_{f:04d}.png"
+        r.filepath = str(path)
+        bpy.ops.render.render(write_still=True)
+        panels.append(read_png(path))
+    r.use_stamp = False
+    gap = 6
+    h = max(p.shape[0] for p in panels)
+    white = np.ones((h, gap, 4), dtype=np.float32)
+    row = [panels[0]]
+    for p in panels[1:]:
+        row += [white, p]
+    sheet = np.concatenate(row, axis=1)
+    sheet_path = Path(out_dir) / f"{name}_sheet.png"
+    write_png(sheet_path, sheet)
+    log(f"[{name}] contact sheet {sheet_path} ({len(panels)} poses, {time.perf_counter() - t0:.1f} s)")
+    return sheet_path
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="Render odeskin's sample blends headless")
+    ap.add_argument("out", nargs="?", default=str(ROOT / "out"), help="output folder (default: out/)")
+    ap.add_argument("--samples", nargs="*", default=list(SAMPLES), help="which samples")
+    ap.add_argument("--step", type=int, default=1, help="render every Nth frame of the animations")
+    a = ap.parse_args(argv)
+    for n in a.samples:
+        print(f"odeskin: rendering {n}; with a Blender program: "
+              f"blender -b sample_blends/{n}.blend -o //../{Path(a.out).name}/{n}/frame_#### -a", flush=True)
+        render_sample(n, a.out, a.step, log=lambda m: print(m, flush=True))
+    print(f"odeskin: done, images in {a.out}")
+
+
+if __name__ == "__main__":
+    main()
