@@ -167,7 +167,7 @@ def _evaluator(skin) -> Evaluator:
     if arrays is None:
         raise InputError("the skin has lost its rig data: bind again")
     try:
-        ev = Evaluator(Rig.from_arrays(arrays), s.subdivisions)
+        ev = Evaluator(Rig.from_arrays(arrays), s.subdivisions, dtype=np.float32)
     except (KeyError, ValueError) as e:
         raise InputError(f"the stored rig data is unreadable ({e}): bind again") from None
     _evaluators[skin.name] = (key, ev)
@@ -188,7 +188,10 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
     pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), chain)
     if not np.all(np.isfinite(pose)):
         raise InputError("the armature's pose has NaN or infinite values")
-    pts = ev.evaluate(pose, stiffness(s))
+    # the skin is world-locked to the skeleton: evaluating for the bones as seen from the skin
+    # object gives its local coordinates directly (the evaluation commutes with affine maps)
+    mw = np.array(skin.evaluated_get(depsgraph).matrix_world)
+    pts = ev.evaluate(np.linalg.inv(mw) @ pose, stiffness(s))
     M = pts.shape[1]
     mesh = skin.data
     topo = f"{s.subdivisions}:{int(s.use_caps)}:{ev.n_rows}x{M}"
@@ -200,10 +203,7 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
         s.topology = topo
     elif len(mesh.vertices) != ev.n_rows * M:
         raise InputError("the skin mesh's topology was edited: press Rebuild to restore it")
-    mw = np.array(skin.evaluated_get(depsgraph).matrix_world)
-    inv = np.linalg.inv(mw)
-    local = pts.reshape(-1, 3) @ inv[:3, :3].T + inv[:3, 3]
-    adapter.write_positions(mesh, local)
+    adapter.write_positions(mesh, pts)
     timings[skin.name] = (time.perf_counter() - t0) * 1000
 
 

@@ -126,25 +126,46 @@ class Rig:
             rv[1:] = tf.log_rotation(_orthonormal(Q))
         return rv
 
-    def frames(self, Mrel: np.ndarray, rv: np.ndarray, patch: np.ndarray, u: np.ndarray):
-        """Rigid frames turning about each patch's joint: rotation (n, 3, 3), offset (n, 3)."""
+    def weights(self, patch: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Child-bone weight at parameter u of each patch (the blend profile)."""
+        return profile(u, self.layout.joint_u[patch], self.blend_width)
+
+    def frames(self, Mrel: np.ndarray, rv: np.ndarray, patch: np.ndarray, w: np.ndarray):
+        """Rigid frames turning about each patch's joint by w times the joint rotation.
+
+        R = R_a exp(w log(R_a^-1 R_b)) and an offset keeping the joint on both bones;
+        w = 0 gives the parent bone's motion, w = 1 the child's.  Returns rotation
+        (n, 3, 3) and offset (n, 3).  Rodrigues' formula is expanded per patch so the
+        per-row work is a few broadcasts.
+        """
         L = self.layout
-        a = L.patch_parent[patch]
-        b = L.patch_child[patch]
-        w = profile(u, L.joint_u[patch], self.blend_width)
-        jrv = np.where((a != b)[:, None], rv[b], 0.0)
+        a, b = L.patch_parent, L.patch_child
+        jrv = np.where((a != b)[:, None], rv[b], 0.0)             # (P, 3)
+        phi = np.linalg.norm(jrv, axis=1)
+        k = jrv / np.where(phi > 1e-12, phi, 1.0)[:, None]
+        K = np.zeros((len(a), 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
         Ra = Mrel[a, :3, :3]
-        R = Ra @ tf.exp_rotation(w[:, None] * jrv)
-        J = L.joint_point[patch]
-        Ja = np.einsum("nij,nj->ni", Mrel[a, :3, :3], J) + Mrel[a, :3, 3]
-        Jb = np.einsum("nij,nj->ni", Mrel[b, :3, :3], J) + Mrel[b, :3, 3]
-        t = (1 - w)[:, None] * Ja + w[:, None] * Jb - np.einsum("nij,nj->ni", R, J)
+        RaK = Ra @ K
+        RaK2 = RaK @ K
+        J = L.joint_point
+        Ja = np.einsum("pij,pj->pi", Ra, J) + Mrel[a, :3, 3]
+        Jb = np.einsum("pij,pj->pi", Mrel[b, :3, :3], J) + Mrel[b, :3, 3]
+        RaKJ = np.einsum("pij,pj->pi", RaK, J)
+        RaK2J = np.einsum("pij,pj->pi", RaK2, J)
+        ang = w * phi[patch]
+        s = np.sin(ang)
+        c = 1.0 - np.cos(ang)
+        R = Ra[patch] + s[:, None, None] * RaK[patch] + c[:, None, None] * RaK2[patch]
+        RJ = (Ja - Mrel[a, :3, 3])[patch] + s[:, None] * RaKJ[patch] + c[:, None] * RaK2J[patch]
+        t = (1 - w)[:, None] * Ja[patch] + w[:, None] * Jb[patch] - RJ
         return R, t
 
     def slot_force_matrices(self, Mrel: np.ndarray) -> np.ndarray:
         """Blended 3x3 force transforms per slot: sum_j w_j (M_gj M_rj^-1)_3x3 (eq. 1)."""
         L = self.layout
-        w = profile(L.slot_u, L.joint_u[L.slot_patch], self.blend_width)
+        w = self.weights(L.slot_patch, L.slot_u)
         Ra = Mrel[L.patch_parent[L.slot_patch], :3, :3]
         Rb = Mrel[L.patch_child[L.slot_patch], :3, :3]
         return (1 - w)[:, None, None] * Ra + w[:, None, None] * Rb
@@ -180,7 +201,7 @@ class Rig:
             F_t = self._invert(rings[L.slot_ring], B_t, T_t)
             F_loc = tf.rotate(np.linalg.inv(self.slot_force_matrices(Mrel)), F_t)
         else:
-            R, t = self.frames(Mrel, rv, L.slot_patch, L.slot_u)
+            R, t = self.frames(Mrel, rv, L.slot_patch, self.weights(L.slot_patch, L.slot_u))
             P = rings[L.slot_ring] - t[:, None, :]
             P_loc = tf.rotate(np.linalg.inv(R), P)
             F_loc = self._invert(P_loc, B_loc, T_loc)
@@ -265,11 +286,15 @@ class Evaluator:
     """Per-frame evaluation of a rig at a fixed output resolution.
 
     All matrices that depend only on the layout and resolution are built once;
-    a frame is a few small matrix products and one batched rotation.
+    a frame is one small matrix product (the solve) and, for the joint-frame
+    formulation, one batched 3x3 rotation.  Work arrays are coordinate-major
+    (rows, 3, points) so that both run as dense products.  `dtype=np.float32`
+    halves the work for mesh output; float64 is the default for checking.
     """
 
-    def __init__(self, rig: Rig, subdivisions: int = 4):
+    def __init__(self, rig: Rig, subdivisions: int = 4, dtype=np.float64):
         self.rig = rig
+        self.dtype = np.dtype(dtype)
         L = rig.layout
         self.sampling = S = lay.sample(L, subdivisions)
         nr, nk, ns = len(S.row_u), len(L.key_rings), len(L.slot_u)
@@ -287,8 +312,9 @@ class Evaluator:
             r = S.row_patch == p
             Ag[np.ix_(r, np.arange(ns)[sl])] = beam.load_matrix(S.row_u[r], L.slot_u[sl])
         self.Hm, self.Hd, self.Ag = Hm, Hd, Ag
-        self.W = np.hstack([Hm, Hd, Ag])
+        self.W = np.hstack([Hm, Hd, Ag]).astype(self.dtype)
         self.M = rig.rest_rings.shape[1]
+        self.row_w = rig.weights(S.row_patch, S.row_u)
         self._static_local = None
         self._static_D = None
 
@@ -297,8 +323,10 @@ class Evaluator:
         return len(self.sampling.row_u)
 
     def _solve(self, B, T, F, D):
-        stacked = np.concatenate([B, T, F / D], axis=0).reshape(self.W.shape[1], -1)
-        return (self.W @ stacked).reshape(self.n_rows, self.M, 3)
+        """C = Hm B + Hd T + (1/D) A F for all curves: (rows, 3, points)."""
+        stacked = np.concatenate([B, T, F / D], axis=0)  # (n, M, 3)
+        stacked = np.ascontiguousarray(stacked.transpose(0, 2, 1), dtype=self.dtype)
+        return (self.W @ stacked.reshape(self.W.shape[1], -1)).reshape(self.n_rows, 3, self.M)
 
     def evaluate(self, pose, D: float | None = None) -> np.ndarray:
         """Skin positions (rows, M, 3) in world space for bone matrices `pose` (nb, 4, 4)."""
@@ -321,7 +349,7 @@ class Evaluator:
             B = tf.apply(Mrel[kb], B)
             T = tf.rotate(Mrel[kb, :3, :3], T)
             F = tf.rotate(rig.slot_force_matrices(Mrel), F)
-            return self._solve(B, T, F, D)
+            return self._solve(B, T, F, D).transpose(0, 2, 1)
         if rig.model == "LINEAR":
             if self._static_local is None or self._static_D != D:
                 self._static_local = self._solve(B, T, F, D)
@@ -330,5 +358,7 @@ class Evaluator:
         else:
             local = self._solve(B, T, F, D)
         S = self.sampling
-        R, t = rig.frames(Mrel, rv, S.row_patch, S.row_u)
-        return np.matmul(local, np.swapaxes(R, -1, -2)) + t[:, None, :]
+        R, t = rig.frames(Mrel, rv, S.row_patch, self.row_w)
+        out = np.matmul(R.astype(self.dtype), local)
+        out += t.astype(self.dtype)[:, :, None]
+        return out.transpose(0, 2, 1)
