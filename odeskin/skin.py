@@ -186,8 +186,6 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
     if len(chain) != len(ev.rig.rest_pose):
         raise InputError("the stored bone chain does not match the rig data: bind again")
     pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), chain)
-    if not np.all(np.isfinite(pose)):
-        raise InputError("the armature's pose has NaN or infinite values")
     # the skin is world-locked to the skeleton: evaluating for the bones as seen from the skin
     # object gives its local coordinates directly (the evaluation commutes with affine maps)
     mw = np.array(skin.evaluated_get(depsgraph).matrix_world)

@@ -82,6 +82,7 @@ class Rig:
             raise RigError("bone matrices contain NaN or infinite values")
         if np.any(np.abs(np.linalg.det(self.rest_pose[:, :3, :3])) < 1e-12):
             raise RigError("a bone matrix is singular (zero scale)")
+        self._rest_inv = np.linalg.inv(self.rest_pose)
         self.layout = lay.plan(self.rest_rings, self.heads, self.tails)
         L = self.layout
         self.key_pos = self.rest_rings[L.key_rings]
@@ -115,15 +116,18 @@ class Rig:
         pose = np.asarray(pose, float).reshape(-1, 4, 4)
         if pose.shape != self.rest_pose.shape:
             raise RigError(f"expected {len(self.rest_pose)} bone matrices, got {len(pose)}")
-        return pose @ np.linalg.inv(self.rest_pose)
+        return pose @ self._rest_inv
 
     def joint_rotvecs(self, Mrel: np.ndarray) -> np.ndarray:
         """Rotation vector of each bone relative to its parent in the chain (row 0: zero)."""
         R = Mrel[:, :3, :3]
         rv = np.zeros((len(R), 3))
         if len(R) > 1:
-            Q = np.linalg.inv(R[:-1]) @ R[1:]
-            rv[1:] = tf.log_rotation(_orthonormal(Q))
+            Q = np.linalg.solve(R[:-1], R[1:])
+            # scale on a bone (not on the whole armature) leaves Q not quite a rotation
+            if np.abs(Q @ np.swapaxes(Q, -1, -2) - np.eye(3)).max() > 1e-6:
+                Q = _orthonormal(Q)
+            rv[1:] = tf.log_rotation(Q)
         return rv
 
     def weights(self, patch: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -135,32 +139,32 @@ class Rig:
 
         R = R_a exp(w log(R_a^-1 R_b)) and an offset keeping the joint on both bones;
         w = 0 gives the parent bone's motion, w = 1 the child's.  Returns rotation
-        (n, 3, 3) and offset (n, 3).  Rodrigues' formula is expanded per patch so the
-        per-row work is a few broadcasts.
+        (n, 3, 3) and offset (n, 3).  With Rodrigues' formula expanded, every frame is
+        A0 + sin(w phi) A1 + (1 - cos(w phi)) A2 + w A3 for four per-patch affine maps.
         """
         L = self.layout
         a, b = L.patch_parent, L.patch_child
-        jrv = np.where((a != b)[:, None], rv[b], 0.0)             # (P, 3)
-        phi = np.linalg.norm(jrv, axis=1)
-        k = jrv / np.where(phi > 1e-12, phi, 1.0)[:, None]
+        jrv = rv[b] * (a != b)[:, None]                       # (P, 3)
+        phi = np.sqrt(np.einsum("pi,pi->p", jrv, jrv))
+        k = jrv / np.maximum(phi, 1e-300)[:, None]
         K = np.zeros((len(a), 3, 3))
-        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-        Ra = Mrel[a, :3, :3]
-        RaK = Ra @ K
-        RaK2 = RaK @ K
-        J = L.joint_point
-        Ja = np.einsum("pij,pj->pi", Ra, J) + Mrel[a, :3, 3]
-        Jb = np.einsum("pij,pj->pi", Mrel[b, :3, :3], J) + Mrel[b, :3, 3]
-        RaKJ = np.einsum("pij,pj->pi", RaK, J)
-        RaK2J = np.einsum("pij,pj->pi", RaK2, J)
+        K[:, [0, 0, 1, 1, 2, 2], [1, 2, 2, 0, 0, 1]] = k[:, [2, 1, 0, 2, 1, 0]] * [-1, 1, -1, 1, -1, 1]
+        G = np.zeros((len(a), 4, 3, 4))
+        Ma = Mrel[a, :3, :]
+        G[:, 0] = Ma
+        G[:, 1, :, :3] = Ma[:, :, :3] @ K
+        G[:, 2, :, :3] = G[:, 1, :, :3] @ K
+        J = np.concatenate([L.joint_point, np.ones((len(a), 1))], axis=1)
+        Jb = np.einsum("pij,pj->pi", Mrel[b, :3, :], J)
+        # offsets keep the joint point: subtract the rotated joint, add the blended one
+        G[:, 0, :, 3] = Ma[:, :, 3]
+        G[:, 1, :, 3] = -np.einsum("pij,pj->pi", G[:, 1, :, :3], J[:, :3])
+        G[:, 2, :, 3] = -np.einsum("pij,pj->pi", G[:, 2, :, :3], J[:, :3])
+        G[:, 3, :, 3] = Jb - np.einsum("pij,pj->pi", Ma, J)
         ang = w * phi[patch]
-        s = np.sin(ang)
-        c = 1.0 - np.cos(ang)
-        R = Ra[patch] + s[:, None, None] * RaK[patch] + c[:, None, None] * RaK2[patch]
-        RJ = (Ja - Mrel[a, :3, 3])[patch] + s[:, None] * RaKJ[patch] + c[:, None] * RaK2J[patch]
-        t = (1 - w)[:, None] * Ja[patch] + w[:, None] * Jb[patch] - RJ
-        return R, t
+        coef = np.stack([np.ones_like(w), np.sin(ang), 1.0 - np.cos(ang), w], axis=1)
+        X = (coef[:, None, :] @ G.reshape(len(a), 4, 12)[patch]).reshape(-1, 3, 4)
+        return X[:, :, :3], X[:, :, 3]
 
     def slot_force_matrices(self, Mrel: np.ndarray) -> np.ndarray:
         """Blended 3x3 force transforms per slot: sum_j w_j (M_gj M_rj^-1)_3x3 (eq. 1)."""

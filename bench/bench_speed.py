@@ -1,0 +1,114 @@
+"""scene.frame_set per frame, end to end, with the bones animated: odeskin against Blender's
+Armature modifier (linear blend and dual quaternion) on meshes of equal vertex count.
+
+    python bench/bench_speed.py [--frames 60] [--repeat 3]
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from common import (Evaluator, Rig, add_armature_modifier, bpy, demo, falloff_weights, fresh,
+                    grid_mesh, lay, make_armature, make_curve, markdown)
+
+SUBDIVISIONS = (8, 32, 128)  # 17 rings x 64 points -> 8,256 / 32,832 / 131,136 vertices
+
+
+def animate(arm, names, frames):
+    pb = arm.pose.bones[names[1]]
+    pb.rotation_mode = "XYZ"
+    for f, a in ((1, 0.0), (frames, 1.6)):
+        pb.rotation_euler = (a, 0.0, 0.3 * a)
+        pb.keyframe_insert("rotation_euler", frame=f)
+
+
+def time_frames(scene, frames, repeat):
+    best = np.inf
+    for _ in range(repeat):
+        scene.frame_set(frames)
+        t0 = time.perf_counter()
+        for f in range(1, frames + 1):
+            scene.frame_set(f)
+        best = min(best, (time.perf_counter() - t0) / frames)
+    return best * 1000.0
+
+
+def setup(sub, kind, frames):
+    scene = fresh()
+    arm, names = make_armature([1.0, 1.0])
+    animate(arm, names, frames)
+    rings, heads, tails, mats = demo.tube([1.0, 1.0], n_rings=17, n_points=64, radius=0.15, bulge=0.3)
+    scene.frame_set(1)
+    if kind == "odeskin":
+        curve = make_curve(rings)
+        res = bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name,
+                                   subdivisions=sub)
+        assert res == {"FINISHED"}
+        skin = bpy.data.objects[curve.name + ".skin"]
+        return scene, skin, arm, names
+    rig = Rig(rings, heads, tails, mats, D_bind=1.0)
+    ev = Evaluator(rig, sub)
+    pts = ev.evaluate(mats)
+    ob = grid_mesh("Tube", pts, ev.n_rows, 64, lay.outward_flip(rings))
+    if kind in ("lbs", "dqs"):
+        add_armature_modifier(ob, arm, names, falloff_weights(rig, ev), kind == "dqs")
+    return scene, ob, arm, names
+
+
+def breakdown(skin, arm, names, frames):
+    """Where odeskin's time goes, per frame (ms)."""
+    from odeskin import adapter, skin as skin_mod
+    scene = bpy.context.scene
+    ev = skin_mod._evaluator(skin)
+    dg = bpy.context.evaluated_depsgraph_get()
+    poses = []
+    for f in range(1, frames + 1):
+        scene.frame_set(f)
+        poses.append(adapter.pose_matrices(arm.evaluated_get(dg), names))
+    t0 = time.perf_counter()
+    for p in poses:
+        pts = ev.evaluate(p)
+    t_eval = (time.perf_counter() - t0) / len(poses)
+    t0 = time.perf_counter()
+    for p in poses:
+        adapter.pose_matrices(arm.evaluated_get(dg), names)
+    t_read = (time.perf_counter() - t0) / len(poses)
+    t0 = time.perf_counter()
+    for _ in poses:
+        adapter.write_positions(skin.data, pts)
+    t_write = (time.perf_counter() - t0) / len(poses)
+    return t_read * 1000, t_eval * 1000, t_write * 1000
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--repeat", type=int, default=3)
+    a = ap.parse_args(argv)
+    rows, parts = [], []
+    for sub in SUBDIVISIONS:
+        ms = {}
+        for kind in ("none", "lbs", "dqs", "odeskin"):
+            scene, ob, arm, names = setup(sub, kind, a.frames)
+            nv = len(ob.data.vertices)
+            ms[kind] = time_frames(scene, a.frames, a.repeat)
+            if kind == "odeskin":
+                rd, ev, wr = breakdown(ob, arm, names, a.frames)
+                parts.append((f"{nv:,}", f"{ms[kind]:.3f}", f"{rd:.3f}", f"{ev:.3f}", f"{wr:.3f}",
+                              f"{max(ms[kind] - rd - ev - wr, 0):.3f}"))
+        rows.append((f"{nv:,}", f"{ms['none']:.3f}", f"{ms['lbs']:.3f}", f"{ms['dqs']:.3f}",
+                     f"{ms['odeskin']:.3f}", f"{ms['odeskin'] / ms['lbs']:.2f}",
+                     f"{ms['odeskin'] / ms['dqs']:.2f}"))
+        print(f"  measured {nv:,} vertices", flush=True)
+    print("\n### frame_set, ms per frame (best of %d runs of %d frames)\n" % (a.repeat, a.frames))
+    print(markdown(["vertices", "no deformer", "Armature LBS", "Armature DQS", "odeskin",
+                    "odeskin / LBS", "odeskin / DQS"], rows))
+    print("\n### where odeskin's frame goes, ms\n")
+    print(markdown(["vertices", "frame_set", "read bones", "force model + solve", "mesh write",
+                    "depsgraph and the rest"], parts))
+
+
+if __name__ == "__main__":
+    main()

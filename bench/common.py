@@ -1,0 +1,131 @@
+"""Shared set-up for the Blender benchmarks: limbs, Armature-modifier twins, measurements."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import bpy  # noqa: E402
+
+from odeskin.core import Evaluator, Rig, demo  # noqa: E402
+from odeskin.core import layout as lay  # noqa: E402
+
+
+def enable_addon():
+    if not hasattr(bpy.types, "ODESKIN_OT_bind"):
+        import odeskin
+        odeskin.register()
+
+
+def fresh():
+    bpy.ops.wm.read_homefile(use_empty=True)
+    enable_addon()
+    return bpy.context.scene
+
+
+def make_armature(lengths, name="Arm"):
+    scene = bpy.context.scene
+    heads, tails, _ = demo.chain(lengths)
+    arm = bpy.data.objects.new(name, bpy.data.armatures.new(name))
+    scene.collection.objects.link(arm)
+    bpy.context.view_layer.objects.active = arm
+    bpy.ops.object.mode_set(mode="EDIT")
+    names, prev = [], None
+    for i, (h, t) in enumerate(zip(heads, tails)):
+        eb = arm.data.edit_bones.new(f"bone{i}")
+        eb.head, eb.tail = h, t
+        if prev is not None:
+            eb.parent, eb.use_connect = prev, True
+        prev = eb
+        names.append(eb.name)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    return arm, names
+
+
+def make_curve(rings, name="Rings"):
+    cu = bpy.data.curves.new(name, "CURVE")
+    cu.dimensions = "3D"
+    for ring in rings:
+        sp = cu.splines.new("POLY")
+        sp.points.add(len(ring) - 1)
+        sp.points.foreach_set("co", np.hstack([ring, np.ones((len(ring), 1))]).reshape(-1))
+        sp.use_cyclic_u = True
+    ob = bpy.data.objects.new(name, cu)
+    bpy.context.scene.collection.objects.link(ob)
+    return ob
+
+
+def grid_mesh(name, points, n_rows, M, flip):
+    """A mesh object with odeskin's grid topology at the given positions."""
+    me = bpy.data.meshes.new(name)
+    loops, starts, _ = lay.grid_topology(n_rows, M, False, flip)
+    me.vertices.add(n_rows * M)
+    me.loops.add(len(loops))
+    me.polygons.add(len(starts))
+    me.loops.foreach_set("vertex_index", loops)
+    me.polygons.foreach_set("loop_start", starts)
+    me.attributes["position"].data.foreach_set("vector", np.asarray(points, np.float32).reshape(-1))
+    me.update(calc_edges=True)
+    ob = bpy.data.objects.new(name, me)
+    bpy.context.scene.collection.objects.link(ob)
+    return ob
+
+
+def add_armature_modifier(ob, arm, names, weights, preserve_volume):
+    """Armature modifier with vertex groups from per-vertex weights (nv, nb)."""
+    for j, n in enumerate(names):
+        vg = ob.vertex_groups.new(name=n)
+        w = weights[:, j]
+        for value in np.unique(np.round(w, 4)):
+            idx = np.nonzero(np.abs(np.round(w, 4) - value) < 1e-9)[0]
+            if value > 0 and len(idx):
+                vg.add(idx.tolist(), float(value), "REPLACE")
+    mod = ob.modifiers.new("Armature", "ARMATURE")
+    mod.object = arm
+    mod.use_deform_preserve_volume = preserve_volume
+    return mod
+
+
+def auto_weights(ob, arm):
+    """Blender's Parent with Automatic Weights (bone heat)."""
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    ob.select_set(True)
+    arm.select_set(True)
+    bpy.context.view_layer.objects.active = arm
+    bpy.ops.object.parent_set(type="ARMATURE_AUTO")
+    mod = next(m for m in ob.modifiers if m.type == "ARMATURE")
+    return mod
+
+
+def falloff_weights(rig: Rig, ev: Evaluator) -> np.ndarray:
+    """odeskin's own blend profile as per-vertex bone weights (nv, nb)."""
+    L = rig.layout
+    S = ev.sampling
+    nb = len(rig.rest_pose)
+    w = ev.row_w
+    W = np.zeros((ev.n_rows, nb))
+    rows = np.arange(ev.n_rows)
+    W[rows, L.patch_parent[S.row_patch]] += 1 - w
+    W[rows, L.patch_child[S.row_patch]] += w
+    return np.repeat(W, ev.M, axis=0)
+
+
+def world_vertices(ob):
+    dg = bpy.context.evaluated_depsgraph_get()
+    e = ob.evaluated_get(dg)
+    me = e.data
+    co = np.empty(len(me.vertices) * 3)
+    me.vertices.foreach_get("co", co)
+    mw = np.array(e.matrix_world)
+    return co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
+
+
+def markdown(header, rows):
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
