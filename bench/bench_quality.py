@@ -1,0 +1,414 @@
+"""Joint quality and held-out poses: odeskin against Blender's Armature modifier.
+
+    python bench/bench_quality.py [--out bench/results]
+
+1. Joint quality on a two-bone limb at 30-150 degree bends and a 90 degree twist: volume ratio,
+   smallest cross-section area ratio near the joint, intersecting triangle pairs (mathutils
+   BVH overlap, neighbouring faces excluded), deviation from the rest rings at rest.
+2. Held-out poses on a limb whose true skin is analytic at every angle (a flexor bulge that
+   grows and a crease that deepens with the bend): odeskin sees only rest + final (interpolation)
+   or rest + a 20 degree adjacent skin (extrapolation); RMS and max error at other angles.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from common import (ROOT, Evaluator, Rig, add_armature_modifier, auto_weights, bpy, demo,
+                    falloff_weights, fresh, grid_mesh, lay, make_armature, make_curve, markdown,
+                    world_vertices)
+from odeskin.core import metrics, transforms as tf
+from mathutils.bvhtree import BVHTree  # noqa: E402  (mathutils comes with bpy)
+
+K, M, SUB = 33, 32, 2
+LENGTHS = (1.0, 1.0)
+RADIUS, BULGE = 0.15, 0.3
+BENDS = (30, 60, 90, 120, 150)
+
+
+# ------------------------------------------------------------------ scene
+def rest_rings(s=None):
+    rings, heads, tails, mats = demo.tube(list(LENGTHS), n_rings=K, n_points=M, radius=RADIUS, bulge=BULGE)
+    return rings, heads, tails, mats
+
+
+def bind(arm, names, curve, skin, **kw):
+    res = bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name, skin=skin,
+                               subdivisions=SUB, **kw)
+    assert res == {"FINISHED"}, res
+    return bpy.data.objects[skin]
+
+
+def set_pose(arm, names, bend_deg=0.0, twist_deg=0.0):
+    pb = arm.pose.bones[names[1]]
+    pb.rotation_mode = "XYZ"
+    pb.rotation_euler = (math.radians(bend_deg), math.radians(twist_deg), 0.0)
+    bpy.context.view_layer.update()  # odeskin rebuilds in depsgraph_update_post
+    bpy.context.view_layer.update()  # and the written mesh is evaluated
+
+
+def grid(ob):
+    return world_vertices(ob).reshape(-1, M, 3)
+
+
+def triangles(n_rows):
+    loops, starts, _ = lay.grid_topology(n_rows, M, False, False)
+    q = loops.reshape(-1, 4)
+    return np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+
+
+def intersecting_pairs(verts, tris) -> int:
+    tree = BVHTree.FromPolygons([tuple(v) for v in verts], tris.tolist(), all_triangles=True)
+    n = 0
+    for i, j in tree.overlap(tree):
+        if i < j and not (set(tris[i]) & set(tris[j])):
+            n += 1
+    return n
+
+
+def axis_deviation(g, arm, names):
+    """Largest distance of a ring centre from the posed bones (how far the skin strays)."""
+    dg = bpy.context.evaluated_depsgraph_get()
+    a = arm.evaluated_get(dg)
+    mw = np.array(a.matrix_world)
+    heads = np.stack([mw[:3, :3] @ np.array(a.pose.bones[n].head) + mw[:3, 3] for n in names])
+    tails = np.stack([mw[:3, :3] @ np.array(a.pose.bones[n].tail) + mw[:3, 3] for n in names])
+    c = g.mean(axis=1)
+    best = np.full(len(c), np.inf)
+    for h, t in zip(heads, tails):
+        ab = t - h
+        tt = np.clip((c - h) @ ab / (ab @ ab), 0, 1)
+        best = np.minimum(best, np.linalg.norm(h + tt[:, None] * ab - c, axis=1))
+    return float(best.max())
+
+
+def joint_rows(n_rows):
+    s = np.linspace(0.0, sum(LENGTHS), n_rows)
+    return np.nonzero(np.abs(s - LENGTHS[0]) <= 0.25)[0]
+
+
+# ---------------------------------------------------------- 1. joint quality
+def quality():
+    fresh()
+    arm, names = make_armature(list(LENGTHS))
+    rings, heads, tails, mats = rest_rings()
+    curve = make_curve(rings)
+    objs = {
+        "odeskin joint frame (default)": bind(arm, names, curve, "ode_joint", formulation="JOINT_FRAME"),
+        "odeskin plain (paper)": bind(arm, names, curve, "ode_plain", formulation="PLAIN"),
+    }
+    rig = Rig(rings, heads, tails, mats, D_bind=1.0)
+    ev = Evaluator(rig, SUB)
+    rest = ev.evaluate(mats)
+    flip = lay.outward_flip(rings)
+    W = falloff_weights(rig, ev)
+    for label, preserve, auto in (("Armature LBS, automatic weights", False, True),
+                                  ("Armature DQS, automatic weights", True, True),
+                                  ("Armature LBS, odeskin's falloff weights", False, False),
+                                  ("Armature DQS, odeskin's falloff weights", True, False)):
+        ob = grid_mesh(label, rest, ev.n_rows, M, flip)
+        if auto:
+            mod = auto_weights(ob, arm)
+            mod.use_deform_preserve_volume = preserve
+        else:
+            add_armature_modifier(ob, arm, names, W, preserve)
+        objs[label] = ob
+    set_pose(arm, names)
+    ref = {k: grid(o) for k, o in objs.items()}
+    rest_grid = rest
+    tris = triangles(ev.n_rows)
+    jr = joint_rows(ev.n_rows)
+    vol0 = metrics.closed_volume(rest_grid)
+    area0 = metrics.ring_areas(rest_grid)
+    poses = [(f"{b} deg bend", b, 0) for b in BENDS] + [("90 deg twist", 0, 90)]
+    table = {k: {} for k in objs}
+    for name, b, t in poses:
+        set_pose(arm, names, b, t)
+        for k, o in objs.items():
+            g = grid(o)
+            table[k][name] = (metrics.closed_volume(g) / vol0,
+                              float(np.min(metrics.ring_areas(g)[jr] / area0[jr])),
+                              intersecting_pairs(g.reshape(-1, 3), tris),
+                              axis_deviation(g, arm, names))
+        print(f"  measured {name}", flush=True)
+    rest_dev = {k: float(np.abs(ref[k] - rest_grid).max()) for k in objs}
+    set_pose(arm, names)
+    return objs, table, poses, rest_dev, arm, names
+
+
+def quality_tables(table, poses, rest_dev):
+    cols = [p[0] for p in poses]
+    vol = [[k] + [f"{(table[k][c][0] - 1) * 100:+.1f} %" for c in cols] for k in table]
+    area = [[k] + [f"{table[k][c][1] * 100:.1f} %" for c in cols] for k in table]
+    inter = [[k] + [str(table[k][c][2]) for c in cols] for k in table]
+    dev = [[k, f"{rest_dev[k]:.2e}"] for k in table]
+    axis = [[k] + [f"{table[k][c][3] * 1000:.0f}" for c in cols] for k in table]
+    return ("#### Volume change from rest\n\n" + markdown(["deformer"] + cols, vol)
+            + "\n\n#### Smallest cross-section area near the joint (share of rest)\n\n"
+            + markdown(["deformer"] + cols, area)
+            + "\n\n#### Intersecting triangle pairs\n\n" + markdown(["deformer"] + cols, inter)
+            + "\n\n#### Largest distance of a ring centre from the bones (mm; rest: 0, skin radius 150-195 mm)\n\n"
+            + markdown(["deformer"] + cols, axis)
+            + "\n\n#### Largest deviation from the rest rings at the rest pose (m, limb 2 m)\n\n"
+            + markdown(["deformer", "max deviation"], dev))
+
+
+# ------------------------------------------------------------ 2. held-out poses
+THETA_F, THETA_A = 120.0, 20.0
+HELD_INTERP = (30.0, 60.0, 90.0)
+HELD_EXTRAP = (40.0, 60.0, 90.0, 120.0)
+
+
+def truth(s, theta_deg, joint_rv_unit):
+    """The analytic skin at bend theta: rings turn about the joint over +-0.45 of a bone, a
+    flexor bulge on the inner side of the upper bone grows linearly, a crease at the inner
+    joint deepens with the square of the bend."""
+    theta = math.radians(theta_deg)
+    frac = theta / math.radians(THETA_F)
+    ang = 2 * np.pi * np.arange(M) / M
+    total = sum(LENGTHS)
+    r = np.full(len(s), RADIUS)
+    ends = np.concatenate([[0.0], np.cumsum(LENGTHS)])
+    for a, b in zip(ends[:-1], ends[1:]):
+        tt = np.clip((s - a) / (b - a), 0, 1)
+        r = r + BULGE * RADIUS * np.sin(np.pi * tt) ** 2
+    d = np.stack([np.cos(ang), np.sin(ang)], -1)  # ring directions in the XY plane
+    # inner side of the bend: the side the distal bone turns toward
+    inner_dir = np.cross(joint_rv_unit, [0.0, 0.0, 1.0])[:2]
+    inner = np.maximum(d @ inner_dir, 0.0) ** 2
+    bulge = 0.035 * frac * np.exp(-((s - 0.6) / 0.18) ** 2)
+    crease = 0.025 * frac ** 2 * np.exp(-((s - 1.0) / 0.07) ** 2)
+    rr = r[:, None] + (bulge - crease)[:, None] * inner[None, :]
+    P = np.stack([rr * d[None, :, 0], rr * d[None, :, 1], np.broadcast_to(s[:, None], rr.shape)], -1)
+    g = np.clip((s - (LENGTHS[0] - 0.45)) / 0.9, 0, 1)
+    g = g * g * (3 - 2 * g)
+    J = np.array([0.0, 0.0, LENGTHS[0]])
+    R = tf.exp_rotation(np.asarray(joint_rv_unit)[None, :] * (theta * g)[:, None])
+    return np.einsum("kij,kmj->kmi", R, P - J) + J
+
+
+def corrective_key(ob, arm, names, W, target_grid, name):
+    """A pose-space corrective shape key: target minus LBS, taken back to rest space."""
+    lbs = grid(ob).reshape(-1, 3)
+    dg = bpy.context.evaluated_depsgraph_get()
+    a = arm.evaluated_get(dg)
+    Mrel = np.stack([np.array(a.pose.bones[n].matrix) @ np.linalg.inv(np.array(arm.data.bones[n].matrix_local))
+                     for n in names])
+    blend = np.einsum("vj,jab->vab", W, Mrel[:, :3, :3])
+    delta = np.linalg.solve(blend, (target_grid.reshape(-1, 3) - lbs)[..., None])[..., 0]
+    if ob.data.shape_keys is None:
+        ob.shape_key_add(name="Basis")
+    key = ob.shape_key_add(name=name)
+    co = np.empty(len(ob.data.vertices) * 3)
+    ob.data.vertices.foreach_get("co", co)
+    key.data.foreach_set("co", (co.reshape(-1, 3) + delta).reshape(-1))
+    key.slider_max = 10.0
+    key.value = 0.0
+    return key
+
+
+def held_out():
+    fresh()
+    arm, names = make_armature(list(LENGTHS))
+    set_pose(arm, names, 10.0)
+    dg = bpy.context.evaluated_depsgraph_get()
+    pb = arm.evaluated_get(dg).pose.bones[names[1]]
+    Mrel = np.array(pb.matrix) @ np.linalg.inv(np.array(arm.data.bones[names[1]].matrix_local))
+    axis = tf.log_rotation(Mrel[None, :3, :3])[0]
+    axis /= np.linalg.norm(axis)
+    s_in = np.linspace(0.0, sum(LENGTHS), K)
+    rings0 = truth(s_in, 0.0, axis)
+    rings, heads, tails, mats = rest_rings()
+    assert np.abs(rings0 - rings).max() < 1e-9  # the truth at rest is the rest skin
+    set_pose(arm, names)
+    curve = make_curve(rings0, "Rest")
+    final = make_curve(truth(s_in, THETA_F, axis), "Final")
+    adjacent = make_curve(truth(s_in, THETA_A, axis), "Adjacent")
+    scene = bpy.context.scene
+    objs = {}
+    for form in ("JOINT_FRAME", "PLAIN"):
+        tag = "joint frame" if form == "JOINT_FRAME" else "plain"
+        set_pose(arm, names, THETA_F)
+        objs[f"odeskin interpolation, {tag}"] = bind(
+            arm, names, curve, f"interp_{form}", formulation=form, model="INTERPOLATION",
+            target_curve="Final", target_frame=scene.frame_current)
+        set_pose(arm, names, THETA_A)
+        objs[f"odeskin extrapolation, {tag}"] = bind(
+            arm, names, curve, f"extrap_{form}", formulation=form, model="EXTRAPOLATION",
+            target_curve="Adjacent", target_frame=scene.frame_current)
+    rig = Rig(rings, heads, tails, mats, D_bind=1.0)
+    ev = Evaluator(rig, SUB)
+    rest = ev.evaluate(mats)
+    flip = lay.outward_flip(rings)
+    W = falloff_weights(rig, ev)
+    set_pose(arm, names)
+    twins = {}
+    for label, preserve in (("Armature LBS (rest only)", False), ("Armature DQS (rest only)", True),
+                            ("Armature LBS + corrective key (final)", False),
+                            ("Armature LBS + corrective key (adjacent)", False)):
+        ob = grid_mesh(label, rest, ev.n_rows, M, flip)
+        add_armature_modifier(ob, arm, names, W, preserve)
+        twins[label] = ob
+    s_out = np.linspace(0.0, sum(LENGTHS), ev.n_rows)
+    set_pose(arm, names, THETA_F)
+    kf = corrective_key(twins["Armature LBS + corrective key (final)"], arm, names, W,
+                        truth(s_out, THETA_F, axis), "Final")
+    set_pose(arm, names, THETA_A)
+    ka = corrective_key(twins["Armature LBS + corrective key (adjacent)"], arm, names, W,
+                        truth(s_out, THETA_A, axis), "Adjacent")
+    results = {}
+    for which, angles, sculpt in (("interpolation", (0.0,) + HELD_INTERP + (THETA_F,), THETA_F),
+                                  ("extrapolation", (0.0, THETA_A) + HELD_EXTRAP, THETA_A)):
+        rows = {k: v for k, v in objs.items() if which in k}
+        rows.update({k: v for k, v in twins.items() if "rest only" in k})
+        rows["Armature LBS + corrective key"] = twins[
+            "Armature LBS + corrective key (final)" if which == "interpolation"
+            else "Armature LBS + corrective key (adjacent)"]
+        key = kf if which == "interpolation" else ka
+        res = {k: {} for k in rows}
+        for th in angles:
+            # the key's value, as a driver on the joint angle would set it
+            ratio = th / sculpt
+            key.value = min(ratio, 1.0) if which == "interpolation" else ratio
+            set_pose(arm, names, th)
+            want = truth(s_out, th, axis)
+            for k, o in rows.items():
+                err = np.linalg.norm(grid(o) - want, axis=-1)
+                res[k][th] = (float(np.sqrt(np.mean(err ** 2))), float(err.max()))
+        key.value = 0.0
+        results[which] = (angles, res)
+    set_pose(arm, names)
+    return results
+
+
+def held_out_tables(results):
+    out = []
+    for which, (angles, res) in results.items():
+        cols = [f"{a:g} deg" + (" (rest)" if a == 0 else " (final)" if a == THETA_F and which == "interpolation"
+                                else " (adjacent)" if a == THETA_A and which == "extrapolation" else "")
+                for a in angles]
+        rows = [[k] + [f"{res[k][a][0] * 1000:.2f} / {res[k][a][1] * 1000:.2f}" for a in angles] for k in res]
+        out.append(f"#### {which.capitalize()}: RMS / max error against the true skin (mm, limb 2 m)\n\n"
+                   + markdown(["deformer"] + cols, rows))
+    return "\n\n".join(out)
+
+
+# ------------------------------------------------------------------ pictures
+def plots(table, poses, results, out):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("  (matplotlib not installed: no plots)")
+        return []
+    files = []
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    bends = [p for p in poses if "bend" in p[0]]
+    for k in table:
+        xs = [p[1] for p in bends]
+        axes[0].plot(xs, [(table[k][p[0]][0] - 1) * 100 for p in bends], marker="o", label=k)
+        axes[1].plot(xs, [table[k][p[0]][1] * 100 for p in bends], marker="o", label=k)
+        axes[2].plot(xs, [table[k][p[0]][2] for p in bends], marker="o", label=k)
+    axes[0].set_ylabel("volume change from rest (%)")
+    axes[1].set_ylabel("smallest joint cross-section (% of rest)")
+    axes[2].set_ylabel("intersecting triangle pairs")
+    for ax in axes:
+        ax.set_xlabel("bend (degrees)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    files.append(out / "joint_quality.png")
+    fig.savefig(files[-1], dpi=90)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, (which, (angles, res)) in zip(axes, results.items()):
+        for k in res:
+            ax.plot(angles, [res[k][a][0] * 1000 for a in angles], marker="o", label=k)
+        ax.set_title(which)
+        ax.set_xlabel("bend (degrees)")
+        ax.set_ylabel("RMS error (mm)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    files.append(out / "held_out.png")
+    fig.savefig(files[-1], dpi=90)
+    plt.close(fig)
+    return files
+
+
+def side_by_side(objs, arm, names, out, bend=120):
+    """A picture of the bent limbs, one deformer per panel."""
+    scene = bpy.context.scene
+    set_pose(arm, names, bend)
+    cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+    scene.collection.objects.link(cam)
+    cam.data.type = "ORTHO"
+    cam.data.ortho_scale = 2.5
+    cam.location = (5.0, -0.55, 0.85)
+    cam.rotation_euler = (math.pi / 2, 0, math.pi / 2)
+    scene.camera = cam
+    r = scene.render
+    r.engine = "BLENDER_WORKBENCH"
+    r.resolution_x, r.resolution_y = 300, 340
+    scene.display.shading.light = "STUDIO"
+    scene.display.shading.color_type = "SINGLE"
+    scene.display.shading.single_color = (0.8, 0.62, 0.52)
+    world = bpy.data.worlds.new("W")
+    world.color = (0.93, 0.93, 0.92)
+    scene.world = world
+    r.use_stamp = True
+    r.use_stamp_note = True
+    for k in ("date", "time", "render_time", "frame", "frame_range", "memory", "hostname", "camera",
+              "lens", "scene", "marker", "filename", "sequencer_strip"):
+        setattr(r, "use_stamp_" + k, False)
+    r.stamp_font_size = 13
+    r.stamp_foreground = (0.1, 0.1, 0.1, 1)
+    r.stamp_background = (1, 1, 1, 0)
+    panels = []
+    keep = ["odeskin joint frame (default)", "odeskin plain (paper)", "Armature LBS, automatic weights",
+            "Armature DQS, automatic weights"]
+    for k in keep:
+        for kk, o in objs.items():
+            o.hide_render = kk != k
+        r.stamp_note_text = k.replace("Armature ", "").replace(", automatic weights", " (auto weights)")
+        path = out / f"panel_{len(panels)}.png"
+        r.filepath = str(path)
+        bpy.ops.render.render(write_still=True)
+        img = bpy.data.images.load(str(path))
+        px = np.array(img.pixels[:], dtype=np.float32).reshape(img.size[1], img.size[0], 4)
+        bpy.data.images.remove(img)
+        path.unlink()
+        panels.append(px)
+    sheet = np.concatenate(panels, axis=1)
+    img = bpy.data.images.new("bends", sheet.shape[1], sheet.shape[0], alpha=True)
+    img.pixels.foreach_set(sheet.reshape(-1))
+    img.filepath_raw = str(out / f"bend_{bend}.png")
+    img.file_format = "PNG"
+    img.save()
+    set_pose(arm, names)
+    return out / f"bend_{bend}.png"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results"), help="folder for PNG plots")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    objs, table, poses, rest_dev, arm, names = quality()
+    pic = side_by_side(objs, arm, names, out)
+    results = held_out()
+    print("\n### Joint quality, two-bone limb (2 m, 33 rings x 32 points, 65 x 32 skin vertices)\n")
+    print(quality_tables(table, poses, rest_dev))
+    print("\n### Held-out poses\n")
+    print(held_out_tables(results))
+    files = plots(table, poses, results, out) + [pic]
+    print("\nwrote " + ", ".join(str(f) for f in files))
+
+
+if __name__ == "__main__":
+    main()
