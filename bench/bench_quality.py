@@ -42,19 +42,20 @@ def bind(arm, names, curve, skin, **kw):
     return bpy.data.objects[skin]
 
 
-def set_pose(arm, names, bend_deg=0.0, twist_deg=0.0):
-    pb = arm.pose.bones[names[1]]
-    pb.rotation_mode = "XYZ"
-    pb.rotation_euler = (math.radians(bend_deg), math.radians(twist_deg), 0.0)
+def set_pose(arm, names, bend_deg=0.0, twist_deg=0.0, bone=1, sign=1.0):
+    for n in names:
+        arm.pose.bones[n].rotation_mode = "XYZ"
+        arm.pose.bones[n].rotation_euler = (0.0, 0.0, 0.0)
+    arm.pose.bones[names[bone]].rotation_euler = (sign * math.radians(bend_deg), math.radians(twist_deg), 0.0)
     bpy.context.view_layer.update()  # odeskin rebuilds in depsgraph_update_post
     bpy.context.view_layer.update()  # and the written mesh is evaluated
 
 
-def grid(ob):
+def grid(ob, M=M):
     return world_vertices(ob).reshape(-1, M, 3)
 
 
-def triangles(n_rows):
+def triangles(n_rows, M=M):
     loops, starts, _ = lay.grid_topology(n_rows, M, False, False)
     q = loops.reshape(-1, 4)
     return np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
@@ -85,58 +86,96 @@ def axis_deviation(g, arm, names):
     return float(best.max())
 
 
-def joint_rows(n_rows):
-    s = np.linspace(0.0, sum(LENGTHS), n_rows)
-    return np.nonzero(np.abs(s - LENGTHS[0]) <= 0.25)[0]
-
-
-# ---------------------------------------------------------- 1. joint quality
-def quality():
+def two_bone_limb():
     fresh()
     arm, names = make_armature(list(LENGTHS))
     rings, heads, tails, mats = rest_rings()
     curve = make_curve(rings)
-    objs = {
-        "odeskin joint frame (default)": bind(arm, names, curve, "ode_joint", formulation="JOINT_FRAME"),
-        "odeskin plain (paper)": bind(arm, names, curve, "ode_plain", formulation="PLAIN"),
-    }
-    rig = Rig(rings, heads, tails, mats, D_bind=1.0)
-    ev = Evaluator(rig, SUB)
-    rest = ev.evaluate(mats)
-    flip = lay.outward_flip(rings)
+    return dict(label="two-bone limb", arm=arm, names=names, curve=curve, bone=1, sign=1.0)
+
+
+SAMPLE_JOINTS = {  # sample: (rest curves, bone whose joint bends, flexion sign)
+    "fingers": ("Middle.curves", "Middle.middle", -1.0),
+    "horse_front_leg": ("FrontLeg.rest", "cannon", 1.0),
+    "horse_rear_leg": ("RearLeg.rest", "cannon", -1.0),
+}
+
+
+def sample_limb(name):
+    from common import enable_addon
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
+    enable_addon()
+    curve_name, bone, sign = SAMPLE_JOINTS[name]
+    curve = bpy.data.objects[curve_name]
+    skin = next(o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound and o.odeskin.curve == curve)
+    arm = skin.odeskin.armature
+    names = skin.odeskin.bound_chain.split("\n")
+    for o in bpy.data.objects:
+        if o.type == "ARMATURE":
+            o.animation_data_clear()
+        if o.type == "MESH":
+            o.odeskin.live = False
+            o.hide_render = True
+    bpy.context.scene.frame_set(1)
+    return dict(label=f"{name} ({bone} joint)", arm=arm, names=names, curve=curve,
+                bone=names.index(bone), sign=sign)
+
+
+def quality(limb):
+    from odeskin import skin as skin_mod
+    arm, names, curve = limb["arm"], limb["names"], limb["curve"]
+    bone, sign = limb["bone"], limb["sign"]
+    Mp = len(curve.data.splines[0].points)
+    objs = {}
+    for label, form in (("odeskin joint frame (default)", "JOINT_FRAME"), ("odeskin plain (paper)", "PLAIN")):
+        res = bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(names), curve=curve.name,
+                                   skin=f"q_{form}", subdivisions=SUB, model="LINEAR", formulation=form)
+        assert res == {"FINISHED"}, res
+        objs[label] = bpy.data.objects[f"q_{form}"]
+        objs[label].hide_render = False
+    ev = skin_mod._evaluator(objs["odeskin joint frame (default)"])
+    rig = ev.rig
+    set_pose(arm, names, bone=bone)
+    rest = grid(objs["odeskin joint frame (default)"], Mp)
+    flip = lay.outward_flip(rig.rest_rings)
     W = falloff_weights(rig, ev)
     for label, preserve, auto in (("Armature LBS, automatic weights", False, True),
                                   ("Armature DQS, automatic weights", True, True),
                                   ("Armature LBS, odeskin's falloff weights", False, False),
                                   ("Armature DQS, odeskin's falloff weights", True, False)):
-        ob = grid_mesh(label, rest, ev.n_rows, M, flip)
+        ob = grid_mesh(label, rest, ev.n_rows, Mp, flip)
         if auto:
             mod = auto_weights(ob, arm)
             mod.use_deform_preserve_volume = preserve
         else:
             add_armature_modifier(ob, arm, names, W, preserve)
         objs[label] = ob
-    set_pose(arm, names)
-    ref = {k: grid(o) for k, o in objs.items()}
-    rest_grid = rest
-    tris = triangles(ev.n_rows)
-    jr = joint_rows(ev.n_rows)
-    vol0 = metrics.closed_volume(rest_grid)
-    area0 = metrics.ring_areas(rest_grid)
+    set_pose(arm, names, bone=bone)
+    ref = {k: grid(o, Mp) for k, o in objs.items()}
+    tris = triangles(ev.n_rows, Mp)
+    joint = np.array(arm.matrix_world) @ np.array(list(arm.data.bones[names[bone]].head_local) + [1.0])
+    blen = arm.data.bones[names[bone]].length
+    jr = np.nonzero(np.linalg.norm(rest.mean(axis=1) - joint[:3], axis=1) <= 0.25 * blen)[0]
+    vol0 = metrics.closed_volume(rest)
+    area0 = metrics.ring_areas(rest)
+    radius = np.linalg.norm(rest - rest.mean(axis=1, keepdims=True), axis=2).mean(axis=1)
     poses = [(f"{b} deg bend", b, 0) for b in BENDS] + [("90 deg twist", 0, 90)]
     table = {k: {} for k in objs}
-    for name, b, t in poses:
-        set_pose(arm, names, b, t)
+    for name, b, tw in poses:
+        set_pose(arm, names, b, tw, bone=bone, sign=sign)
         for k, o in objs.items():
-            g = grid(o)
+            g = grid(o, Mp)
             table[k][name] = (metrics.closed_volume(g) / vol0,
                               float(np.min(metrics.ring_areas(g)[jr] / area0[jr])),
                               intersecting_pairs(g.reshape(-1, 3), tris),
                               axis_deviation(g, arm, names))
-        print(f"  measured {name}", flush=True)
-    rest_dev = {k: float(np.abs(ref[k] - rest_grid).max()) for k in objs}
-    set_pose(arm, names)
-    return objs, table, poses, rest_dev, arm, names
+        print(f"  measured {limb['label']}: {name}", flush=True)
+    rest_dev = {k: float(np.abs(ref[k][::SUB] - rig.rest_rings).max()) for k in objs}
+    set_pose(arm, names, bone=bone)
+    info = (f"{rig.rest_rings.shape[0]} rings x {Mp} points, {ev.n_rows} x {Mp} skin vertices, "
+            f"skin radius {radius.min() * 1000:.0f}-{radius.max() * 1000:.0f} mm, "
+            f"limb length {sum(arm.data.bones[n].length for n in names):.2f} m")
+    return objs, table, poses, rest_dev, arm, names, info
 
 
 def quality_tables(table, poses, rest_dev):
@@ -150,9 +189,9 @@ def quality_tables(table, poses, rest_dev):
             + "\n\n#### Smallest cross-section area near the joint (share of rest)\n\n"
             + markdown(["deformer"] + cols, area)
             + "\n\n#### Intersecting triangle pairs\n\n" + markdown(["deformer"] + cols, inter)
-            + "\n\n#### Largest distance of a ring centre from the bones (mm; rest: 0, skin radius 150-195 mm)\n\n"
+            + "\n\n#### Largest distance of a ring centre from the bones (mm; 0 at rest)\n\n"
             + markdown(["deformer"] + cols, axis)
-            + "\n\n#### Largest deviation from the rest rings at the rest pose (m, limb 2 m)\n\n"
+            + "\n\n#### Largest deviation from the rest rings at the rest pose (m)\n\n"
             + markdown(["deformer", "max deviation"], dev))
 
 
@@ -399,11 +438,17 @@ def main(argv=None):
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    objs, table, poses, rest_dev, arm, names = quality()
+    objs, table, poses, rest_dev, arm, names, info = quality(two_bone_limb())
     pic = side_by_side(objs, arm, names, out)
-    results = held_out()
-    print("\n### Joint quality, two-bone limb (2 m, 33 rings x 32 points, 65 x 32 skin vertices)\n")
+    print("\n### Joint quality, two-bone limb (" + info + ")\n")
     print(quality_tables(table, poses, rest_dev))
+    sample_tables = {}
+    for sample in SAMPLE_JOINTS:
+        _, s_table, s_poses, s_dev, _, _, s_info = quality(sample_limb(sample))
+        print(f"\n### Joint quality, {sample} sample, {SAMPLE_JOINTS[sample][1]} joint ({s_info})\n")
+        print(quality_tables(s_table, s_poses, s_dev))
+        sample_tables[sample] = s_table
+    results = held_out()
     print("\n### Held-out poses\n")
     print(held_out_tables(results))
     files = plots(table, poses, results, out) + [pic]
