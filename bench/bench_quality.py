@@ -456,4 +456,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    from common import run_main
+    run_main(main)

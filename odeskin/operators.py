@@ -156,5 +156,43 @@ class ODESKIN_OT_rebuild(bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild)
+class ODESKIN_OT_bake(bpy.types.Operator):
+    """Bake the active skin over a frame range into shape keys, so the file renders without odeskin"""
+    bl_idname = "odeskin.bake"
+    bl_label = "Bake ODE Skin"
+    bl_options = {"REGISTER", "UNDO"}
+
+    skin: StringProperty(name="Skin Object", description="Skin object name (default: the active object)")
+    frame_start: IntProperty(name="Start", description="First frame to bake (default: the scene's)")
+    frame_end: IntProperty(name="End", description="Last frame to bake (default: the scene's)")
+
+    @classmethod
+    def poll(cls, context):
+        if not skin_mod.is_skin(context.active_object):
+            cls.poll_message_set("The active object is not an ODE skin")
+            return False
+        return True
+
+    def execute(self, context):
+        ob = _target_skin(self, context)
+        if not skin_mod.is_skin(ob):
+            self.report({"ERROR"}, f"odeskin: '{self.skin or getattr(ob, 'name', '')}' is not an ODE skin")
+            return {"CANCELLED"}
+        scene = context.scene
+        start = self.frame_start if self.properties.is_property_set("frame_start") else scene.frame_start
+        end = self.frame_end if self.properties.is_property_set("frame_end") else scene.frame_end
+        step, end_progress = _progress(context)
+        try:
+            n = skin_mod.bake(context, ob, start, end, progress=step)
+        except InputError as e:
+            ob.odeskin.status = f"Error: {e}"
+            self.report({"ERROR"}, f"odeskin: {e}")
+            return {"CANCELLED"}
+        finally:
+            end_progress()
+        self.report({"INFO"}, f"odeskin: baked {n} frames of '{ob.name}'")
+        return {"FINISHED"}
+
+
+classes = (ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild, ODESKIN_OT_bake)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -178,6 +178,9 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
     """Solve the skin for the armature's evaluated pose and write the mesh positions."""
     t0 = time.perf_counter()
     s = skin.odeskin
+    if skin.library is not None or skin.data is None or skin.data.library is not None:
+        raise InputError(f"'{skin.name}' or its mesh is linked from a library and read-only: "
+                         "make it local (or bake the skin in its own file)")
     arm = s.armature
     if arm is None:
         raise InputError("the armature was deleted: set it again and bind")
@@ -194,6 +197,7 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
     mesh = skin.data
     topo = f"{s.subdivisions}:{int(s.use_caps)}:{ev.n_rows}x{M}"
     if rebuild_topology or s.topology != topo:
+        clear_bake(skin)  # shape keys cannot follow a new topology
         flip = lay.outward_flip(ev.rig.rest_rings)
         loops, starts, _ = lay.grid_topology(ev.n_rows, M, s.use_caps, flip)
         uvs = lay.grid_uvs(ev.sampling.row_s, M, s.use_caps, flip)
@@ -222,3 +226,58 @@ def evaluate_safely(skin, depsgraph, rebuild_topology: bool = False) -> bool:
         if s.status.startswith("Error"):
             s.status = "Bound"
         return True
+
+
+# ------------------------------------------------------------------ bake
+BAKE_PREFIX = "odeskin "
+
+
+def clear_bake(skin) -> int:
+    """Remove baked shape keys; returns how many were removed."""
+    keys = skin.data.shape_keys if skin.data is not None else None
+    if keys is None:
+        return 0
+    baked = [kb for kb in keys.key_blocks if kb.name.startswith(BAKE_PREFIX)]
+    for kb in baked:
+        skin.shape_key_remove(kb)
+    keys = skin.data.shape_keys
+    if keys is not None and len(keys.key_blocks) == 1:
+        skin.shape_key_remove(keys.key_blocks[0])  # the Basis the bake added
+    return len(baked)
+
+
+def bake(context, skin, frame_start: int, frame_end: int, progress=None) -> int:
+    """Bake the skin over a frame range into shape keys (one per frame, keyed on and off),
+    so the file plays and renders without odeskin. Live update is turned off."""
+    if frame_end < frame_start:
+        raise InputError("the bake's end frame is before its start frame")
+    scene = context.scene
+    frame, subframe = scene.frame_current, scene.frame_subframe
+    s = skin.odeskin
+    clear_bake(skin)
+    mesh = skin.data
+    frames = list(range(frame_start, frame_end + 1))
+    shots = []
+    try:
+        for i, f in enumerate(frames):
+            scene.frame_set(f)
+            evaluate(skin, context.evaluated_depsgraph_get())
+            co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+            mesh.attributes["position"].data.foreach_get("vector", co)
+            shots.append(co)
+            _log(progress, 0.8 * (i + 1) / len(frames), f"baking frame {f} ({i + 1}/{len(frames)})")
+    finally:
+        scene.frame_set(frame, subframe=subframe)
+    skin.shape_key_add(name="Basis", from_mix=False)
+    keys = mesh.shape_keys
+    for i, (f, co) in enumerate(zip(frames, shots)):
+        kb = skin.shape_key_add(name=f"{BAKE_PREFIX}{f:04d}", from_mix=False)
+        kb.data.foreach_set("co", co)
+        path = f'key_blocks["{kb.name}"].value'
+        for at, value in ((f - 1, 0.0), (f, 1.0), (f + 1, 0.0)):
+            kb.value = value
+            keys.keyframe_insert(path, frame=at)
+        _log(progress, 0.8 + 0.2 * (i + 1) / len(frames), f"keying frame {f}")
+    s.live = False
+    s.status = f"Baked frames {frame_start}-{frame_end} to shape keys (live update off)"
+    return len(frames)

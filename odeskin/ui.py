@@ -62,6 +62,7 @@ class VIEW3D_PT_odeskin(bpy.types.Panel):
             row = layout.row(align=True)
             row.operator("odeskin.rebuild", icon="FILE_REFRESH")
             row.operator("odeskin.unbind", icon="X")
+            layout.operator("odeskin.bake", icon="SHAPEKEY_DATA")
         else:
             s = context.scene.odeskin
             layout.label(text="New skin")

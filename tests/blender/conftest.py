@@ -64,7 +64,8 @@ def run_fresh(script: str, *args, timeout=600) -> dict:
         "ARGS = sys.argv[1:]\n"
     )
     env = dict(os.environ, **ENV)
-    p = subprocess.run([sys.executable, "-c", prelude + script, *map(str, args)],
+    epilogue = "\nimport os as _os; sys.stdout.flush(); sys.stderr.flush(); _os._exit(0)\n"
+    p = subprocess.run([sys.executable, "-c", prelude + script + epilogue, *map(str, args)],
                        capture_output=True, text=True, env=env, timeout=timeout)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     lines = [l for l in p.stdout.splitlines() if l.startswith("{")]
@@ -72,3 +73,18 @@ def run_fresh(script: str, *args, timeout=600) -> dict:
     out = json.loads(lines[-1])
     out["_stderr"] = p.stderr
     return out
+
+
+_EXIT = {"status": 0}
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT["status"] = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    # The bpy module's exit handlers can deadlock (seen with bpy 4.5: its delayed-close
+    # thread); everything is reported by now, so leave without running them.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_EXIT["status"])

@@ -8,7 +8,7 @@ import bpy
 
 from conftest import MODULE, ROOT, build_tool
 
-TYPES = ("ODESKIN_OT_bind", "ODESKIN_OT_unbind", "ODESKIN_OT_rebuild", "VIEW3D_PT_odeskin",
+TYPES = ("ODESKIN_OT_bind", "ODESKIN_OT_unbind", "ODESKIN_OT_rebuild", "ODESKIN_OT_bake", "VIEW3D_PT_odeskin",
          "ODESKIN_PG_rig")
 
 
@@ -28,8 +28,9 @@ def test_manifest_passes_official_validator():
     m = tomllib.loads((ROOT / "blender_manifest.toml").read_text())
     assert m["id"] == "odeskin" and m["schema_version"] == "1.0.0"
     assert all(l.startswith("SPDX:") for l in m["license"])
-    # the oldest Blender the tests run on
-    assert m["blender_version_min"] == "%d.%d.0" % bpy.app.version[:2]
+    # the oldest Blender the suite runs on in CI (bpy 4.5 LTS and 5.3)
+    assert m["blender_version_min"] == "4.5.0"
+    assert bpy.app.version >= (4, 5, 0)
 
 
 def test_zip_holds_the_addon_and_nothing_else(zip_path):

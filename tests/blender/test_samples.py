@@ -70,7 +70,7 @@ def test_leg_hits_its_sculpted_shape(addon, name, frame, target):
 
 
 def test_generator_reproduces_committed_samples(addon, tmp_path):
-    p = subprocess.run([sys.executable, str(ROOT / "tools" / "samples.py"), "--out", str(tmp_path)],
+    p = subprocess.run([sys.executable, str(ROOT / "tools" / "samples.py"), "--out", str(tmp_path)], stdin=subprocess.DEVNULL,
                        capture_output=True, text=True, env=dict(ENV, PATH="/usr/bin:/bin"), timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     for name in SAMPLES:
