@@ -54,6 +54,8 @@ def read_rings(curve_obj, matrix_world=None, shape_key: str = "") -> np.ndarray:
     else:
         pts = np.stack([_spline_points(s) for s in splines])
     mw = np.array(curve_obj.matrix_world if matrix_world is None else matrix_world, dtype=float)
+    if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(mw))):
+        raise InputError(f"curve '{curve_obj.name}' has NaN or infinite coordinates")
     world = pts @ mw[:3, :3].T + mw[:3, 3]
     if not np.all(np.isfinite(world)):
         raise InputError(f"curve '{curve_obj.name}' has NaN or infinite coordinates")

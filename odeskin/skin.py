@@ -57,7 +57,8 @@ def bind(context, params, skin_name: str = "", progress=None):
     if arm is None:
         raise InputError("choose the armature whose bones drive the skin")
     if curve is None:
-        raise InputError("choose the curve object with the cross-section rings")
+        raise InputError("no curve object is set (or it was deleted): choose the rest curves "
+                         "with the cross-section rings")
     chain = adapter.bone_chain(arm, params.root_bone, params.bones)
     _log(progress, 0.1, f"reading {len(chain)} bones and the rings of '{curve.name}'")
     heads, tails, mats = adapter.rest_bones(arm, chain)

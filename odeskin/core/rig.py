@@ -116,7 +116,13 @@ class Rig:
         pose = np.asarray(pose, float).reshape(-1, 4, 4)
         if pose.shape != self.rest_pose.shape:
             raise RigError(f"expected {len(self.rest_pose)} bone matrices, got {len(pose)}")
-        return pose @ self._rest_inv
+        Mrel = pose @ self._rest_inv
+        if not np.all(np.isfinite(Mrel)):
+            raise RigError("bone matrices contain NaN or infinite values")
+        det = np.linalg.det(Mrel[:, :3, :3])
+        if np.any(np.abs(det) < 1e-12):
+            raise RigError(f"bone {int(np.argmin(np.abs(det)))} of the chain is scaled to zero")
+        return Mrel
 
     def joint_rotvecs(self, Mrel: np.ndarray) -> np.ndarray:
         """Rotation vector of each bone relative to its parent in the chain (row 0: zero)."""
@@ -340,8 +346,6 @@ class Evaluator:
         if not np.isfinite(D) or D <= 0:
             raise RigError("flexural rigidity must be positive")
         Mrel = rig.relative(pose)
-        if not np.all(np.isfinite(Mrel)):
-            raise RigError("bone matrices contain NaN or infinite values")
         rv = rig.joint_rotvecs(Mrel)
         pr, kr = rig.ratios(rv)
         sr = pr[L.slot_patch]

@@ -88,4 +88,4 @@ def curve_points(curve):
             co = np.empty(len(sp.points) * 4)
             sp.points.foreach_get("co", co)
         out.append(co)
-    return np.concatenate(out)
+    return np.concatenate(out) if out else np.zeros(0)

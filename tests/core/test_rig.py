@@ -155,3 +155,18 @@ def test_target_that_does_not_bend_is_reported():
     rig = Rig(rings, h, t, m, D_bind=1.0)
     with pytest.raises(RigError, match="does not bend"):
         rig.set_target(rings, m, "INTERPOLATION")
+
+
+def test_bad_poses_are_reported():
+    rings, h, t, m = limb(2)
+    ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0), 2)
+    bad = m.copy()
+    bad[1, :3, :3] = 0.0
+    with pytest.raises(RigError, match="scaled to zero"):
+        ev.evaluate(bad)
+    bad = m.copy()
+    bad[0, 0, 3] = np.nan
+    with pytest.raises(RigError, match="NaN"):
+        ev.evaluate(bad)
+    with pytest.raises(RigError, match="expected 2 bone matrices"):
+        ev.evaluate(m[:1])
