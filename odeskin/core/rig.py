@@ -85,6 +85,8 @@ class Rig:
         self._rest_inv = np.linalg.inv(self.rest_pose)
         self.layout = lay.plan(self.rest_rings, self.heads, self.tails)
         L = self.layout
+        self._spans_joint = (L.patch_parent != L.patch_child)[:, None].astype(float)
+        self._joint_h = np.concatenate([L.joint_point, np.ones((L.n_patches, 1))], axis=1)
         self.key_pos = self.rest_rings[L.key_rings]
         self.key_tan = lay.tangents(self.rest_rings, L.s, L.key_rings)
         self.rest_force = self._invert(self.rest_rings[L.slot_ring], self.key_pos, self.key_tan)
@@ -150,26 +152,26 @@ class Rig:
         """
         L = self.layout
         a, b = L.patch_parent, L.patch_child
-        jrv = rv[b] * (a != b)[:, None]                       # (P, 3)
+        P = len(a)
+        jrv = rv[b] * self._spans_joint
         phi = np.sqrt(np.einsum("pi,pi->p", jrv, jrv))
         k = jrv / np.maximum(phi, 1e-300)[:, None]
-        K = np.zeros((len(a), 3, 3))
-        K[:, [0, 0, 1, 1, 2, 2], [1, 2, 2, 0, 0, 1]] = k[:, [2, 1, 0, 2, 1, 0]] * [-1, 1, -1, 1, -1, 1]
-        G = np.zeros((len(a), 4, 3, 4))
+        K = np.zeros((P, 9))
+        K[:, _SKEW_AT] = k[:, _SKEW_FROM] * _SKEW_SIGN
+        K = K.reshape(P, 3, 3)
         Ma = Mrel[a, :3, :]
+        G = np.empty((P, 4, 3, 4))
         G[:, 0] = Ma
-        G[:, 1, :, :3] = Ma[:, :, :3] @ K
-        G[:, 2, :, :3] = G[:, 1, :, :3] @ K
-        J = np.concatenate([L.joint_point, np.ones((len(a), 1))], axis=1)
-        Jb = np.einsum("pij,pj->pi", Mrel[b, :3, :], J)
-        # offsets keep the joint point: subtract the rotated joint, add the blended one
-        G[:, 0, :, 3] = Ma[:, :, 3]
-        G[:, 1, :, 3] = -np.einsum("pij,pj->pi", G[:, 1, :, :3], J[:, :3])
-        G[:, 2, :, 3] = -np.einsum("pij,pj->pi", G[:, 2, :, :3], J[:, :3])
-        G[:, 3, :, 3] = Jb - np.einsum("pij,pj->pi", Ma, J)
+        G[:, 1, :, :3] = RK = Ma[:, :, :3] @ K
+        G[:, 2, :, :3] = RK2 = RK @ K
+        J = self._joint_h  # (P, 4) homogeneous joint points
+        G[:, 1, :, 3] = -(RK @ J[:, :3, None])[..., 0]
+        G[:, 2, :, 3] = -(RK2 @ J[:, :3, None])[..., 0]
+        G[:, 3, :, :3] = 0.0
+        G[:, 3, :, 3] = ((Mrel[b, :3, :] - Ma) @ J[:, :, None])[..., 0]
         ang = w * phi[patch]
         coef = np.stack([np.ones_like(w), np.sin(ang), 1.0 - np.cos(ang), w], axis=1)
-        X = (coef[:, None, :] @ G.reshape(len(a), 4, 12)[patch]).reshape(-1, 3, 4)
+        X = (coef[:, None, :] @ G.reshape(P, 4, 12)[patch]).reshape(-1, 3, 4)
         return X[:, :, :3], X[:, :, 3]
 
     def slot_force_matrices(self, Mrel: np.ndarray) -> np.ndarray:
@@ -281,6 +283,12 @@ class Rig:
         return rig
 
 
+# skew-symmetric matrix [k]x as flat indices: (0,1)=-k2 (0,2)=k1 (1,2)=-k0 (1,0)=k2 (2,0)=-k1 (2,1)=k0
+_SKEW_AT = np.array([1, 2, 5, 3, 6, 7])
+_SKEW_FROM = np.array([2, 1, 0, 2, 1, 0])
+_SKEW_SIGN = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
+
+
 def _orthonormal(Q: np.ndarray) -> np.ndarray:
     """Nearest rotations (removes scale left by scaled armatures)."""
     U, _, Vt = np.linalg.svd(Q)
@@ -347,24 +355,24 @@ class Evaluator:
             raise RigError("flexural rigidity must be positive")
         Mrel = rig.relative(pose)
         rv = rig.joint_rotvecs(Mrel)
-        pr, kr = rig.ratios(rv)
-        sr = pr[L.slot_patch]
-        B = rig.key_pos + kr[:, None, None] * rig.d_key_pos
-        T = rig.key_tan + kr[:, None, None] * rig.d_key_tan
-        F = rig.rest_force + sr[:, None, None] * rig.d_force
-        if rig.formulation == "PLAIN":
-            kb = L.key_bone
-            B = tf.apply(Mrel[kb], B)
-            T = tf.rotate(Mrel[kb, :3, :3], T)
-            F = tf.rotate(rig.slot_force_matrices(Mrel), F)
-            return self._solve(B, T, F, D).transpose(0, 2, 1)
-        if rig.model == "LINEAR":
-            if self._static_local is None or self._static_D != D:
-                self._static_local = self._solve(B, T, F, D)
-                self._static_D = D
-            local = self._static_local
+        static = rig.model == "LINEAR" and rig.formulation == "JOINT_FRAME"
+        if static and self._static_local is not None and self._static_D == D:
+            local = self._static_local  # the linear model's local curves do not change
         else:
+            pr, kr = rig.ratios(rv)
+            sr = pr[L.slot_patch]
+            B = rig.key_pos + kr[:, None, None] * rig.d_key_pos
+            T = rig.key_tan + kr[:, None, None] * rig.d_key_tan
+            F = rig.rest_force + sr[:, None, None] * rig.d_force
+            if rig.formulation == "PLAIN":
+                kb = L.key_bone
+                B = tf.apply(Mrel[kb], B)
+                T = tf.rotate(Mrel[kb, :3, :3], T)
+                F = tf.rotate(rig.slot_force_matrices(Mrel), F)
+                return self._solve(B, T, F, D).transpose(0, 2, 1)
             local = self._solve(B, T, F, D)
+            if static:
+                self._static_local, self._static_D = local, D
         S = self.sampling
         R, t = rig.frames(Mrel, rv, S.row_patch, self.row_w)
         out = np.matmul(R.astype(self.dtype), local)
