@@ -92,9 +92,9 @@ def bone_chain(arm_obj, root: str = "", names: str = "") -> list[str]:
     return chain
 
 
-def rest_bones(arm_obj, chain):
+def rest_bones(arm_obj, chain, matrix_world=None):
     """Rest heads, tails (nb, 3) and matrices (nb, 4, 4) in world space."""
-    mw = np.array(arm_obj.matrix_world)
+    mw = np.array(arm_obj.matrix_world if matrix_world is None else matrix_world)
     bones = arm_obj.data.bones
     mats = np.stack([mw @ np.array(bones[n].matrix_local) for n in chain])
     heads = np.stack([np.array(bones[n].head_local) for n in chain]) @ mw[:3, :3].T + mw[:3, 3]

@@ -61,8 +61,9 @@ def bind(context, params, skin_name: str = "", progress=None):
                          "with the cross-section rings")
     chain = adapter.bone_chain(arm, params.root_bone, params.bones)
     _log(progress, 0.1, f"reading {len(chain)} bones and the rings of '{curve.name}'")
-    heads, tails, mats = adapter.rest_bones(arm, chain)
-    rings = adapter.read_rings(curve)
+    dg = context.evaluated_depsgraph_get()
+    heads, tails, mats = adapter.rest_bones(arm, chain, arm.evaluated_get(dg).matrix_world)
+    rings = adapter.read_rings(curve, curve.evaluated_get(dg).matrix_world)
     reverse = (np.linalg.norm(rings[0].mean(0) - heads[0])
                > np.linalg.norm(rings[-1].mean(0) - heads[0]))
     if reverse:

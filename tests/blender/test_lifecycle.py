@@ -250,3 +250,16 @@ def test_bake_plays_back_without_the_addon(rig, tmp_path):
     assert not out["addon"]
     for f in want:
         assert np.abs(np.array(out[str(f)]) - want[f]).max() <= 1e-6, f
+
+
+def test_render_without_lock_interface_is_warned_about(rig, tmp_path, capfd):
+    _camera()
+    scene = bpy.context.scene
+    assert scene.render.use_lock_interface  # Bind turned it on
+    scene.render.use_lock_interface = False
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.render.resolution_x, scene.render.resolution_y = 32, 24
+    scene.render.filepath = str(tmp_path / "still.png")
+    bpy.ops.render.render(write_still=True)
+    assert "Lock Interface is off" in capfd.readouterr().out
