@@ -8,11 +8,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
 
 import bpy  # noqa: E402
 
 from odeskin.core import Evaluator, Rig, demo  # noqa: E402
 from odeskin.core import layout as lay  # noqa: E402
+from bpy_main import run_main  # noqa: E402,F401
 
 
 def enable_addon():
@@ -129,21 +131,3 @@ def markdown(header, rows):
     out = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
     out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(out)
-
-
-def run_main(main):
-    """Run a benchmark's main() and leave without the bpy module's exit handlers, which can
-    deadlock (seen with bpy 4.5)."""
-    import os
-    import traceback
-    code = 0
-    try:
-        main()
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    except BaseException:
-        traceback.print_exc()
-        code = 1
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)

@@ -88,33 +88,54 @@ class ODESKIN_OT_bind(bpy.types.Operator):
         return {"FINISHED"}
 
 
-def _target_skin(op, context):
-    if op.skin:
-        return bpy.data.objects.get(op.skin)
-    return context.active_object
+class _SkinOperator:
+    """Shared by the operators that act on a bound skin: by name, or the active object."""
+
+    @classmethod
+    def poll(cls, context):
+        scene = context.scene
+        if scene is None or not (skin_mod.is_skin(context.active_object) or skin_mod.skins_in(scene)):
+            cls.poll_message_set("Select an ODE skin (the mesh made by Bind ODE Skin)")
+            return False
+        return True
+
+    def _skin(self, context):
+        ob = bpy.data.objects.get(self.skin) if self.skin else context.active_object
+        if not skin_mod.is_skin(ob):
+            name = self.skin or getattr(ob, "name", "the active object")
+            self.report({"ERROR"}, f"odeskin: '{name}' is not an ODE skin")
+            return None
+        return ob
+
+    def _run(self, context, ob, work):
+        """Run work(progress) with progress shown; errors go to the report and the skin's status."""
+        step, end = _progress(context)
+        try:
+            return work(step)
+        except InputError as e:
+            ob.odeskin.status = f"Error: {e}"
+            self.report({"ERROR"}, f"odeskin: {e}")
+            return None
+        finally:
+            end()
 
 
-class ODESKIN_OT_unbind(bpy.types.Operator):
+SKIN_NAME = dict(name="Skin Object", description="Skin object name (default: the active object)")
+
+
+class ODESKIN_OT_unbind(_SkinOperator, bpy.types.Operator):
     """Remove the rig from the active skin (the armature and curves are left as they are)"""
     bl_idname = "odeskin.unbind"
     bl_label = "Unbind ODE Skin"
     bl_options = {"REGISTER", "UNDO"}
 
-    skin: StringProperty(name="Skin Object", description="Skin object name (default: the active object)")
+    skin: StringProperty(**SKIN_NAME)
     keep_mesh: BoolProperty(name="Keep Mesh", default=False,
                             description="Keep the skin as a plain mesh instead of deleting it")
 
-    @classmethod
-    def poll(cls, context):
-        if not skin_mod.is_skin(context.active_object):
-            cls.poll_message_set("The active object is not an ODE skin")
-            return False
-        return True
-
     def execute(self, context):
-        ob = _target_skin(self, context)
-        if not skin_mod.is_skin(ob):
-            self.report({"ERROR"}, f"odeskin: '{self.skin or getattr(ob, 'name', '')}' is not an ODE skin")
+        ob = self._skin(context)
+        if ob is None:
             return {"CANCELLED"}
         name = ob.name
         skin_mod.unbind(ob, self.keep_mesh)
@@ -122,74 +143,45 @@ class ODESKIN_OT_unbind(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class ODESKIN_OT_rebuild(bpy.types.Operator):
+class ODESKIN_OT_rebuild(_SkinOperator, bpy.types.Operator):
     """Bind the active skin again from its armature and curves with its current settings"""
     bl_idname = "odeskin.rebuild"
     bl_label = "Rebuild ODE Skin"
     bl_options = {"REGISTER", "UNDO"}
 
-    skin: StringProperty(name="Skin Object", description="Skin object name (default: the active object)")
-
-    @classmethod
-    def poll(cls, context):
-        if not skin_mod.is_skin(context.active_object):
-            cls.poll_message_set("The active object is not an ODE skin")
-            return False
-        return True
+    skin: StringProperty(**SKIN_NAME)
 
     def execute(self, context):
-        ob = _target_skin(self, context)
-        if not skin_mod.is_skin(ob):
-            self.report({"ERROR"}, f"odeskin: '{self.skin or getattr(ob, 'name', '')}' is not an ODE skin")
+        ob = self._skin(context)
+        if ob is None:
             return {"CANCELLED"}
-        step, end = _progress(context)
-        try:
-            params = SimpleNamespace(**{n: getattr(ob.odeskin, n) for n in SETTINGS})
-            skin_mod.bind(context, params, ob.name, progress=step)
-        except InputError as e:
-            ob.odeskin.status = f"Error: {e}"
-            self.report({"ERROR"}, f"odeskin: {e}")
+        params = SimpleNamespace(**{n: getattr(ob.odeskin, n) for n in SETTINGS})
+        if self._run(context, ob, lambda step: skin_mod.bind(context, params, ob.name, progress=step)) is None:
             return {"CANCELLED"}
-        finally:
-            end()
         self.report({"INFO"}, f"odeskin: '{ob.name}' {ob.odeskin.status}")
         return {"FINISHED"}
 
 
-class ODESKIN_OT_bake(bpy.types.Operator):
+class ODESKIN_OT_bake(_SkinOperator, bpy.types.Operator):
     """Bake the active skin over a frame range into shape keys, so the file renders without odeskin"""
     bl_idname = "odeskin.bake"
     bl_label = "Bake ODE Skin"
     bl_options = {"REGISTER", "UNDO"}
 
-    skin: StringProperty(name="Skin Object", description="Skin object name (default: the active object)")
+    skin: StringProperty(**SKIN_NAME)
     frame_start: IntProperty(name="Start", description="First frame to bake (default: the scene's)")
     frame_end: IntProperty(name="End", description="Last frame to bake (default: the scene's)")
 
-    @classmethod
-    def poll(cls, context):
-        if not skin_mod.is_skin(context.active_object):
-            cls.poll_message_set("The active object is not an ODE skin")
-            return False
-        return True
-
     def execute(self, context):
-        ob = _target_skin(self, context)
-        if not skin_mod.is_skin(ob):
-            self.report({"ERROR"}, f"odeskin: '{self.skin or getattr(ob, 'name', '')}' is not an ODE skin")
+        ob = self._skin(context)
+        if ob is None:
             return {"CANCELLED"}
         scene = context.scene
         start = self.frame_start if self.properties.is_property_set("frame_start") else scene.frame_start
         end = self.frame_end if self.properties.is_property_set("frame_end") else scene.frame_end
-        step, end_progress = _progress(context)
-        try:
-            n = skin_mod.bake(context, ob, start, end, progress=step)
-        except InputError as e:
-            ob.odeskin.status = f"Error: {e}"
-            self.report({"ERROR"}, f"odeskin: {e}")
+        n = self._run(context, ob, lambda step: skin_mod.bake(context, ob, start, end, progress=step))
+        if n is None:
             return {"CANCELLED"}
-        finally:
-            end_progress()
         self.report({"INFO"}, f"odeskin: baked {n} frames of '{ob.name}'")
         return {"FINISHED"}
 

@@ -445,21 +445,7 @@ def main(argv=None):
         build(n, a.out)
 
 
-def _exit_now(code=0):
-    """Leave without the bpy module's exit handlers, which can deadlock (seen with bpy 4.5)."""
-    import os
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
-
-
 if __name__ == "__main__":
-    try:
-        main()
-    except SystemExit as e:
-        _exit_now(e.code if isinstance(e.code, int) else 1)
-    except BaseException:
-        import traceback
-        traceback.print_exc()
-        _exit_now(1)
-    _exit_now()
+    sys.path.insert(0, str(ROOT / "tools"))
+    from bpy_main import run_main
+    run_main(main)

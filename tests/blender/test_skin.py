@@ -280,3 +280,16 @@ def test_bind_reports_bad_input(limb):
         bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name)
     assert "LimbRings.skin" not in bpy.data.objects
     assert bpy.context.scene.odeskin.status.startswith("Error")
+
+
+def test_skin_operators_by_name_without_the_skin_active(limb):
+    arm, curve, names = limb
+    assert not bpy.ops.odeskin.rebuild.poll()  # no skin in the scene yet
+    skin = _bind(arm, curve, names)
+    bpy.context.view_layer.objects.active = arm
+    assert bpy.ops.odeskin.rebuild(skin=skin.name) == {"FINISHED"}
+    with pytest.raises(RuntimeError, match="'Nope' is not an ODE skin"):
+        bpy.ops.odeskin.unbind(skin="Nope")
+    assert bpy.ops.odeskin.unbind(skin=skin.name, keep_mesh=True) == {"FINISHED"}
+    kept = bpy.data.objects["LimbRings.skin"]
+    assert not kept.odeskin.is_bound and len(kept.data.vertices) > 0
