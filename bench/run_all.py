@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-ALL = {"core": "bench_core.py", "speed": "bench_speed.py", "quality": "bench_quality.py",
+ALL = {"accuracy": "bench_accuracy.py", "core": "bench_core.py", "speed": "bench_speed.py", "quality": "bench_quality.py",
        "scale": "bench_scale.py"}
 
 
