@@ -6,6 +6,8 @@ from . import skin as skin_mod
 
 def _settings_ui(layout, s, bound):
     col = layout.column()
+    if bound:
+        col.label(text="Bones, curves, model and blend width apply on Rebuild", icon="INFO")
     col.prop(s, "armature")
     if s.armature is not None and s.armature.type == "ARMATURE":
         col.prop_search(s, "root_bone", s.armature.data, "bones")

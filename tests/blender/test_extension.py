@@ -100,3 +100,16 @@ def test_core_has_no_blender_imports():
     for f in (ROOT / "odeskin" / "core").glob("*.py"):
         text = f.read_text()
         assert "import bpy" not in text and "import mathutils" not in text, f
+
+
+def test_every_property_has_a_tooltip(addon):
+    from bl_ext.user_default.odeskin.odeskin import props
+    missing = [p.identifier for p in props.ODESKIN_PG_rig.bl_rna.properties
+               if p.identifier not in ("rna_type", "name") and not p.description]
+    for op in ("bind", "unbind", "rebuild", "bake"):
+        assert getattr(bpy.types, f"ODESKIN_OT_{op}").__doc__, op
+        rna = getattr(bpy.ops.odeskin, op).get_rna_type()
+        missing += [f"{op}.{p.identifier}" for p in rna.properties
+                    if p.identifier != "rna_type" and not p.description]
+    assert not missing, missing
+    assert bpy.types.VIEW3D_PT_odeskin.bl_category == "ODE Skin"
