@@ -263,3 +263,25 @@ def test_render_without_lock_interface_is_warned_about(rig, tmp_path, capfd):
     scene.render.filepath = str(tmp_path / "still.png")
     bpy.ops.render.render(write_still=True)
     assert "Lock Interface is off" in capfd.readouterr().out
+
+
+def test_undo_after_bake_rebuild_and_unbind(rig):
+    *_, skin = rig
+    bpy.context.view_layer.objects.active = skin
+    for op, check in (
+            (lambda: bpy.ops.odeskin.bake(frame_start=1, frame_end=5),
+             lambda s: s.data.shape_keys is None and s.odeskin.live),
+            (lambda: bpy.ops.odeskin.rebuild(),
+             lambda s: s.odeskin.bind_id == bind_id),
+            (lambda: bpy.ops.odeskin.unbind(),
+             lambda s: s is not None and s.odeskin.is_bound)):
+        skin = bpy.data.objects["LimbRings.skin"]
+        bind_id = skin.odeskin.bind_id
+        bpy.context.view_layer.objects.active = skin
+        bpy.ops.ed.undo_push(message="before")
+        assert op() == {"FINISHED"}
+        bpy.ops.ed.undo_push(message="after")
+        bpy.ops.ed.undo()
+        assert check(bpy.data.objects.get("LimbRings.skin"))
+        bpy.context.scene.frame_set(9)
+        assert bpy.data.objects["LimbRings.skin"].odeskin.status.startswith("Bound")

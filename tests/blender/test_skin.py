@@ -293,3 +293,24 @@ def test_skin_operators_by_name_without_the_skin_active(limb):
     assert bpy.ops.odeskin.unbind(skin=skin.name, keep_mesh=True) == {"FINISHED"}
     kept = bpy.data.objects["LimbRings.skin"]
     assert not kept.odeskin.is_bound and len(kept.data.vertices) > 0
+
+
+@pytest.mark.parametrize("spline_type", ["BEZIER", "NURBS"])
+def test_bezier_and_nurbs_rings_bind_through_their_control_points(scene, spline_type):
+    arm, curve, names = scenes.make_limb(spline_type=spline_type, n_rings=9, n_points=12)
+    skin = _bind(arm, curve, names, subdivisions=2)
+    v = scenes.skin_vertices(skin).reshape(-1, 12, 3)[::2]
+    pts = scenes.curve_points(curve).reshape(9, 12, -1)[..., :3]
+    assert np.abs(v - pts).max() <= 1e-6 * 2.3
+
+
+def test_rings_given_tip_to_root_are_turned_around(scene):
+    arm, curve, names = scenes.make_limb(n_rings=9, n_points=12)
+    cu = curve.data
+    pts = scenes.curve_points(curve).reshape(9, 12, 4)[..., :3]
+    cu.splines.clear()
+    for ring in pts[::-1]:
+        scenes.add_spline(cu, ring)
+    skin = _bind(arm, curve, names, subdivisions=1)
+    v = scenes.skin_vertices(skin).reshape(-1, 12, 3)
+    assert np.abs(v - pts).max() <= 1e-6 * 2.3  # root first, as the bones run
