@@ -49,16 +49,9 @@ def make_armature(lengths, name="Arm"):
 
 
 def make_curve(rings, name="Rings"):
-    cu = bpy.data.curves.new(name, "CURVE")
-    cu.dimensions = "3D"
-    for ring in rings:
-        sp = cu.splines.new("POLY")
-        sp.points.add(len(ring) - 1)
-        sp.points.foreach_set("co", np.hstack([ring, np.ones((len(ring), 1))]).reshape(-1))
-        sp.use_cyclic_u = True
-    ob = bpy.data.objects.new(name, cu)
-    bpy.context.scene.collection.objects.link(ob)
-    return ob
+    """A curve object with one closed poly spline per ring (the samples' own builder)."""
+    from samples import make_curve as build
+    return build(name, rings)
 
 
 def grid_mesh(name, points, n_rows, M, flip):

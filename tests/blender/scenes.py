@@ -89,3 +89,22 @@ def curve_points(curve):
             sp.points.foreach_get("co", co)
         out.append(co)
     return np.concatenate(out) if out else np.zeros(0)
+
+
+def add_camera_and_sun():
+    """A camera looking at the test limbs and a sun light."""
+    scene = bpy.context.scene
+    cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+    scene.collection.objects.link(cam)
+    cam.location = (4.0, -4.0, 1.5)
+    cam.rotation_euler = (1.45, 0.0, 0.78)
+    scene.camera = cam
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    scene.collection.objects.link(sun)
+
+
+def read_png(path):
+    img = bpy.data.images.load(str(path), check_existing=False)
+    px = np.array(img.pixels[:]).reshape(img.size[1], img.size[0], img.channels)
+    bpy.data.images.remove(img)
+    return px

@@ -148,13 +148,6 @@ def _system_extension(zip_path, root):
     return root
 
 
-def _read_png(path):
-    img = bpy.data.images.load(str(path), check_existing=False)
-    px = np.array(img.pixels[:]).reshape(img.size[1], img.size[0], img.channels)
-    bpy.data.images.remove(img)
-    return px
-
-
 RENDER = (
     "scene = bpy.context.scene\n"
     "scene.render.engine = 'CYCLES'; scene.cycles.device = 'CPU'; scene.cycles.samples = 4\n"
@@ -167,19 +160,8 @@ RENDER = (
 )
 
 
-def _camera():
-    scene = bpy.context.scene
-    cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
-    scene.collection.objects.link(cam)
-    cam.location = (4.0, -4.0, 1.5)
-    cam.rotation_euler = (1.45, 0.0, 0.78)
-    scene.camera = cam
-    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
-    scene.collection.objects.link(sun)
-
-
 def test_farm_worker_renders_with_read_only_system_extension(rig, zip_path, tmp_path):
-    _camera()
+    scenes.add_camera_and_sun()
     path = tmp_path / "shot.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
     # reference: this process
@@ -203,10 +185,10 @@ def test_farm_worker_renders_with_read_only_system_extension(rig, zip_path, tmp_
                        capture_output=True, text=True, env=env, timeout=600)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     for f in (1, 20):
-        farm = _read_png(tmp_path / f"farm_{f:04d}.png")
-        here = _read_png(tmp_path / f"here_{f:04d}.png")
+        farm = scenes.read_png(tmp_path / f"farm_{f:04d}.png")
+        here = scenes.read_png(tmp_path / f"here_{f:04d}.png")
         assert np.abs(farm - here).max() < 1e-6, f
-    assert np.abs(_read_png(tmp_path / "farm_0001.png") - _read_png(tmp_path / "farm_0020.png")).max() > 0.2
+    assert np.abs(scenes.read_png(tmp_path / "farm_0001.png") - scenes.read_png(tmp_path / "farm_0020.png")).max() > 0.2
     for dirpath, dirs, files in os.walk(sysroot):  # leave it removable
         os.chmod(dirpath, 0o755)
 
@@ -253,7 +235,7 @@ def test_bake_plays_back_without_the_addon(rig, tmp_path):
 
 
 def test_render_without_lock_interface_is_warned_about(rig, tmp_path, capfd):
-    _camera()
+    scenes.add_camera_and_sun()
     scene = bpy.context.scene
     assert scene.render.use_lock_interface  # Bind turned it on
     scene.render.use_lock_interface = False

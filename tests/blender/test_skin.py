@@ -213,25 +213,11 @@ def test_save_and_reopen_in_fresh_process_scrubs_identically(limb, tmp_path):
     assert "Traceback" not in out["_stderr"]
 
 
-def _read_png(path):
-    img = bpy.data.images.load(str(path), check_existing=False)
-    px = np.array(img.pixels[:]).reshape(img.size[1], img.size[0], img.channels)
-    bpy.data.images.remove(img)
-    return px
-
-
 def test_headless_animation_render_matches_single_frames(limb, tmp_path):
     arm, curve, names = limb
     scene = bpy.context.scene
     _bind(arm, curve, names)
-    cam_data = bpy.data.cameras.new("Cam")
-    cam = bpy.data.objects.new("Cam", cam_data)
-    scene.collection.objects.link(cam)
-    cam.location = (4.0, -4.0, 1.5)
-    cam.rotation_euler = (1.45, 0.0, 0.78)
-    scene.camera = cam
-    light = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
-    scene.collection.objects.link(light)
+    scenes.add_camera_and_sun()
     r = scene.render
     r.engine = "CYCLES"
     scene.cycles.device = "CPU"
@@ -244,13 +230,13 @@ def test_headless_animation_render_matches_single_frames(limb, tmp_path):
     r.filepath = str(tmp_path / "anim_")
     scene.frame_set(10)  # the render must not depend on the frame it started from
     bpy.ops.render.render(animation=True)
-    a1, a20 = _read_png(tmp_path / "anim_0001.png"), _read_png(tmp_path / "anim_0020.png")
+    a1, a20 = scenes.read_png(tmp_path / "anim_0001.png"), scenes.read_png(tmp_path / "anim_0020.png")
     assert np.abs(a1 - a20).max() > 0.2  # the limb moved
     for f, anim in ((1, a1), (20, a20)):
         scene.frame_set(f)
         r.filepath = str(tmp_path / f"still_{f}.png")
         bpy.ops.render.render(write_still=True)
-        still = _read_png(tmp_path / f"still_{f}.png")
+        still = scenes.read_png(tmp_path / f"still_{f}.png")
         assert np.abs(still - anim).max() < 1e-6, f
     assert scene.render.use_lock_interface
 
