@@ -58,28 +58,26 @@ def setup(sub, kind, frames):
 
 
 def breakdown(skin, arm, names, frames):
-    """Where odeskin's time goes, per frame (ms)."""
+    """Where odeskin's time goes, per frame (ms): the handler's own timing of each frame, and
+    the two main parts of it measured alone on the same poses."""
     from odeskin import adapter, skin as skin_mod
     scene = bpy.context.scene
     ev = skin_mod._evaluator(skin)
     dg = bpy.context.evaluated_depsgraph_get()
-    poses = []
+    poses, handler = [], []
     for f in range(1, frames + 1):
         scene.frame_set(f)
+        handler.append(skin_mod.timings[skin.name])
         poses.append(adapter.pose_matrices(arm.evaluated_get(dg), names))
     t0 = time.perf_counter()
     for p in poses:
-        pts = ev.evaluate(p)
-    t_eval = (time.perf_counter() - t0) / len(poses)
-    t0 = time.perf_counter()
-    for p in poses:
-        adapter.pose_matrices(arm.evaluated_get(dg), names)
-    t_read = (time.perf_counter() - t0) / len(poses)
+        ev.evaluate(p)
+    t_eval = (time.perf_counter() - t0) / len(poses) * 1000
     t0 = time.perf_counter()
     for _ in poses:
-        adapter.write_positions(skin.data, pts)
-    t_write = (time.perf_counter() - t0) / len(poses)
-    return t_read * 1000, t_eval * 1000, t_write * 1000
+        adapter.pose_matrices(arm.evaluated_get(dg), names)
+    t_read = (time.perf_counter() - t0) / len(poses) * 1000
+    return t_read, t_eval, float(np.median(handler))
 
 
 def main(argv=None):
@@ -95,9 +93,9 @@ def main(argv=None):
             nv = len(ob.data.vertices)
             ms[kind] = time_frames(scene, a.frames, a.repeat)
             if kind == "odeskin":
-                rd, ev, wr = breakdown(ob, arm, names, a.frames)
-                parts.append((f"{nv:,}", f"{ms[kind]:.3f}", f"{rd:.3f}", f"{ev:.3f}", f"{wr:.3f}",
-                              f"{max(ms[kind] - rd - ev - wr, 0):.3f}"))
+                rd, ev, handler = breakdown(ob, arm, names, a.frames)
+                parts.append((f"{nv:,}", f"{ms[kind]:.3f}", f"{handler:.3f}", f"{rd:.3f}", f"{ev:.3f}",
+                              f"{max(handler - rd - ev, 0):.3f}", f"{max(ms[kind] - handler, 0):.3f}"))
         rows.append((f"{nv:,}", f"{ms['none']:.3f}", f"{ms['lbs']:.3f}", f"{ms['dqs']:.3f}",
                      f"{ms['odeskin']:.3f}", f"{ms['odeskin'] / ms['lbs']:.2f}",
                      f"{ms['odeskin'] / ms['dqs']:.2f}"))
@@ -106,8 +104,9 @@ def main(argv=None):
     print(markdown(["vertices", "no deformer", "Armature LBS", "Armature DQS", "odeskin",
                     "odeskin / LBS", "odeskin / DQS"], rows))
     print("\n### where odeskin's frame goes, ms\n")
-    print(markdown(["vertices", "frame_set", "read bones", "force model + solve", "mesh write",
-                    "depsgraph and the rest"], parts))
+    print(markdown(["vertices", "frame_set", "odeskin handler", "of which: read bones",
+                    "force model + solve", "mesh write and the rest", "outside the handler (depsgraph)"],
+                   parts))
 
 
 if __name__ == "__main__":

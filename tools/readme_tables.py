@@ -1,0 +1,40 @@
+"""Copy the benchmark tables from bench/results/ into README.md (between markers).
+
+    python tools/readme_tables.py
+"""
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results"
+
+
+def section(text, start, end=None):
+    s = text.index(start)
+    e = text.index(end, s) if end else len(text)
+    return text[s:e].strip()
+
+
+def tables():
+    q = (RESULTS / "quality.md").read_text()
+    return {
+        "joints": section(q, "#### Volume change", "### Joint quality, fingers"),
+        "held_out": section(q, "#### Interpolation: RMS", "wrote "),
+        "speed": (RESULTS / "speed.md").read_text().strip().replace("### ", "#### "),
+        "scale": section((RESULTS / "scale.md").read_text(), "| bind", "\n\n"),
+        "accuracy": (RESULTS / "accuracy.md").read_text().strip(),
+    }
+
+
+def main():
+    readme = ROOT / "README.md"
+    text = readme.read_text()
+    for name, body in tables().items():
+        a, b = f"<!-- bench:{name} -->", f"<!-- /bench:{name} -->"
+        s, e = text.index(a) + len(a), text.index(b)
+        text = text[:s] + "\n" + body + "\n" + text[e:]
+    readme.write_text(text)
+    print("README tables updated")
+
+
+if __name__ == "__main__":
+    main()
