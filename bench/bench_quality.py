@@ -30,7 +30,7 @@ BENDS = (30, 60, 90, 120, 150)
 
 
 # ------------------------------------------------------------------ scene
-def rest_rings(s=None):
+def rest_rings():
     rings, heads, tails, mats = demo.tube(list(LENGTHS), n_rings=K, n_points=M, radius=RADIUS, bulge=BULGE)
     return rings, heads, tails, mats
 
@@ -208,7 +208,6 @@ def truth(s, theta_deg, joint_rv_unit):
     theta = math.radians(theta_deg)
     frac = theta / math.radians(THETA_F)
     ang = 2 * np.pi * np.arange(M) / M
-    total = sum(LENGTHS)
     r = np.full(len(s), RADIUS)
     ends = np.concatenate([[0.0], np.cumsum(LENGTHS)])
     for a, b in zip(ends[:-1], ends[1:]):
@@ -264,8 +263,8 @@ def held_out():
     assert np.abs(rings0 - rings).max() < 1e-9  # the truth at rest is the rest skin
     set_pose(arm, names)
     curve = make_curve(rings0, "Rest")
-    final = make_curve(truth(s_in, THETA_F, axis), "Final")
-    adjacent = make_curve(truth(s_in, THETA_A, axis), "Adjacent")
+    make_curve(truth(s_in, THETA_F, axis), "Final")
+    make_curve(truth(s_in, THETA_A, axis), "Adjacent")
     scene = bpy.context.scene
     objs = {}
     for form in ("JOINT_FRAME", "PLAIN"):

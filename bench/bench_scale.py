@@ -8,8 +8,6 @@ import argparse
 import resource
 import time
 
-import numpy as np
-
 from common import bpy, demo, fresh, make_armature, make_curve, markdown
 
 

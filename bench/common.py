@@ -14,7 +14,7 @@ import bpy  # noqa: E402
 
 from odeskin.core import Evaluator, Rig, demo  # noqa: E402
 from odeskin.core import layout as lay  # noqa: E402
-from bpy_main import run_main  # noqa: E402,F401
+from bpy_main import run_main  # noqa: E402,F401  (re-exported for the benchmarks)
 
 
 def enable_addon():

@@ -9,7 +9,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
@@ -382,7 +381,6 @@ def horse_rear_leg():
     adjacent = {"thigh": (-0.05, 0, 0), "gaskin": (0.07, 0, 0), "cannon": (-0.26, 0, 0), "pastern": (0.08, 0, 0)}
     key_pose(arm, 10, adjacent)
     key_pose(arm, 40, {k: (4 * v[0], 0, 0) for k, v in adjacent.items()})
-    fc = arm.animation_data.action
     _linear_keys(arm)
     # the adjacent-pose skin: gaskin muscle firming at the back, a crease at the front of the hock
     pose_a = pose_at(scene, arm, names, 10)

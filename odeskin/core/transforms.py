@@ -57,7 +57,3 @@ def exp_rotation(rv: np.ndarray) -> np.ndarray:
     c = (1.0 - np.cos(angle))[..., None, None]
     return np.eye(3) + s * K + c * (K @ K)
 
-
-def rigid_inverse(M: np.ndarray) -> np.ndarray:
-    """Inverse of affine 4x4 matrices (general linear part)."""
-    return np.linalg.inv(M)

@@ -1,16 +1,14 @@
 """File and session lifecycle: undo of settings, add-on disabled on load, append and link,
 several scenes, renames, farm workers with a read-only system extension, and baking."""
 import os
-import shutil
 import zipfile
 
-import addon_utils
 import bpy
 import numpy as np
 import pytest
 
 import scenes
-from conftest import ENV, HOME, MODULE, run_fresh
+from conftest import MODULE, run_fresh
 
 
 @pytest.fixture

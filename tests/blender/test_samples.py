@@ -1,5 +1,4 @@
 """The paper's three examples: open, scrub, hit the sculpted poses, regenerate, render."""
-import json
 import subprocess
 import sys
 
@@ -8,7 +7,7 @@ import numpy as np
 import pytest
 
 import scenes
-from conftest import ENV, ROOT, run_fresh
+from conftest import ENV, ROOT
 
 SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
 
@@ -38,14 +37,12 @@ def test_sample_opens_bound_and_scrubs_every_frame(addon, name, capfd):
     assert all(s.odeskin.model == expected_model for s in skins)
     if name == "fingers":
         assert len(skins) >= 2 and all(len(s.odeskin.bound_chain.split("\n")) == 4 for s in skins)
-    prev = None
     for f in range(scene.frame_start, scene.frame_end + 1):
         scene.frame_set(f)
         for s in skins:
             assert not s.odeskin.status.startswith("Error"), (f, s.odeskin.status)
         v = np.concatenate([scenes.skin_vertices(s) for s in skins])
         assert np.all(np.isfinite(v))
-        prev = v
     out = capfd.readouterr()
     assert "odeskin: skipped" not in out.out and "Traceback" not in out.err
     assert "Warning" not in out.err

@@ -1,6 +1,4 @@
 """Skin rigs in real Blender: bind, scrub, pose, save/reopen, undo, unbind, render."""
-import json
-
 import bpy
 import numpy as np
 import pytest
