@@ -281,13 +281,18 @@ def fingers():
     return scene
 
 
+def front_back(phi):
+    """Weights (1, M) of a ring's points on its front (phi = 0) and back halves."""
+    c = np.cos(np.asarray(phi))[None, :]
+    return np.maximum(c, 0.0) ** 2, np.maximum(-c, 0.0) ** 2
+
+
 def _leg_profile(s, pts_a, pts_b, bumps_front=(), bumps_back=(), bumps_side=()):
     a = knots(s, pts_a)
     b = knots(s, pts_b)
 
     def radial(phi):
-        front = np.maximum(np.cos(phi), 0.0)[None, :] ** 2
-        back = np.maximum(-np.cos(phi), 0.0)[None, :] ** 2
+        front, back = front_back(phi)
         side = np.sin(phi)[None, :] ** 2
         r = np.zeros((len(s), len(phi)))
         for at, width, amp in bumps_front:
@@ -332,9 +337,7 @@ def horse_front_leg():
     # a bony prominence at the front of the flexed knee, a crease behind it, flexor bulge
     pose_f = pose_at(scene, arm, names, 40)
     fin = posed_rings(arm, names, rings, pose_f)
-    phi = 2 * np.pi * np.arange(M) / M
-    front = np.maximum(np.cos(phi), 0)[None, :] ** 2
-    back = np.maximum(-np.cos(phi), 0)[None, :] ** 2
+    front, back = front_back(2 * np.pi * np.arange(M) / M)
     amount = (0.016 * bump(s, knee + 0.01, 0.035)[:, None] * front
               - 0.014 * bump(s, knee, 0.022)[:, None] * back
               + 0.012 * bump(s, 0.20, 0.07)[:, None] * back
@@ -385,9 +388,7 @@ def horse_rear_leg():
     # the adjacent-pose skin: gaskin muscle firming at the back, a crease at the front of the hock
     pose_a = pose_at(scene, arm, names, 10)
     adj = posed_rings(arm, names, rings, pose_a)
-    phi = 2 * np.pi * np.arange(M) / M
-    front = np.maximum(np.cos(phi), 0)[None, :] ** 2
-    back = np.maximum(-np.cos(phi), 0)[None, :] ** 2
+    front, back = front_back(2 * np.pi * np.arange(M) / M)
     amount = (0.005 * bump(s, stifle + 0.16, 0.07)[:, None] * back
               - 0.004 * bump(s, hock + 0.005, 0.02)[:, None] * front
               + 0.003 * bump(s, hock - 0.01, 0.03)[:, None] * back)
