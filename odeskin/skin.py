@@ -183,6 +183,8 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
     if skin.library is not None or skin.data is None or skin.data.library is not None:
         raise InputError(f"'{skin.name}' or its mesh is linked from a library and read-only: "
                          "make it local (or bake the skin in its own file)")
+    if skin.data.is_editmode:
+        return  # the user is editing the skin mesh: leave it alone until Edit Mode ends
     arm = s.armature
     if arm is None:
         raise InputError("the armature was deleted: set it again and bind")

@@ -214,3 +214,22 @@ def test_fuzz_bind_reports_or_works_and_handlers_never_raise(addon, case, capfd)
     bpy.context.view_layer.update()
     out = capfd.readouterr()
     assert "Traceback" not in out.err and "Traceback" not in out.out, out.err[-2000:]
+
+
+def test_skin_in_edit_mode_is_left_alone(limb, capfd):
+    arm, curve, names = limb
+    assert _bind(armature=arm.name, root_bone=names[0], curve=curve.name)[0] == {"FINISHED"}
+    skin = bpy.data.objects["LimbRings.skin"]
+    bpy.context.view_layer.objects.active = skin
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o == skin)
+    bpy.ops.object.mode_set(mode="EDIT")
+    for f in (3, 6, 9):
+        bpy.context.scene.frame_set(f)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    bpy.context.scene.frame_set(10)
+    assert skin.odeskin.status.startswith("Bound")
+    v = scenes.skin_vertices(skin)
+    bpy.context.scene.frame_set(1)
+    assert np.abs(scenes.skin_vertices(skin) - v).max() > 1e-2  # still live after Edit Mode
+    assert "Traceback" not in capfd.readouterr().err
