@@ -164,6 +164,13 @@ def posed_rings(arm, names, rings, pose):
     return Evaluator(rest_rig(arm, names, rings), 1).evaluate(pose)
 
 
+def sculpted_target(scene, arm, names, rings, frame, name, amount):
+    """A final/adjacent skin: the rest rings carried to the pose at `frame` by the linear model,
+    then moved outward from each ring's centre by `amount` (K, M); stored as a hidden curve."""
+    posed = posed_rings(arm, names, rings, pose_at(scene, arm, names, frame))
+    return make_curve(name, posed + outward(posed) * amount[..., None], hide=True)
+
+
 def outward(rings):
     d = rings - rings.mean(axis=1, keepdims=True)
     return d / np.linalg.norm(d, axis=2, keepdims=True)
@@ -335,15 +342,12 @@ def horse_front_leg():
     key_pose(arm, 40, final)
     # the final-pose skin: the rest skin carried to the final pose, then sculpted:
     # a bony prominence at the front of the flexed knee, a crease behind it, flexor bulge
-    pose_f = pose_at(scene, arm, names, 40)
-    fin = posed_rings(arm, names, rings, pose_f)
     front, back = front_back(2 * np.pi * np.arange(M) / M)
-    amount = (0.016 * bump(s, knee + 0.01, 0.035)[:, None] * front
-              - 0.014 * bump(s, knee, 0.022)[:, None] * back
-              + 0.012 * bump(s, 0.20, 0.07)[:, None] * back
-              + 0.008 * bump(s, fetlock, 0.025)[:, None] * front)
-    fin = fin + outward(fin) * amount[..., None]
-    make_curve("FrontLeg.final", fin, hide=True)
+    sculpted_target(scene, arm, names, rings, 40, "FrontLeg.final",
+                    0.016 * bump(s, knee + 0.01, 0.035)[:, None] * front
+                    - 0.014 * bump(s, knee, 0.022)[:, None] * back
+                    + 0.012 * bump(s, 0.20, 0.07)[:, None] * back
+                    + 0.008 * bump(s, fetlock, 0.025)[:, None] * front)
     scene.frame_set(1)
     bind(scene, arm, names, curve, model="INTERPOLATION", target_curve=bpy.data.objects["FrontLeg.final"],
          target_frame=40, subdivisions=3, use_caps=True)
@@ -386,14 +390,11 @@ def horse_rear_leg():
     key_pose(arm, 40, {k: (4 * v[0], 0, 0) for k, v in adjacent.items()})
     _linear_keys(arm)
     # the adjacent-pose skin: gaskin muscle firming at the back, a crease at the front of the hock
-    pose_a = pose_at(scene, arm, names, 10)
-    adj = posed_rings(arm, names, rings, pose_a)
     front, back = front_back(2 * np.pi * np.arange(M) / M)
-    amount = (0.005 * bump(s, stifle + 0.16, 0.07)[:, None] * back
-              - 0.004 * bump(s, hock + 0.005, 0.02)[:, None] * front
-              + 0.003 * bump(s, hock - 0.01, 0.03)[:, None] * back)
-    adj = adj + outward(adj) * amount[..., None]
-    make_curve("RearLeg.adjacent", adj, hide=True)
+    sculpted_target(scene, arm, names, rings, 10, "RearLeg.adjacent",
+                    0.005 * bump(s, stifle + 0.16, 0.07)[:, None] * back
+                    - 0.004 * bump(s, hock + 0.005, 0.02)[:, None] * front
+                    + 0.003 * bump(s, hock - 0.01, 0.03)[:, None] * back)
     scene.frame_set(1)
     bind(scene, arm, names, curve, model="EXTRAPOLATION", target_curve=bpy.data.objects["RearLeg.adjacent"],
          target_frame=10, subdivisions=3, use_caps=True)
