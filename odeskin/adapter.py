@@ -102,15 +102,17 @@ def rest_bones(arm_obj, chain, matrix_world=None):
     return heads, tails, mats
 
 
-def pose_matrices(arm_eval, chain) -> np.ndarray:
-    """Posed bone matrices M_g (nb, 4, 4) in world space from an (evaluated) armature object."""
-    mw = np.array(arm_eval.matrix_world)
+def pose_matrices(arm_eval, chain, space=None) -> np.ndarray:
+    """Posed bone matrices M_g (nb, 4, 4) from an (evaluated) armature object: in world
+    space, or in the space whose inverse world matrix is `space` (a mathutils Matrix)."""
+    mw = arm_eval.matrix_world if space is None else space @ arm_eval.matrix_world
     pbs = arm_eval.pose.bones
-    missing = [n for n in chain if n not in pbs]
-    if missing:
+    try:
+        return np.array([mw @ pbs[n].matrix for n in chain])
+    except KeyError:
+        missing = [n for n in chain if n not in pbs]
         raise InputError(f"armature '{arm_eval.name}' has no bone {', '.join(map(repr, missing))} "
-                         "(renamed or deleted?): rename it back or bind again")
-    return np.stack([mw @ np.array(pbs[n].matrix) for n in chain])
+                         "(renamed or deleted?): rename it back or bind again") from None
 
 
 # --------------------------------------------------------------- storage
@@ -145,7 +147,7 @@ def build_topology(mesh, n_rows, M, loops, starts, uvs) -> None:
 
 
 def write_positions(mesh, points: np.ndarray) -> None:
-    """One position write for the whole mesh (float32)."""
+    """One position write for the whole mesh (float32, no copy when already so)."""
     mesh.attributes["position"].data.foreach_set(
         "vector", np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
     mesh.update()

@@ -159,12 +159,20 @@ def unbind(skin, keep_mesh: bool = False) -> None:
 
 
 # -------------------------------------------------------------- evaluate
-def _evaluator(skin) -> Evaluator:
+class _Live:
+    """What a skin's frames need that only changes with a bind or a resolution change."""
+    __slots__ = ("key", "ev", "chain", "topology")
+
+    def __init__(self, key, ev, chain, topology):
+        self.key, self.ev, self.chain, self.topology = key, ev, chain, topology
+
+
+def _live(skin) -> _Live:
     s = skin.odeskin
-    key = (s.bind_id, s.subdivisions)
+    key = (s.bind_id, s.subdivisions, s.use_caps)
     hit = _evaluators.get(skin.name)
-    if hit is not None and hit[0] == key:
-        return hit[1]
+    if hit is not None and hit.key == key:
+        return hit
     arrays = adapter.load(skin)
     if arrays is None:
         raise InputError("the skin has lost its rig data: bind again")
@@ -172,42 +180,48 @@ def _evaluator(skin) -> Evaluator:
         ev = Evaluator(Rig.from_arrays(arrays), s.subdivisions, dtype=np.float32)
     except (KeyError, ValueError) as e:
         raise InputError(f"the stored rig data is unreadable ({e}): bind again") from None
-    _evaluators[skin.name] = (key, ev)
-    return ev
+    chain = [n for n in s.bound_chain.split("\n") if n]
+    if len(chain) != len(ev.rig.rest_pose):
+        raise InputError("the stored bone chain does not match the rig data: bind again")
+    topology = f"{s.subdivisions}:{int(s.use_caps)}:{ev.n_rows}x{ev.M}"
+    live = _evaluators[skin.name] = _Live(key, ev, chain, topology)
+    return live
+
+
+def _evaluator(skin) -> Evaluator:
+    return _live(skin).ev
 
 
 def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
     """Solve the skin for the armature's evaluated pose and write the mesh positions."""
     t0 = time.perf_counter()
     s = skin.odeskin
-    if skin.library is not None or skin.data is None or skin.data.library is not None:
+    mesh = skin.data
+    if skin.library is not None or mesh is None or mesh.library is not None:
         raise InputError(f"'{skin.name}' or its mesh is linked from a library and read-only: "
                          "make it local (or bake the skin in its own file)")
-    if skin.data.is_editmode:
+    if mesh.is_editmode:
         return  # the user is editing the skin mesh: leave it alone until Edit Mode ends
     arm = s.armature
     if arm is None:
         raise InputError("the armature was deleted: set it again and bind")
-    chain = [n for n in s.bound_chain.split("\n") if n]
-    ev = _evaluator(skin)
-    if len(chain) != len(ev.rig.rest_pose):
-        raise InputError("the stored bone chain does not match the rig data: bind again")
-    pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), chain)
+    live = _live(skin)
+    ev = live.ev
     # the skin is world-locked to the skeleton: evaluating for the bones as seen from the skin
     # object gives its local coordinates directly (the evaluation commutes with affine maps)
-    mw = np.array(skin.evaluated_get(depsgraph).matrix_world)
-    pts = ev.evaluate(np.linalg.inv(mw) @ pose, stiffness(s))
-    M = pts.shape[1]
-    mesh = skin.data
-    topo = f"{s.subdivisions}:{int(s.use_caps)}:{ev.n_rows}x{M}"
-    if rebuild_topology or s.topology != topo:
+    mw = skin.evaluated_get(depsgraph).matrix_world
+    if not abs(mw.determinant()) > 1e-18:
+        raise InputError(f"'{skin.name}' is scaled to zero: give the skin object a scale")
+    pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), live.chain, mw.inverted())
+    pts = ev.evaluate(pose, stiffness(s))
+    if rebuild_topology or s.topology != live.topology:
         clear_bake(skin)  # shape keys cannot follow a new topology
         flip = lay.outward_flip(ev.rig.rest_rings)
-        loops, starts, _ = lay.grid_topology(ev.n_rows, M, s.use_caps, flip)
-        uvs = lay.grid_uvs(ev.sampling.row_s, M, s.use_caps, flip)
-        adapter.build_topology(mesh, ev.n_rows, M, loops, starts, uvs)
-        s.topology = topo
-    elif len(mesh.vertices) != ev.n_rows * M:
+        loops, starts, _ = lay.grid_topology(ev.n_rows, ev.M, s.use_caps, flip)
+        uvs = lay.grid_uvs(ev.sampling.row_s, ev.M, s.use_caps, flip)
+        adapter.build_topology(mesh, ev.n_rows, ev.M, loops, starts, uvs)
+        s.topology = live.topology
+    elif len(mesh.vertices) != ev.n_rows * ev.M:
         raise InputError("the skin mesh's topology was edited: press Rebuild to restore it")
     adapter.write_positions(mesh, pts)
     timings[skin.name] = (time.perf_counter() - t0) * 1000

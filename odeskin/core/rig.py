@@ -87,6 +87,15 @@ class Rig:
         L = self.layout
         self._spans_joint = (L.patch_parent != L.patch_child)[:, None].astype(float)
         self._joint_h = np.concatenate([L.joint_point, np.ones((L.n_patches, 1))], axis=1)
+        # per patch: the joint's row of joint_rotvecs (row 0, always zero, inside one bone)
+        self._patch_rv = np.where(L.patch_parent != L.patch_child, L.patch_child, 0)
+        # Kh = sum_i k_i E_i: E_i = [[e_i]x, -[e_i]x J], [0, 0]] turns about the joint point J
+        E = np.zeros((L.n_patches, 3, 4, 4))
+        for i in range(3):
+            C = np.cross(np.eye(3)[i], np.eye(3))  # rows e_i x e_j: the columns of [e_i]x
+            E[:, i, :3, :3] = C.T
+            E[:, i, :3, 3] = -(L.joint_point @ C)
+        self._skew_basis = E
         self.key_pos = self.rest_rings[L.key_rings]
         self.key_tan = lay.tangents(self.rest_rings, L.s, L.key_rings)
         self.rest_force = self._invert(self.rest_rings[L.slot_ring], self.key_pos, self.key_tan)
@@ -115,26 +124,48 @@ class Rig:
     # ------------------------------------------------------------- skeleton
     def relative(self, pose: np.ndarray) -> np.ndarray:
         """M_g M_r^-1 for each bone."""
-        pose = np.asarray(pose, float).reshape(-1, 4, 4)
-        if pose.shape != self.rest_pose.shape:
-            raise RigError(f"expected {len(self.rest_pose)} bone matrices, got {len(pose)}")
-        Mrel = pose @ self._rest_inv
-        if not np.all(np.isfinite(Mrel)):
-            raise RigError("bone matrices contain NaN or infinite values")
-        det = np.linalg.det(Mrel[:, :3, :3])
-        if np.any(np.abs(det) < 1e-12):
-            raise RigError(f"bone {int(np.argmin(np.abs(det)))} of the chain is scaled to zero")
-        return Mrel
+        return self.motion(pose)[0]
 
     def joint_rotvecs(self, Mrel: np.ndarray) -> np.ndarray:
         """Rotation vector of each bone relative to its parent in the chain (row 0: zero)."""
         R = Mrel[:, :3, :3]
+        Rt = np.swapaxes(R, -1, -2)
+        return self._rotvecs(R, Rt, np.abs(R @ Rt - _EYE).max() <= 1e-6)
+
+    def motion(self, pose: np.ndarray):
+        """Relative bone motions M_g M_r^-1 (nb, 4, 4) and joint rotation vectors (nb, 3).
+
+        The per-frame entry: unscaled bones (the usual case) pass one orthonormality test,
+        which NaN fails too; anything else gets the full checks.
+        """
+        pose = np.asarray(pose, float)
+        if pose.shape != self.rest_pose.shape:
+            pose = pose.reshape(-1, 4, 4)
+            if pose.shape != self.rest_pose.shape:
+                raise RigError(f"expected {len(self.rest_pose)} bone matrices, got {len(pose)}")
+        Mrel = pose @ self._rest_inv
+        R = Mrel[:, :3, :3]
+        Rt = np.swapaxes(R, -1, -2)
+        rigid = np.abs(R @ Rt - _EYE).max() <= 1e-6
+        if not rigid:
+            if not np.all(np.isfinite(Mrel)):
+                raise RigError("bone matrices contain NaN or infinite values")
+            det = np.linalg.det(R)
+            if np.any(np.abs(det) < 1e-12):
+                raise RigError(f"bone {int(np.argmin(np.abs(det)))} of the chain is scaled to zero")
+        return Mrel, self._rotvecs(R, Rt, rigid)
+
+    @staticmethod
+    def _rotvecs(R, Rt, rigid: bool) -> np.ndarray:
         rv = np.zeros((len(R), 3))
         if len(R) > 1:
-            Q = np.linalg.solve(R[:-1], R[1:])
-            # scale on a bone (not on the whole armature) leaves Q not quite a rotation
-            if np.abs(Q @ np.swapaxes(Q, -1, -2) - np.eye(3)).max() > 1e-6:
-                Q = _orthonormal(Q)
+            if rigid:
+                Q = Rt[:-1] @ R[1:]  # the inverse of a rotation is its transpose
+            else:
+                Q = np.linalg.solve(R[:-1], R[1:])
+                # scale on a bone (not on the whole armature) leaves Q not quite a rotation
+                if np.abs(Q @ np.swapaxes(Q, -1, -2) - _EYE).max() > 1e-6:
+                    Q = _orthonormal(Q)
             rv[1:] = tf.log_rotation(Q)
         return rv
 
@@ -142,36 +173,39 @@ class Rig:
         """Child-bone weight at parameter u of each patch (the blend profile)."""
         return profile(u, self.layout.joint_u[patch], self.blend_width)
 
+    def frame_maps(self, Mrel: np.ndarray, rv: np.ndarray):
+        """The four per-patch affine maps A0..A3 (P, 4, 12) of the joint frames, and phi (P,).
+
+        Rodrigues' formula about the joint point J, expanded: the frame at child weight w of
+        patch p is A0 + sin(w phi) A1 + (1 - cos(w phi)) A2 + w A3 with A0 = M_a,
+        A1 = M_a Kh, A2 = M_a Kh^2 (Kh: the axis' skew matrix acting on x - J) and A3 the
+        translation (M_b - M_a) J; each a flattened 3x4 [R | t].
+        """
+        L = self.layout
+        jrv = rv[self._patch_rv]  # zero for patches inside one bone
+        phi = np.sqrt(np.einsum("pi,pi->p", jrv, jrv))
+        k = jrv / np.maximum(phi, 1e-300)[:, None]
+        Kh = np.einsum("pi,pimn->pmn", k, self._skew_basis)
+        Ma = Mrel[L.patch_parent, :3, :]
+        G = np.empty((len(phi), 4, 3, 4))
+        G[:, 0] = Ma
+        G[:, 1] = MK = Ma @ Kh
+        G[:, 2] = MK @ Kh
+        G[:, 3] = 0.0
+        G[:, 3, :, 3] = ((Mrel[L.patch_child, :3, :] - Ma) @ self._joint_h[..., None])[..., 0]
+        return G.reshape(-1, 4, 12), phi
+
     def frames(self, Mrel: np.ndarray, rv: np.ndarray, patch: np.ndarray, w: np.ndarray):
         """Rigid frames turning about each patch's joint by w times the joint rotation.
 
         R = R_a exp(w log(R_a^-1 R_b)) and an offset keeping the joint on both bones;
         w = 0 gives the parent bone's motion, w = 1 the child's.  Returns rotation
-        (n, 3, 3) and offset (n, 3).  With Rodrigues' formula expanded, every frame is
-        A0 + sin(w phi) A1 + (1 - cos(w phi)) A2 + w A3 for four per-patch affine maps.
+        (n, 3, 3) and offset (n, 3).
         """
-        L = self.layout
-        a, b = L.patch_parent, L.patch_child
-        P = len(a)
-        jrv = rv[b] * self._spans_joint
-        phi = np.sqrt(np.einsum("pi,pi->p", jrv, jrv))
-        k = jrv / np.maximum(phi, 1e-300)[:, None]
-        K = np.zeros((P, 9))
-        K[:, _SKEW_AT] = k[:, _SKEW_FROM] * _SKEW_SIGN
-        K = K.reshape(P, 3, 3)
-        Ma = Mrel[a, :3, :]
-        G = np.empty((P, 4, 3, 4))
-        G[:, 0] = Ma
-        G[:, 1, :, :3] = RK = Ma[:, :, :3] @ K
-        G[:, 2, :, :3] = RK2 = RK @ K
-        J = self._joint_h  # (P, 4) homogeneous joint points
-        G[:, 1, :, 3] = -(RK @ J[:, :3, None])[..., 0]
-        G[:, 2, :, 3] = -(RK2 @ J[:, :3, None])[..., 0]
-        G[:, 3, :, :3] = 0.0
-        G[:, 3, :, 3] = ((Mrel[b, :3, :] - Ma) @ J[:, :, None])[..., 0]
+        G, phi = self.frame_maps(Mrel, rv)
         ang = w * phi[patch]
         coef = np.stack([np.ones_like(w), np.sin(ang), 1.0 - np.cos(ang), w], axis=1)
-        X = (coef[:, None, :] @ G.reshape(P, 4, 12)[patch]).reshape(-1, 3, 4)
+        X = (coef[:, None, :] @ G[patch]).reshape(-1, 3, 4)
         return X[:, :, :3], X[:, :, 3]
 
     def slot_force_matrices(self, Mrel: np.ndarray) -> np.ndarray:
@@ -283,8 +317,9 @@ class Rig:
         return rig
 
 
-# skew-symmetric matrix [k]x as flat indices: (0,1)=-k2 (0,2)=k1 (1,2)=-k0 (1,0)=k2 (2,0)=-k1 (2,1)=k0
-_SKEW_AT = np.array([1, 2, 5, 3, 6, 7])
+# skew-symmetric matrix [k]x as flat indices of a 4x4: (0,1)=-k2 (0,2)=k1 (1,2)=-k0 (1,0)=k2 (2,0)=-k1 (2,1)=k0
+_EYE = np.eye(3)
+_SKEW_AT = np.array([1, 2, 6, 4, 8, 9])  # in a flattened 4x4
 _SKEW_FROM = np.array([2, 1, 0, 2, 1, 0])
 _SKEW_SIGN = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
 
@@ -305,7 +340,7 @@ class Evaluator:
 
     All matrices that depend only on the layout and resolution are built once;
     a frame is one small matrix product (the solve) and, for the joint-frame
-    formulation, one batched 3x3 rotation.  Work arrays are coordinate-major
+    formulation, one batched 3x4 affine product.  Work arrays are coordinate-major
     (rows, 3, points) so that both run as dense products.  `dtype=np.float32`
     halves the work for mesh output; float64 is the default for checking.
     """
@@ -333,6 +368,13 @@ class Evaluator:
         self.W = np.hstack([Hm, Hd, Ag]).astype(self.dtype)
         self.M = rig.rest_rings.shape[1]
         self.row_w = rig.weights(S.row_patch, S.row_u)
+        # per-row frame coefficients (1, sin, 1 - cos, w) scattered into each row's patch block
+        P = L.n_patches
+        at = np.arange(nr)[:, None] * (4 * P) + S.row_patch[:, None] * 4 + np.arange(4)
+        self._coef = np.zeros((nr, 4 * P))
+        self._coef.flat[at[:, 0]] = 1.0
+        self._coef.flat[at[:, 3]] = self.row_w
+        self._at_sin, self._at_cos = at[:, 1], at[:, 2]
         self._static_local = None
         self._static_D = None
 
@@ -340,24 +382,34 @@ class Evaluator:
     def n_rows(self) -> int:
         return len(self.sampling.row_u)
 
-    def _solve(self, B, T, F, D):
-        """C = Hm B + Hd T + (1/D) A F for all curves: (rows, 3, points)."""
-        stacked = np.concatenate([B, T, F / D], axis=0)  # (n, M, 3)
-        stacked = np.ascontiguousarray(stacked.transpose(0, 2, 1), dtype=self.dtype)
-        return (self.W @ stacked.reshape(self.W.shape[1], -1)).reshape(self.n_rows, 3, self.M)
+    def _solve(self, B, T, F, D, coordinate_major: bool = False):
+        """C = Hm B + Hd T + (1/D) A F for all curves at once: (rows, points, 3), or
+        (rows, 3, points) with `coordinate_major`."""
+        stacked = np.concatenate([B, T, F / D], axis=0)  # (n, points, 3)
+        n, M = stacked.shape[:2]
+        if coordinate_major:
+            stacked = stacked.transpose(0, 2, 1)
+        stacked = np.ascontiguousarray(stacked, dtype=self.dtype).reshape(n, 3 * M)
+        C = self.W @ stacked
+        return C.reshape((self.n_rows, 3, M) if coordinate_major else (self.n_rows, M, 3))
+
+    def _homogeneous(self, local):
+        """(rows, 4, points) with a row of ones: frames apply as one batched product."""
+        out = np.ones((local.shape[0], 4, local.shape[2]), dtype=self.dtype)
+        out[:, :3] = local
+        return out
 
     def evaluate(self, pose, D: float | None = None) -> np.ndarray:
-        """Skin positions (rows, M, 3) in world space for bone matrices `pose` (nb, 4, 4)."""
+        """Skin positions (rows, M, 3), C-contiguous, for bone matrices `pose` (nb, 4, 4)."""
         rig = self.rig
         L = rig.layout
         D = rig.D_bind if D is None else float(D)
         if not np.isfinite(D) or D <= 0:
             raise RigError("flexural rigidity must be positive")
-        Mrel = rig.relative(pose)
-        rv = rig.joint_rotvecs(Mrel)
+        Mrel, rv = rig.motion(pose)
         static = rig.model == "LINEAR" and rig.formulation == "JOINT_FRAME"
         if static and self._static_local is not None and self._static_D == D:
-            local = self._static_local  # the linear model's local curves do not change
+            local_h = self._static_local  # the linear model's local curves do not change
         else:
             pr, kr = rig.ratios(rv)
             sr = pr[L.slot_patch]
@@ -369,12 +421,17 @@ class Evaluator:
                 B = tf.apply(Mrel[kb], B)
                 T = tf.rotate(Mrel[kb, :3, :3], T)
                 F = tf.rotate(rig.slot_force_matrices(Mrel), F)
-                return self._solve(B, T, F, D).transpose(0, 2, 1)
-            local = self._solve(B, T, F, D)
+                return self._solve(B, T, F, D)
+            local_h = self._homogeneous(self._solve(B, T, F, D, coordinate_major=True))
             if static:
-                self._static_local, self._static_D = local, D
-        S = self.sampling
-        R, t = rig.frames(Mrel, rv, S.row_patch, self.row_w)
-        out = np.matmul(R.astype(self.dtype), local)
-        out += t.astype(self.dtype)[:, :, None]
-        return out.transpose(0, 2, 1)
+                self._static_local, self._static_D = local_h, D
+        # frame of every row: C @ G, C holding (1, sin, 1 - cos, w) in the row's patch block
+        G, phi = rig.frame_maps(Mrel, rv)
+        ang = self.row_w * phi[self.sampling.row_patch]
+        C = self._coef
+        C.flat[self._at_sin] = np.sin(ang)
+        C.flat[self._at_cos] = 1.0 - np.cos(ang)
+        X = (C @ G.reshape(-1, 12)).astype(self.dtype).reshape(-1, 3, 4)
+        out = np.empty((self.n_rows, self.M, 3), dtype=self.dtype)
+        np.matmul(X, local_h, out=out.transpose(0, 2, 1))  # written straight into (rows, M, 3)
+        return out

@@ -14,23 +14,21 @@ def rotate(R: np.ndarray, V: np.ndarray) -> np.ndarray:
     return V @ np.swapaxes(R, -1, -2)
 
 
+_AXIS_I = np.array([2, 0, 1])
+_AXIS_J = np.array([1, 2, 0])
+
+
 def log_rotation(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (axis * angle) of rotation matrices R (..., 3, 3)."""
     R = np.asarray(R, float)
-    tr = np.trace(R, axis1=-2, axis2=-1)
-    cos = np.clip((tr - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
-    w = np.stack(
-        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
-        axis=-1,
-    )
-    sin = np.sin(angle)
-    small = sin < 1e-6
-    scale = np.where(small, 0.5 + angle ** 2 / 12.0, angle / (2.0 * np.where(small, 1.0, sin)))
+    w = R[..., _AXIS_I, _AXIS_J] - R[..., _AXIS_J, _AXIS_I]  # 2 sin(angle) * axis
+    s2 = np.sqrt(np.einsum("...i,...i->...", w, w))
+    angle = np.arctan2(s2, np.trace(R, axis1=-2, axis2=-1) - 1.0)
+    scale = np.divide(angle, s2, out=np.full_like(angle, 0.5), where=s2 > 0)
     rv = w * scale[..., None]
     # Near pi the antisymmetric part vanishes: take the axis from R + I.
-    near_pi = (angle > np.pi - 1e-4)
-    if np.any(near_pi):
+    near_pi = angle > np.pi - 1e-4
+    if near_pi.any():
         Rp = R[near_pi]
         S = (Rp + np.eye(3)) / 2.0
         idx = np.argmax(np.diagonal(S, axis1=-2, axis2=-1), axis=-1)

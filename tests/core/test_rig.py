@@ -54,6 +54,35 @@ def test_rigid_motion_of_all_bones_moves_skin_rigidly(rv, tr, form, bend, model)
     assert np.abs(tf.apply(G, a) - b).max() <= 1e-9 * rig.size
 
 
+@settings(max_examples=30, deadline=None)
+@given(bends=st.lists(vec3, min_size=3, max_size=3), g=vec3, dtype=st.sampled_from([np.float64, np.float32]))
+def test_joint_frame_evaluation_matches_a_row_by_row_reference(bends, g, dtype):
+    """The per-frame fast path (expanded Rodrigues, one batched product) against the definition:
+    row r of patch p is the rest solution moved by R_a exp(w log(R_a^-1 R_b)) about the joint
+    point J, whose image moves from M_a J to M_b J with the weight w."""
+    rings, h, t, m = limb(3)
+    rig = Rig(rings, h, t, m, D_bind=1.0)
+    ev = Evaluator(rig, 3, dtype=dtype)
+    local = Evaluator(rig, 3).evaluate(m)  # rest pose: the frames are the identity
+    pose = rigid(g, [0.3, -0.2, 0.5]) @ m
+    for j, rv in enumerate(bends):
+        pose[j:] = rigid(0.5 * np.asarray(rv), [0, 0, 0]) @ pose[j:]
+    Mrel = pose @ np.linalg.inv(m)
+    L, S = rig.layout, ev.sampling
+    want = np.empty_like(local)
+    for r, (p, w) in enumerate(zip(S.row_patch, ev.row_w)):
+        a, b = L.patch_parent[p], L.patch_child[p]
+        Ra, Rb = Mrel[a, :3, :3], Mrel[b, :3, :3]
+        R = Ra @ tf.exp_rotation(w * tf.log_rotation(Ra.T @ Rb))
+        J = L.joint_point[p]
+        moved_J = (1 - w) * (Mrel[a, :3, :3] @ J + Mrel[a, :3, 3]) + w * (Mrel[b, :3, :3] @ J + Mrel[b, :3, 3])
+        want[r] = (local[r] - J) @ R.T + moved_J
+    got = ev.evaluate(pose)
+    assert got.dtype == dtype and got.flags.c_contiguous
+    tol = 1e-9 if dtype == np.float64 else 2e-6
+    assert np.abs(got - want).max() <= tol * rig.size
+
+
 @pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("n_bones", [1, 2, 4])
 def test_rest_pose_reproduces_rest_rings(form, n_bones):
