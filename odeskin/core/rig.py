@@ -10,7 +10,8 @@ Force models (paper section 2):
 
 Formulations (how a patch's curves are carried by the skeleton):
   JOINT_FRAME    (default) the ODE is solved in a frame that turns about the joint with a
-                 smooth profile spanning the patch; the solved curves are carried by it.
+                 smooth profile spanning the patch (mid-bone to mid-bone); the solved curves
+                 are carried by it.
                  Keeps the joint's volume and does not fold.
   PLAIN          the paper as written: key rings and tangents move rigidly with their
                  bones, forces are transformed, the ODE is solved in world space.
@@ -32,18 +33,27 @@ class RigError(ValueError):
     """Raised for input that cannot be bound."""
 
 
-def profile(u, joint_u, width: float) -> np.ndarray:
-    """Blend weight of the child bone along a patch: 0 at u = 0, 1/2 at the joint, 1 at u = 1.
+PROFILE = 1  # the blend profile rigs are bound with now (stored with each rig)
 
-    u is remapped by a power law so that the joint sits at 1/2, then a smoothstep of
-    the given width (1 = the whole patch) gives a C1 weight with zero slope at the ends.
+
+def profile(u, joint_u, width: float, version: int = PROFILE) -> np.ndarray:
+    """Blend weight of the child bone along a patch: 0 at u = 0, 1 at u = 1, C1 with zero
+    slope at both ends (a smoothstep).
+
+    Version 1: the smoothstep runs in u (arc length along the patch), so the turn is spread
+    evenly over both sides of a joint that is off the patch's middle; a width below 1
+    shrinks the ramp towards the joint.  Version 0 (rigs bound before version 1 existed):
+    u is first remapped by a power law that puts the joint at weight 1/2, which crowds the
+    turn into the shorter side and folds it sooner.
     """
     u = np.clip(np.asarray(u, float), 0.0, 1.0)
     ju = np.clip(np.asarray(joint_u, float), 0.05, 0.95)
-    gamma = np.log(0.5) / np.log(ju)
-    t = u ** gamma
     w = max(float(width), 1e-3)
-    t = np.clip((t - 0.5) / w + 0.5, 0.0, 1.0)
+    if version == 0:
+        t = u ** (np.log(0.5) / np.log(ju))
+        t = np.clip((t - 0.5) / w + 0.5, 0.0, 1.0)
+    else:
+        t = np.clip((u - ju) / w + ju, 0.0, 1.0)
     return t * t * (3.0 - 2.0 * t)
 
 
@@ -56,6 +66,7 @@ class Rig:
     D_bind: float               # flexural rigidity the force fields were computed with
     formulation: str = "JOINT_FRAME"
     blend_width: float = 1.0
+    profile_version: int = PROFILE  # blend profile version (see profile())
     model: str = "LINEAR"
     limit: float = 0.0          # extrapolation: largest theta / theta_a (0 = none)
     layout: lay.Layout = field(init=False, repr=False)
@@ -171,7 +182,7 @@ class Rig:
 
     def weights(self, patch: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Child-bone weight at parameter u of each patch (the blend profile)."""
-        return profile(u, self.layout.joint_u[patch], self.blend_width)
+        return profile(u, self.layout.joint_u[patch], self.blend_width, self.profile_version)
 
     def frame_maps(self, Mrel: np.ndarray, rv: np.ndarray):
         """The four per-patch affine maps A0..A3 (P, 4, 12) of the joint frames, and phi (P,).
@@ -286,6 +297,7 @@ class Rig:
             "rest_rings": self.rest_rings, "heads": np.asarray(self.heads, float),
             "tails": np.asarray(self.tails, float), "rest_pose": self.rest_pose,
             "D_bind": np.array([self.D_bind]), "blend_width": np.array([self.blend_width]),
+            "profile": np.array([self.profile_version], dtype=np.int32),
             "limit": np.array([self.limit]),
             "formulation": np.array([FORMULATIONS.index(self.formulation)], dtype=np.int32),
             "model": np.array([MODELS.index(self.model)], dtype=np.int32),
@@ -304,7 +316,8 @@ class Rig:
             tails=np.asarray(d["tails"], float).reshape(nb, 3),
             rest_pose=np.asarray(d["rest_pose"], float).reshape(nb, 4, 4),
             D_bind=float(d["D_bind"][0]), formulation=FORMULATIONS[int(d["formulation"][0])],
-            blend_width=float(d["blend_width"][0]))
+            blend_width=float(d["blend_width"][0]),
+            profile_version=int(d["profile"][0]) if "profile" in d else 0)
         rig.rest_force = np.asarray(d["rest_force"], float).reshape(rig.rest_force.shape)
         rig.key_tan = np.asarray(d["key_tan"], float).reshape(rig.key_tan.shape)
         rig.d_key_pos = np.asarray(d["d_key_pos"], float).reshape(rig.key_pos.shape)

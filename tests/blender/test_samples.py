@@ -107,3 +107,35 @@ def test_main_job_writes_contact_sheets_with_distinct_panels(addon, tmp_path):
         # something was drawn: not a blank background
         assert tiles[0].std() > 0.02
         assert list((tmp_path / name).glob("frame_*.png"))
+
+
+def _self_intersections(skin):
+    """Pairs of skin faces that cross each other (faces sharing a vertex excluded)."""
+    from mathutils.bvhtree import BVHTree
+    verts = scenes.skin_vertices(skin)
+    polys = [tuple(p.vertices) for p in skin.data.polygons]
+    tree = BVHTree.FromPolygons([tuple(v) for v in verts], polys)
+    return sum(1 for i, j in tree.overlap(tree) if i < j and not set(polys[i]) & set(polys[j]))
+
+
+@pytest.mark.parametrize("name, curve, bone, sign", [
+    ("fingers", "Middle.curves", "Middle.middle", -1.0),
+    ("horse_front_leg", "FrontLeg.rest", "cannon", 1.0),
+    ("horse_rear_leg", "RearLeg.rest", "cannon", -1.0),
+])
+def test_sample_joint_bends_to_120_degrees_without_folding(addon, name, curve, bone, sign):
+    import math
+    scene = _open(name)
+    skin = next(s for s in _skins(scene) if s.odeskin.curve.name == curve)
+    arm = skin.odeskin.armature
+    arm.animation_data_clear()
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "XYZ"
+        pb.rotation_euler = (0.0, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    assert _self_intersections(skin) == 0
+    for deg in (90, 120):
+        arm.pose.bones[bone].rotation_euler = (sign * math.radians(deg), 0.0, 0.0)
+        bpy.context.view_layer.update()  # the handler rebuilds the skin for the new pose
+        assert not skin.odeskin.status.startswith("Error"), skin.odeskin.status
+        assert _self_intersections(skin) == 0, (name, deg)

@@ -167,6 +167,43 @@ def test_storage_round_trip_is_identical():
     assert np.array_equal(Evaluator(rig, 3).evaluate(p), Evaluator(back, 3).evaluate(p))
 
 
+@settings(max_examples=60, deadline=None)
+@given(ju=st.floats(0.05, 0.95), width=st.floats(0.05, 1.0))
+def test_blend_profile_turns_no_faster_than_a_smoothstep_over_its_ramp(ju, width):
+    """Rings fold on the inside of a bend where the turn per unit length peaks, so the profile
+    must not crowd the turn into the shorter side of an off-centre joint: its slope stays at the
+    1.5 / ramp-length of a smoothstep wherever the joint sits; 0 -> 1 monotone, C1 at the ends."""
+    from odeskin.core.rig import profile
+    u = np.linspace(0.0, 1.0, 4001)
+    w = profile(u, ju, width)
+    slope = np.gradient(w, u)
+    assert w[0] == 0.0 and w[-1] == 1.0 and np.all(np.diff(w) >= -1e-12)
+    assert slope.max() <= 1.5 / width * (1 + 1e-3)
+    assert abs(slope[0]) < 1e-2 and abs(slope[-1]) < 1e-2
+    if abs(ju - 0.5) >= 0.2 and width == 1.0:
+        # the version bound before: the joint forced to 1/2 steepens the short side
+        assert np.gradient(profile(u, ju, width, version=0), u).max() > 1.6
+
+
+def test_rigs_stored_before_the_profile_version_keep_their_profile():
+    rings, h, t, m = limb(2)
+    rings = rings.copy()
+    rig = Rig(rings, h, t, m, D_bind=1.0)
+    d = {k: np.asarray(v).reshape(-1) for k, v in rig.to_arrays().items()}
+    assert int(d["profile"][0]) == 1
+    old = dict(d)
+    del old["profile"]
+    back = Rig.from_arrays(old)
+    assert back.profile_version == 0
+    # a joint off its patch's middle (bones 1.0 and 0.6 long) tells the two profiles apart
+    rings2, h2, t2, m2 = demo.tube([1.0, 0.6], n_rings=17, n_points=24, radius=0.15, bulge=0.35)
+    new_rig = Rig(rings2, h2, t2, m2, D_bind=1.0)
+    old_rig = Rig(rings2, h2, t2, m2, D_bind=1.0, profile_version=0)
+    p = demo.bend_pose(m2, h2, [0, 1.5])
+    a, b = Evaluator(new_rig, 2).evaluate(p), Evaluator(old_rig, 2).evaluate(p)
+    assert np.abs(a - b).max() > 1e-3 * new_rig.size
+
+
 @pytest.mark.parametrize("bad, msg", [
     (lambda r: r[:3], "at least 4"),
     (lambda r: r[:, :2], "at least 3 points"),
