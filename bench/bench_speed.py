@@ -1,5 +1,6 @@
 """scene.frame_set per frame, end to end, with the bones animated: odeskin against Blender's
-Armature modifier (linear blend and dual quaternion) on meshes of equal vertex count.
+Armature modifier (linear blend and dual quaternion) on meshes of equal vertex count; where
+odeskin's frame goes; and the same frame in a scene crowded with other objects.
 
     python bench/bench_speed.py [--frames 60] [--repeat 3]
 """
@@ -14,6 +15,7 @@ from common import (Evaluator, Rig, add_armature_modifier, bpy, demo, falloff_we
                     grid_mesh, lay, make_armature, make_curve, markdown)
 
 SUBDIVISIONS = (8, 32, 128)  # 17 rings x 64 points -> 8,256 / 32,832 / 131,136 vertices
+CROWD = 1000  # other objects in the scene for the last table
 
 
 def animate(arm, names, frames):
@@ -86,6 +88,7 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args(argv)
     rows, parts = [], []
+    nv0 = (SUBDIVISIONS[0] * 16 + 1) * 64
     for sub in SUBDIVISIONS:
         ms = {}
         for kind in ("none", "lbs", "dqs", "odeskin"):
@@ -103,10 +106,20 @@ def main(argv=None):
     print("\n### frame_set, ms per frame (best of %d runs of %d frames)\n" % (a.repeat, a.frames))
     print(markdown(["vertices", "no deformer", "Armature LBS", "Armature DQS", "odeskin",
                     "odeskin / LBS", "odeskin / DQS"], rows))
+    crowd = []
+    for kind in ("none", "lbs", "dqs", "odeskin"):
+        scene, ob, arm, names = setup(SUBDIVISIONS[0], kind, a.frames)
+        for i in range(CROWD):
+            scene.collection.objects.link(bpy.data.objects.new(f"Empty{i}", None))
+        crowd.append(time_frames(scene, a.frames, a.repeat))
+    print(f"  measured a scene with {CROWD:,} other objects", flush=True)
     print("\n### where odeskin's frame goes, ms\n")
     print(markdown(["vertices", "frame_set", "odeskin handler", "of which: read bones",
                     "force model + solve", "mesh write and the rest", "outside the handler (depsgraph)"],
                    parts))
+    print(f"\n### frame_set in a scene with {CROWD:,} other objects (empties), {nv0:,} skin vertices, ms\n")
+    print(markdown(["no deformer", "Armature LBS", "Armature DQS", "odeskin", "odeskin - no deformer"],
+                   [[f"{t:.3f}" for t in crowd] + [f"{crowd[3] - crowd[0]:.3f}"]]))
 
 
 if __name__ == "__main__":

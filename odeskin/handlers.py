@@ -17,9 +17,9 @@ def _run(scene, depsgraph, only_armatures=None):
         return
     _busy = True
     try:
-        for ob in scene.objects:
+        for ob in skin_mod.skins_in(scene):
             try:
-                if not skin_mod.is_skin(ob) or not ob.odeskin.live:
+                if not ob.odeskin.live:
                     continue
                 arm = ob.odeskin.armature
                 if only_armatures is not None and (arm is None or arm.name not in only_armatures):
@@ -43,8 +43,9 @@ def on_depsgraph_update_post(scene, depsgraph=None):
     if _busy or depsgraph is None:
         return
     try:
-        names = {u.id.original.name for u in depsgraph.updates
-                 if isinstance(u.id, bpy.types.Object) and u.id.type == "ARMATURE"}
+        objects = [u.id.original for u in depsgraph.updates if isinstance(u.id, bpy.types.Object)]
+        names = {o.name for o in objects if o.type == "ARMATURE"}
+        skin_mod.notice_skins(o for o in objects if o.type == "MESH")
     except Exception:
         return
     if names:
@@ -54,6 +55,11 @@ def on_depsgraph_update_post(scene, depsgraph=None):
 @persistent
 def on_load_post(*_args):
     skin_mod.clear_cache()
+
+
+@persistent
+def on_undo_redo(*_args):
+    skin_mod.forget_skins()
 
 
 @persistent
@@ -70,6 +76,8 @@ _HANDLERS = (
     ("frame_change_post", on_frame_change_post),
     ("depsgraph_update_post", on_depsgraph_update_post),
     ("load_post", on_load_post),
+    ("undo_post", on_undo_redo),
+    ("redo_post", on_undo_redo),
     ("render_init", on_render_init),
 )
 

@@ -265,3 +265,33 @@ def test_undo_after_bake_rebuild_and_unbind(rig):
         assert check(bpy.data.objects.get("LimbRings.skin"))
         bpy.context.scene.frame_set(9)
         assert bpy.data.objects["LimbRings.skin"].odeskin.status.startswith("Bound")
+
+
+def test_copied_and_deleted_skins_are_followed(rig):
+    arm, curve, names, skin = rig
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    rest = scenes.skin_vertices(skin)
+    # a copy made while an unrelated object goes (the file's object count stays the same)
+    spare = bpy.data.objects.new("Spare", None)
+    scene.collection.objects.link(spare)
+    scene.frame_set(1)
+    copy = skin.copy()
+    copy.data = skin.data.copy()
+    copy.name = "SkinCopy"
+    bpy.data.objects.remove(spare)
+    scene.collection.objects.link(copy)
+    bpy.context.view_layer.update()
+    scene.frame_set(14)
+    moved = scenes.skin_vertices(skin)
+    assert np.abs(moved - rest).max() > 0.1
+    assert np.abs(scenes.skin_vertices(copy) - moved).max() <= 1e-6
+    # the original deleted: the copy goes on following the bones
+    mesh = skin.data
+    bpy.data.objects.remove(skin)
+    bpy.data.meshes.remove(mesh)
+    scene.frame_set(20)
+    assert not copy.odeskin.status.startswith("Error"), copy.odeskin.status
+    assert np.abs(scenes.skin_vertices(copy) - moved).max() > 1e-3
+    scene.frame_set(1)
+    assert np.abs(scenes.skin_vertices(copy) - rest).max() <= 1e-6
