@@ -5,6 +5,7 @@
 1. Joint quality on a two-bone limb at 30-150 degree bends and a 90 degree twist: volume ratio,
    smallest cross-section area ratio near the joint, intersecting triangle pairs (mathutils
    BVH overlap, neighbouring faces excluded), deviation from the rest rings at rest.
+   The horse samples as shipped: deviation from their sculpted final/adjacent rings at that pose.
 2. Held-out poses on a limb whose true skin is analytic at every angle (a flexor bulge that
    grows and a crease that deepens with the bend): odeskin sees only rest + final (interpolation)
    or rest + a 20 degree adjacent skin (extrapolation); RMS and max error at other angles.
@@ -176,6 +177,75 @@ def quality(limb):
             f"skin radius {radius.min() * 1000:.0f}-{radius.max() * 1000:.0f} mm, "
             f"limb length {sum(arm.data.bones[n].length for n in names):.2f} m")
     return objs, table, poses, rest_dev, arm, names, info
+
+
+SCULPTED = {  # sample: (rest curves, sculpted curves, model, frame of the sculpted pose)
+    "horse_front_leg": ("FrontLeg.rest", "FrontLeg.final", "final", 40),
+    "horse_rear_leg": ("RearLeg.rest", "RearLeg.adjacent", "adjacent", 10),
+}
+
+
+def sculpted_deviation(name):
+    """Largest deviation from the rest rings at rest and from the sculpted final/adjacent rings
+    at their pose, on a sample as shipped (its own model and animation), with the Armature
+    modifier's rows built on the same rest skin."""
+    from common import enable_addon
+    from odeskin import adapter, skin as skin_mod
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
+    enable_addon()
+    rest_name, target_name, what, frame = SCULPTED[name]
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    curve = bpy.data.objects[rest_name]
+    skin = next(o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound and o.odeskin.curve == curve)
+    for o in bpy.data.objects:
+        if o.type == "MESH" and o != skin:
+            o.odeskin.live = False
+    arm = skin.odeskin.armature
+    names = skin.odeskin.bound_chain.split("\n")
+    Mp = len(curve.data.splines[0].points)
+    sub = skin.odeskin.subdivisions
+    ev = skin_mod._evaluator(skin)
+    rest = grid(skin, Mp)
+    flip = lay.outward_flip(ev.rig.rest_rings)
+    W = falloff_weights(ev.rig, ev)
+    objs = {f"odeskin ({skin.odeskin.model.lower()} model, default)": skin}
+    for label, preserve, auto in (("Armature LBS, automatic weights", False, True),
+                                  ("Armature DQS, automatic weights", True, True),
+                                  ("Armature LBS, odeskin's falloff weights", False, False),
+                                  ("Armature DQS, odeskin's falloff weights", True, False)):
+        ob = grid_mesh(label, rest, ev.n_rows, Mp, flip)
+        if auto:
+            auto_weights(ob, arm).use_deform_preserve_volume = preserve
+        else:
+            add_armature_modifier(ob, arm, names, W, preserve)
+        objs[label] = ob
+    scene.frame_set(1)
+    rest_rings = adapter.read_rings(curve)
+    at_rest = {k: float(np.abs(grid(o, Mp)[::sub] - rest_rings).max()) for k, o in objs.items()}
+    scene.frame_set(frame)
+    target = adapter.read_rings(bpy.data.objects[target_name])
+    at_target = {k: float(np.abs(grid(o, Mp)[::sub] - target).max()) for k, o in objs.items()}
+    length = sum(arm.data.bones[n].length for n in names)
+    return what, frame, length, at_rest, at_target
+
+
+def sculpted_table(results):
+    header, cols = ["deformer"], []
+    for name, (what, frame, length, at_rest, at_target) in results.items():
+        header += [f"{name}: rest", f"{name}: {what} (frame {frame})"]
+        cols.append((at_rest, at_target))
+    labels = list(next(iter(results.values()))[3])
+    # the odeskin row's label names the model, which differs per sample
+    rows = []
+    for i in range(len(labels)):
+        row = []
+        for at_rest, at_target in cols:
+            k = list(at_rest)[i]
+            row += [f"{at_rest[k] * 1000:.2f}", f"{at_target[k] * 1000:.2f}"]
+        rows.append(["odeskin (the sample's model, default)" if i == 0 else labels[i]] + row)
+    return ("#### Largest deviation from the rest rings at rest and from the sculpted rings at their "
+            "pose (mm)\n\n" + markdown(header, rows))
 
 
 def quality_tables(table, poses, rest_dev):
@@ -447,6 +517,9 @@ def main(argv=None):
         print(f"\n### Joint quality, {sample} sample, {SAMPLE_JOINTS[sample][1]} joint ({s_info})\n")
         print(quality_tables(s_table, s_poses, s_dev))
         sample_tables[sample] = s_table
+    sculpted = {name: sculpted_deviation(name) for name in SCULPTED}
+    print("\n### Sculpted poses of the horse samples (each with its own model and animation)\n")
+    print(sculpted_table(sculpted))
     results = held_out()
     print("\n### Held-out poses\n")
     print(held_out_tables(results))

@@ -18,6 +18,8 @@ def tables():
     q = (RESULTS / "quality.md").read_text()
     return {
         "joints": section(q, "#### Volume change", "### Joint quality, fingers"),
+        "sculpted": section(q, "#### Largest deviation from the rest rings at rest and from the sculpted",
+                            "### Held-out poses"),
         "held_out": section(q, "#### Interpolation: RMS", "wrote "),
         "speed": (RESULTS / "speed.md").read_text().strip().replace("### ", "#### "),
         "scale": section((RESULTS / "scale.md").read_text(), "| bind", "\n\n"),
