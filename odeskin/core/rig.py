@@ -106,7 +106,7 @@ class Rig:
             C = np.cross(np.eye(3)[i], np.eye(3))  # rows e_i x e_j: the columns of [e_i]x
             E[:, i, :3, :3] = C.T
             E[:, i, :3, 3] = -(L.joint_point @ C)
-        self._skew_basis = E
+        self._skew_basis = E.reshape(L.n_patches, 3, 16)
         self.key_pos = self.rest_rings[L.key_rings]
         self.key_tan = lay.tangents(self.rest_rings, L.s, L.key_rings)
         self.rest_force = self._invert(self.rest_rings[L.slot_ring], self.key_pos, self.key_tan)
@@ -194,9 +194,9 @@ class Rig:
         """
         L = self.layout
         jrv = rv[self._patch_rv]  # zero for patches inside one bone
-        phi = np.sqrt(np.einsum("pi,pi->p", jrv, jrv))
+        phi = np.sqrt((jrv * jrv).sum(axis=1))
         k = jrv / np.maximum(phi, 1e-300)[:, None]
-        Kh = np.einsum("pi,pimn->pmn", k, self._skew_basis)
+        Kh = (k[:, None, :] @ self._skew_basis).reshape(-1, 4, 4)
         Ma = Mrel[L.patch_parent, :3, :]
         G = np.empty((len(phi), 4, 3, 4))
         G[:, 0] = Ma

@@ -22,10 +22,10 @@ def log_rotation(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (axis * angle) of rotation matrices R (..., 3, 3)."""
     R = np.asarray(R, float)
     w = R[..., _AXIS_I, _AXIS_J] - R[..., _AXIS_J, _AXIS_I]  # 2 sin(angle) * axis
-    s2 = np.sqrt(np.einsum("...i,...i->...", w, w))
-    angle = np.arctan2(s2, np.trace(R, axis1=-2, axis2=-1) - 1.0)
-    scale = np.divide(angle, s2, out=np.full_like(angle, 0.5), where=s2 > 0)
-    rv = w * scale[..., None]
+    s2 = np.sqrt((w * w).sum(axis=-1))
+    angle = np.arctan2(s2, R.trace(axis1=-2, axis2=-1) - 1.0)
+    # angle / (2 sin angle) -> 1/2 as the angle -> 0 (and w = 0 at exactly 0)
+    rv = w * (angle / np.maximum(s2, 1e-300))[..., None]
     # Near pi the antisymmetric part vanishes: take the axis from R + I.
     near_pi = angle > np.pi - 1e-4
     if near_pi.any():
