@@ -318,6 +318,21 @@ def corrective_key(ob, arm, names, W, target_grid, name):
     return key
 
 
+def drive_by_joint_angle(key, arm, bone, sculpt_deg, clamp):
+    """Drive a corrective key by the joint's bend, as a rigger would: angle / sculpt angle."""
+    fc = key.driver_add("value")
+    drv = fc.driver
+    drv.type = "SCRIPTED"
+    var = drv.variables.new()
+    var.name, var.type = "bend", "TRANSFORMS"
+    t = var.targets[0]
+    t.id, t.bone_target = arm, bone
+    t.transform_type, t.transform_space = "ROT_X", "LOCAL_SPACE"
+    ratio = f"bend / {math.radians(sculpt_deg)!r}"
+    drv.expression = f"min(max({ratio}, 0.0), 1.0)" if clamp else f"max({ratio}, 0.0)"
+    return fc
+
+
 def held_out():
     fresh()
     arm, names = make_armature(list(LENGTHS))
@@ -367,6 +382,8 @@ def held_out():
     set_pose(arm, names, THETA_A)
     ka = corrective_key(twins["Armature LBS + corrective key (adjacent)"], arm, names, W,
                         truth(s_out, THETA_A, axis), "Adjacent")
+    drive_by_joint_angle(kf, arm, names[1], THETA_F, clamp=True)
+    drive_by_joint_angle(ka, arm, names[1], THETA_A, clamp=False)
     results = {}
     for which, angles, sculpt in (("interpolation", (0.0,) + HELD_INTERP + (THETA_F,), THETA_F),
                                   ("extrapolation", (0.0, THETA_A) + HELD_EXTRAP, THETA_A)):
@@ -378,15 +395,13 @@ def held_out():
         key = kf if which == "interpolation" else ka
         res = {k: {} for k in rows}
         for th in angles:
-            # the key's value, as a driver on the joint angle would set it
-            ratio = th / sculpt
-            key.value = min(ratio, 1.0) if which == "interpolation" else ratio
-            set_pose(arm, names, th)
+            set_pose(arm, names, th)  # the key follows through its driver
+            want_value = min(th / sculpt, 1.0) if which == "interpolation" else th / sculpt
+            assert abs(key.value - want_value) < 1e-5, (key.value, want_value)
             want = truth(s_out, th, axis)
             for k, o in rows.items():
                 err = np.linalg.norm(grid(o) - want, axis=-1)
                 res[k][th] = (float(np.sqrt(np.mean(err ** 2))), float(err.max()))
-        key.value = 0.0
         results[which] = (angles, res)
     set_pose(arm, names)
     return results
