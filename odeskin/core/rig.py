@@ -270,24 +270,32 @@ class Rig:
         self.model = model
         self.limit = float(limit)
 
-    def ratios(self, rv: np.ndarray):
-        """theta / theta_f per patch and per key ring for the current joint rotations."""
-        L = self.layout
+    def joint_ratios(self, rv: np.ndarray) -> np.ndarray:
+        """theta / theta_f (theta_a) per joint, clamped as the model says; zero for LINEAR."""
         if self.model == "LINEAR":
-            return np.zeros(L.n_patches), np.zeros(len(L.key_rings))
+            return np.zeros(len(rv))
         th = self.joint_theta
         valid = th > MIN_TARGET_ANGLE
-        signed = np.einsum("ij,ij->i", rv, self.joint_axis)
+        signed = (rv * self.joint_axis).sum(axis=1)
         r = np.where(valid, signed / np.where(valid, th, 1.0), 0.0)
         dominant = int(np.argmax(th))
         r = np.where(valid, r, r[dominant])
         hi = 1.0 if self.model == "INTERPOLATION" else (self.limit if self.limit > 0 else np.inf)
-        r = np.clip(r, 0.0, hi)
+        return np.clip(r, 0.0, hi)
+
+    def spread(self, r: np.ndarray):
+        """Per-patch and per-key-ring ratios from per-joint ones (a key ring shared by two
+        patches takes the mean of theirs); linear in r."""
+        L = self.layout
         pr = r[np.maximum(L.patch_joint, 0)]
         kr = np.empty(len(L.key_rings))
         kr[0], kr[-1] = pr[0], pr[-1]
         kr[1:-1] = 0.5 * (pr[:-1] + pr[1:])
         return pr, kr
+
+    def ratios(self, rv: np.ndarray):
+        """theta / theta_f per patch and per key ring for the current joint rotations."""
+        return self.spread(self.joint_ratios(rv))
 
     # ------------------------------------------------------------ storage
     def to_arrays(self) -> dict:
@@ -390,27 +398,61 @@ class Evaluator:
         self._at_sin, self._at_cos = at[:, 1], at[:, 2]
         self._static_local = None
         self._static_D = None
+        self._basis = None  # built on first use (joint-frame formulation)
 
     @property
     def n_rows(self) -> int:
         return len(self.sampling.row_u)
 
-    def _solve(self, B, T, F, D, coordinate_major: bool = False):
-        """C = Hm B + Hd T + (1/D) A F for all curves at once: (rows, points, 3), or
-        (rows, 3, points) with `coordinate_major`."""
+    def _solve(self, B, T, F, D):
+        """C = Hm B + Hd T + (1/D) A F for all curves at once: (rows, points, 3)."""
         stacked = np.concatenate([B, T, F / D], axis=0)  # (n, points, 3)
         n, M = stacked.shape[:2]
-        if coordinate_major:
-            stacked = stacked.transpose(0, 2, 1)
-        stacked = np.ascontiguousarray(stacked, dtype=self.dtype).reshape(n, 3 * M)
-        C = self.W @ stacked
-        return C.reshape((self.n_rows, 3, M) if coordinate_major else (self.n_rows, M, 3))
+        return (self.W @ stacked.reshape(n, 3 * M).astype(self.dtype)).reshape(self.n_rows, M, 3)
 
-    def _homogeneous(self, local):
-        """(rows, 4, points) with a row of ones: frames apply as one batched product."""
-        out = np.ones((local.shape[0], 4, local.shape[2]), dtype=self.dtype)
-        out[:, :3] = local
-        return out
+    def _curve_basis(self):
+        """The joint-frame models' local curves are affine in 1/D and in the joints' ratios r:
+        local = G0 + F0 / D + sum_j r_j (Gj + Fj / D), with G the key-ring (Hermite) part and
+        F the force part of the solve.  Rows of the returned (parts, rows * 4 * points) basis,
+        coordinate-major with a fourth row of ones on G0 (homogeneous); and the joints used."""
+        rig, L = self.rig, self.rig.layout
+        nr, M = self.n_rows, self.M
+
+        def cm(A, X):  # A (rows, n) times X (n, points, 3) -> (rows, 3, points)
+            return (A @ X.reshape(len(X), -1)).reshape(nr, M, 3).transpose(0, 2, 1)
+
+        parts = [cm(self.Hm, rig.key_pos) + cm(self.Hd, rig.key_tan), cm(self.Ag, rig.rest_force)]
+        joints = []
+        for j in range(len(rig.rest_pose)):
+            e = np.zeros(len(rig.rest_pose))
+            e[j] = 1.0
+            pr, kr = rig.spread(e)
+            if not np.any(kr) and not np.any(pr):
+                continue
+            sr = pr[L.slot_patch]
+            parts.append(cm(self.Hm, kr[:, None, None] * rig.d_key_pos)
+                         + cm(self.Hd, kr[:, None, None] * rig.d_key_tan))
+            parts.append(cm(self.Ag, sr[:, None, None] * rig.d_force))
+            joints.append(j)
+        basis = np.zeros((len(parts), nr, 4, M), dtype=self.dtype)
+        for i, part in enumerate(parts):
+            basis[i, :, :3] = part
+        basis[0, :, 3] = 1.0
+        return basis.reshape(len(parts), -1), np.array(joints, dtype=int)
+
+    def _local(self, r, D):
+        """Local curves (rows, 4, points), homogeneous, for joint ratios r and rigidity D."""
+        rig = self.rig
+        key = (rig.model, id(rig.key_pos), id(rig.key_tan), id(rig.rest_force),
+               id(rig.d_key_pos), id(rig.d_key_tan), id(rig.d_force))
+        if self._basis is None or self._basis[0] != key:  # built once per bound target
+            self._basis = (key,) + self._curve_basis()
+        _, basis, joints = self._basis
+        c = np.empty(len(basis), dtype=self.dtype)
+        c[0], c[1] = 1.0, 1.0 / D
+        c[2::2] = r[joints]
+        c[3::2] = r[joints] / D
+        return (c @ basis).reshape(self.n_rows, 4, self.M)
 
     def evaluate(self, pose, D: float | None = None) -> np.ndarray:
         """Skin positions (rows, M, 3), C-contiguous, for bone matrices `pose` (nb, 4, 4)."""
@@ -420,24 +462,22 @@ class Evaluator:
         if not np.isfinite(D) or D <= 0:
             raise RigError("flexural rigidity must be positive")
         Mrel, rv = rig.motion(pose)
-        static = rig.model == "LINEAR" and rig.formulation == "JOINT_FRAME"
-        if static and self._static_local is not None and self._static_D == D:
-            local_h = self._static_local  # the linear model's local curves do not change
-        else:
+        if rig.formulation == "PLAIN":
             pr, kr = rig.ratios(rv)
             sr = pr[L.slot_patch]
-            B = rig.key_pos + kr[:, None, None] * rig.d_key_pos
-            T = rig.key_tan + kr[:, None, None] * rig.d_key_tan
-            F = rig.rest_force + sr[:, None, None] * rig.d_force
-            if rig.formulation == "PLAIN":
-                kb = L.key_bone
-                B = tf.apply(Mrel[kb], B)
-                T = tf.rotate(Mrel[kb, :3, :3], T)
-                F = tf.rotate(rig.slot_force_matrices(Mrel), F)
-                return self._solve(B, T, F, D)
-            local_h = self._homogeneous(self._solve(B, T, F, D, coordinate_major=True))
-            if static:
-                self._static_local, self._static_D = local_h, D
+            kb = L.key_bone
+            B = tf.apply(Mrel[kb], rig.key_pos + kr[:, None, None] * rig.d_key_pos)
+            T = tf.rotate(Mrel[kb, :3, :3], rig.key_tan + kr[:, None, None] * rig.d_key_tan)
+            F = tf.rotate(rig.slot_force_matrices(Mrel),
+                          rig.rest_force + sr[:, None, None] * rig.d_force)
+            return self._solve(B, T, F, D)
+        if rig.model == "LINEAR":
+            if self._static_D != (D, id(rig.rest_force)):  # the linear model's curves stay
+                self._static_local = self._local(np.zeros(len(rv)), D)
+                self._static_D = (D, id(rig.rest_force))
+            local_h = self._static_local
+        else:
+            local_h = self._local(rig.joint_ratios(rv), D)
         # frame of every row: C @ G, C holding (1, sin, 1 - cos, w) in the row's patch block
         G, phi = rig.frame_maps(Mrel, rv)
         ang = self.row_w * phi[self.sampling.row_patch]
