@@ -122,6 +122,22 @@ def sample_limb(name):
                 bone=names.index(bone), sign=sign)
 
 
+def armature_twins(rest, ev, Mp, flip, arm, names, W):
+    """The Armature modifier rows on the rest skin: LBS and DQS, automatic and falloff weights."""
+    objs = {}
+    for label, preserve, auto in (("Armature LBS, automatic weights", False, True),
+                                  ("Armature DQS, automatic weights", True, True),
+                                  ("Armature LBS, odeskin's falloff weights", False, False),
+                                  ("Armature DQS, odeskin's falloff weights", True, False)):
+        ob = grid_mesh(label, rest, ev.n_rows, Mp, flip)
+        if auto:
+            auto_weights(ob, arm).use_deform_preserve_volume = preserve
+        else:
+            add_armature_modifier(ob, arm, names, W, preserve)
+        objs[label] = ob
+    return objs
+
+
 def quality(limb):
     from odeskin import skin as skin_mod
     arm, names, curve = limb["arm"], limb["names"], limb["curve"]
@@ -140,17 +156,7 @@ def quality(limb):
     rest = grid(objs["odeskin joint frame (default)"], Mp)
     flip = lay.outward_flip(rig.rest_rings)
     W = falloff_weights(rig, ev)
-    for label, preserve, auto in (("Armature LBS, automatic weights", False, True),
-                                  ("Armature DQS, automatic weights", True, True),
-                                  ("Armature LBS, odeskin's falloff weights", False, False),
-                                  ("Armature DQS, odeskin's falloff weights", True, False)):
-        ob = grid_mesh(label, rest, ev.n_rows, Mp, flip)
-        if auto:
-            mod = auto_weights(ob, arm)
-            mod.use_deform_preserve_volume = preserve
-        else:
-            add_armature_modifier(ob, arm, names, W, preserve)
-        objs[label] = ob
+    objs.update(armature_twins(rest, ev, Mp, flip, arm, names, W))
     set_pose(arm, names, bone=bone)
     ref = {k: grid(o, Mp) for k, o in objs.items()}
     tris = triangles(ev.n_rows, Mp)
@@ -210,16 +216,7 @@ def sculpted_deviation(name):
     flip = lay.outward_flip(ev.rig.rest_rings)
     W = falloff_weights(ev.rig, ev)
     objs = {f"odeskin ({skin.odeskin.model.lower()} model, default)": skin}
-    for label, preserve, auto in (("Armature LBS, automatic weights", False, True),
-                                  ("Armature DQS, automatic weights", True, True),
-                                  ("Armature LBS, odeskin's falloff weights", False, False),
-                                  ("Armature DQS, odeskin's falloff weights", True, False)):
-        ob = grid_mesh(label, rest, ev.n_rows, Mp, flip)
-        if auto:
-            auto_weights(ob, arm).use_deform_preserve_volume = preserve
-        else:
-            add_armature_modifier(ob, arm, names, W, preserve)
-        objs[label] = ob
+    objs.update(armature_twins(rest, ev, Mp, flip, arm, names, W))
     scene.frame_set(1)
     rest_rings = adapter.read_rings(curve)
     at_rest = {k: float(np.abs(grid(o, Mp)[::sub] - rest_rings).max()) for k, o in objs.items()}
