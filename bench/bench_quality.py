@@ -295,23 +295,31 @@ def truth(s, theta_deg, joint_rv_unit):
     return np.einsum("kij,kmj->kmi", R, P - J) + J
 
 
-def corrective_key(ob, arm, names, W, target_grid, name):
-    """A pose-space corrective shape key: target minus LBS, taken back to rest space."""
-    lbs = grid(ob).reshape(-1, 3)
-    dg = bpy.context.evaluated_depsgraph_get()
-    a = arm.evaluated_get(dg)
-    Mrel = np.stack([np.array(a.pose.bones[n].matrix) @ np.linalg.inv(np.array(arm.data.bones[n].matrix_local))
-                     for n in names])
-    blend = np.einsum("vj,jab->vab", W, Mrel[:, :3, :3])
-    delta = np.linalg.solve(blend, (target_grid.reshape(-1, 3) - lbs)[..., None])[..., 0]
+def corrective_key(ob, target_grid, name, probe=1e-3):
+    """A pose-space corrective shape key for the current pose: target minus the deformed skin,
+    taken back to rest space through the modifier's own per-vertex linear map (LBS and DQS both
+    move a vertex by an affine map of its rest position), measured with three probe keys."""
     if ob.data.shape_keys is None:
         ob.shape_key_add(name="Basis")
-    key = ob.shape_key_add(name=name)
     co = np.empty(len(ob.data.vertices) * 3)
     ob.data.vertices.foreach_get("co", co)
-    key.data.foreach_set("co", (co.reshape(-1, 3) + delta).reshape(-1))
+    co = co.reshape(-1, 3)
+    base = grid(ob).reshape(-1, 3)
+    key = ob.shape_key_add(name="probe")
+    key.value = 1.0
+    A = np.empty((len(co), 3, 3))
+    for i in range(3):
+        step = np.zeros(3)
+        step[i] = probe
+        key.data.foreach_set("co", (co + step).reshape(-1))
+        bpy.context.view_layer.update()
+        A[:, :, i] = (grid(ob).reshape(-1, 3) - base) / probe
+    delta = np.linalg.solve(A, (target_grid.reshape(-1, 3) - base)[..., None])[..., 0]
+    key.name = name
+    key.data.foreach_set("co", (co + delta).reshape(-1))
     key.slider_max = 10.0
     key.value = 0.0
+    bpy.context.view_layer.update()
     return key
 
 
@@ -368,28 +376,29 @@ def held_out():
     twins = {}
     for label, preserve in (("Armature LBS (rest only)", False), ("Armature DQS (rest only)", True),
                             ("Armature LBS + corrective key (final)", False),
-                            ("Armature LBS + corrective key (adjacent)", False)):
+                            ("Armature LBS + corrective key (adjacent)", False),
+                            ("Armature DQS + corrective key (final)", True),
+                            ("Armature DQS + corrective key (adjacent)", True)):
         ob = grid_mesh(label, rest, ev.n_rows, M, flip)
         add_armature_modifier(ob, arm, names, W, preserve)
         twins[label] = ob
     s_out = np.linspace(0.0, sum(LENGTHS), ev.n_rows)
-    set_pose(arm, names, THETA_F)
-    kf = corrective_key(twins["Armature LBS + corrective key (final)"], arm, names, W,
-                        truth(s_out, THETA_F, axis), "Final")
-    set_pose(arm, names, THETA_A)
-    ka = corrective_key(twins["Armature LBS + corrective key (adjacent)"], arm, names, W,
-                        truth(s_out, THETA_A, axis), "Adjacent")
-    drive_by_joint_angle(kf, arm, names[1], THETA_F, clamp=True)
-    drive_by_joint_angle(ka, arm, names[1], THETA_A, clamp=False)
+    keys = {}
+    for mode in ("LBS", "DQS"):
+        for which, theta, clamp in (("final", THETA_F, True), ("adjacent", THETA_A, False)):
+            set_pose(arm, names, theta)
+            ob = twins[f"Armature {mode} + corrective key ({which})"]
+            keys[mode, which] = corrective_key(ob, truth(s_out, theta, axis), which.capitalize())
+            drive_by_joint_angle(keys[mode, which], arm, names[1], theta, clamp)
     results = {}
     for which, angles, sculpt in (("interpolation", (0.0,) + HELD_INTERP + (THETA_F,), THETA_F),
                                   ("extrapolation", (0.0, THETA_A) + HELD_EXTRAP, THETA_A)):
         rows = {k: v for k, v in objs.items() if which in k}
         rows.update({k: v for k, v in twins.items() if "rest only" in k})
-        rows["Armature LBS + corrective key"] = twins[
-            "Armature LBS + corrective key (final)" if which == "interpolation"
-            else "Armature LBS + corrective key (adjacent)"]
-        key = kf if which == "interpolation" else ka
+        sculpted = "final" if which == "interpolation" else "adjacent"
+        for mode in ("LBS", "DQS"):
+            rows[f"Armature {mode} + corrective key"] = twins[f"Armature {mode} + corrective key ({sculpted})"]
+        key = keys["LBS", sculpted]
         res = {k: {} for k in rows}
         for th in angles:
             set_pose(arm, names, th)  # the key follows through its driver
