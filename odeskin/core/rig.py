@@ -78,6 +78,7 @@ class Rig:
     d_force: np.ndarray = field(init=False, repr=False)
     joint_axis: np.ndarray = field(init=False, repr=False)
     joint_theta: np.ndarray = field(init=False, repr=False)
+    revision: int = field(init=False, default=0)  # counts set_target() calls (evaluator caches)
 
     # ------------------------------------------------------------------ bind
     def __post_init__(self):
@@ -96,7 +97,6 @@ class Rig:
         self._rest_inv = np.linalg.inv(self.rest_pose)
         self.layout = lay.plan(self.rest_rings, self.heads, self.tails)
         L = self.layout
-        self._spans_joint = (L.patch_parent != L.patch_child)[:, None].astype(float)
         self._joint_h = np.concatenate([L.joint_point, np.ones((L.n_patches, 1))], axis=1)
         # per patch: the joint's row of joint_rotvecs (row 0, always zero, inside one bone)
         self._patch_rv = np.where(L.patch_parent != L.patch_child, L.patch_child, 0)
@@ -269,6 +269,7 @@ class Rig:
         self.joint_theta = theta
         self.model = model
         self.limit = float(limit)
+        self.revision += 1
 
     def joint_ratios(self, rv: np.ndarray) -> np.ndarray:
         """theta / theta_f (theta_a) per joint, clamped as the model says; zero for LINEAR."""
@@ -335,14 +336,11 @@ class Rig:
         rig.joint_theta = np.asarray(d["joint_theta"], float).reshape(-1)
         rig.model = MODELS[int(d["model"][0])]
         rig.limit = float(d["limit"][0])
+        rig.revision += 1
         return rig
 
 
-# skew-symmetric matrix [k]x as flat indices of a 4x4: (0,1)=-k2 (0,2)=k1 (1,2)=-k0 (1,0)=k2 (2,0)=-k1 (2,1)=k0
 _EYE = np.eye(3)
-_SKEW_AT = np.array([1, 2, 6, 4, 8, 9])  # in a flattened 4x4
-_SKEW_FROM = np.array([2, 1, 0, 2, 1, 0])
-_SKEW_SIGN = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
 
 
 def _orthonormal(Q: np.ndarray) -> np.ndarray:
@@ -359,11 +357,13 @@ def _orthonormal(Q: np.ndarray) -> np.ndarray:
 class Evaluator:
     """Per-frame evaluation of a rig at a fixed output resolution.
 
-    All matrices that depend only on the layout and resolution are built once;
-    a frame is one small matrix product (the solve) and, for the joint-frame
-    formulation, one batched 3x4 affine product.  Work arrays are coordinate-major
-    (rows, 3, points) so that both run as dense products.  `dtype=np.float32`
-    halves the work for mesh output; float64 is the default for checking.
+    All matrices that depend only on the layout and resolution are built once.  For the
+    joint-frame formulation the solve itself is precomputed (the local curves are affine in
+    1/D and the joints' ratios), so a frame is the bones' joint frames, one vector-matrix
+    product (none for the linear model) and one batched 3x4 affine product written straight
+    into the (rows, points, 3) output; the plain formulation solves with one matrix product.
+    Work arrays are coordinate-major (rows, 3 or 4, points).  `dtype=np.float32` halves the
+    work for mesh output; float64 is the default for checking.
     """
 
     def __init__(self, rig: Rig, subdivisions: int = 4, dtype=np.float64):
@@ -396,8 +396,8 @@ class Evaluator:
         self._coef.flat[at[:, 0]] = 1.0
         self._coef.flat[at[:, 3]] = self.row_w
         self._at_sin, self._at_cos = at[:, 1], at[:, 2]
-        self._static_local = None
-        self._static_D = None
+        self._static_local = None  # the linear model's local curves, and their cache key
+        self._static_key = None
         self._basis = None  # built on first use (joint-frame formulation)
 
     @property
@@ -443,8 +443,7 @@ class Evaluator:
     def _local(self, r, D):
         """Local curves (rows, 4, points), homogeneous, for joint ratios r and rigidity D."""
         rig = self.rig
-        key = (rig.model, id(rig.key_pos), id(rig.key_tan), id(rig.rest_force),
-               id(rig.d_key_pos), id(rig.d_key_tan), id(rig.d_force))
+        key = (rig.model, rig.revision)
         if self._basis is None or self._basis[0] != key:  # built once per bound target
             self._basis = (key,) + self._curve_basis()
         _, basis, joints = self._basis
@@ -472,9 +471,9 @@ class Evaluator:
                           rig.rest_force + sr[:, None, None] * rig.d_force)
             return self._solve(B, T, F, D)
         if rig.model == "LINEAR":
-            if self._static_D != (D, id(rig.rest_force)):  # the linear model's curves stay
+            if self._static_key != (D, rig.revision):  # the linear model's curves stay
                 self._static_local = self._local(np.zeros(len(rv)), D)
-                self._static_D = (D, id(rig.rest_force))
+                self._static_key = (D, rig.revision)
             local_h = self._static_local
         else:
             local_h = self._local(rig.joint_ratios(rv), D)

@@ -129,6 +129,13 @@ def test_damage_after_bind_is_shown_in_status_and_recovers(limb, capfd):
     pb.scale = (1.0, 1.0, 1.0)
     scene.frame_set(3)
     assert not skin.odeskin.status.startswith("Error")
+    # the skin object itself scaled to zero
+    skin.scale = (0.0, 0.0, 0.0)
+    scene.frame_set(4)
+    assert "scaled to zero" in skin.odeskin.status and skin.name in skin.odeskin.status
+    skin.scale = (1.0, 1.0, 1.0)
+    scene.frame_set(3)
+    assert not skin.odeskin.status.startswith("Error")
     # topology edited by the user
     me = skin.data
     me.vertices.add(3)

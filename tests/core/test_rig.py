@@ -157,6 +157,20 @@ def test_stiffness_scales_the_sculpt():
     assert np.allclose(sculpt_2, sculpt_1 / 2.0, atol=1e-12)
 
 
+@pytest.mark.parametrize("form", FORMS)
+def test_an_evaluator_follows_its_rig_through_set_target(form):
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    ev = Evaluator(rig, 1)
+    pose_f = demo.bend_pose(m, h, [0, 1.0])
+    linear = ev.evaluate(pose_f)  # fills the evaluator's caches for the linear model
+    final = sculpt(linear, h)
+    rig.set_target(final, pose_f, "INTERPOLATION")
+    assert np.abs(ev.evaluate(pose_f) - final).max() <= 1e-9 * rig.size
+    rig.set_target(sculpt(linear, h, amount=0.02), pose_f, "INTERPOLATION")
+    assert np.abs(ev.evaluate(pose_f) - sculpt(linear, h, amount=0.02)).max() <= 1e-9 * rig.size
+
+
 def test_storage_round_trip_is_identical():
     rings, h, t, m = limb(2)
     rig = Rig(rings, h, t, m, D_bind=1.0)
