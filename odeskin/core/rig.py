@@ -423,7 +423,7 @@ class Evaluator:
 
         parts = [cm(self.Hm, rig.key_pos) + cm(self.Hd, rig.key_tan), cm(self.Ag, rig.rest_force)]
         joints = []
-        for j in range(len(rig.rest_pose)):
+        for j in range(len(rig.rest_pose) if rig.model != "LINEAR" else 0):  # no deltas
             e = np.zeros(len(rig.rest_pose))
             e[j] = 1.0
             pr, kr = rig.spread(e)
