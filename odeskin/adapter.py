@@ -1,9 +1,18 @@
 """Blender data <-> numpy: curves to rings, bones to matrices, rig storage, mesh writes."""
 from __future__ import annotations
 
+from itertools import chain as _chain
+
+import mathutils
 import numpy as np
 
 DATA_KEY = "odeskin_rig"
+
+try:  # Blender 5 matrices hand numpy their memory; older ones are sequences of rows
+    memoryview(mathutils.Matrix.Identity(4))
+    _MATRIX_BUFFER = True
+except TypeError:
+    _MATRIX_BUFFER = False
 
 
 class InputError(ValueError):
@@ -108,11 +117,15 @@ def pose_matrices(arm_eval, chain, space=None) -> np.ndarray:
     mw = arm_eval.matrix_world if space is None else space @ arm_eval.matrix_world
     pbs = arm_eval.pose.bones
     try:
-        return np.array([mw @ pbs[n].matrix for n in chain])
+        mats = [mw @ pbs[n].matrix for n in chain]
     except KeyError:
         missing = [n for n in chain if n not in pbs]
         raise InputError(f"armature '{arm_eval.name}' has no bone {', '.join(map(repr, missing))} "
                          "(renamed or deleted?): rename it back or bind again") from None
+    if _MATRIX_BUFFER:
+        return np.array(mats)
+    flat = _chain.from_iterable(_chain.from_iterable(mats))  # rows of each matrix, in order
+    return np.fromiter(flat, float, 16 * len(mats)).reshape(-1, 4, 4)
 
 
 # --------------------------------------------------------------- storage
