@@ -1,7 +1,9 @@
-"""Run every benchmark and save their tables under bench/results/.
+"""Run every benchmark and save their tables under bench/results/ (bench/results/blender-4.5/
+with ODESKIN_BLENDER=4.5).
 
     python bench/run_all.py [core|speed|quality ...]
 """
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -13,11 +15,13 @@ ALL = {"accuracy": "bench_accuracy.py", "core": "bench_core.py", "speed": "bench
 
 def main(argv):
     names = argv or list(ALL)
-    out = HERE / "results"
+    blender = os.environ.get("ODESKIN_BLENDER", "5.3")  # set by ./run
+    out = HERE / "results" if blender == "5.3" else HERE / "results" / f"blender-{blender}"
     out.mkdir(exist_ok=True)
     for n in names:
         print(f"== {n} ==", flush=True)
-        p = subprocess.run([sys.executable, str(HERE / ALL[n])], capture_output=True, text=True)
+        extra = ["--out", str(out)] if n == "quality" else []  # its plots go beside its tables
+        p = subprocess.run([sys.executable, str(HERE / ALL[n]), *extra], capture_output=True, text=True)
         if p.returncode != 0:
             print(p.stdout[-2000:], p.stderr[-4000:])
             raise SystemExit(f"benchmark {n} failed")
