@@ -88,7 +88,6 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args(argv)
     rows, parts = [], []
-    nv0 = (SUBDIVISIONS[0] * 16 + 1) * 64
     for sub in SUBDIVISIONS:
         ms = {}
         for kind in ("none", "lbs", "dqs", "odeskin"):
@@ -103,16 +102,17 @@ def main(argv=None):
                      f"{ms['odeskin']:.3f}", f"{ms['odeskin'] / ms['lbs']:.2f}",
                      f"{ms['odeskin'] / ms['dqs']:.2f}"))
         print(f"  measured {nv:,} vertices", flush=True)
-    print("\n### frame_set, ms per frame (best of %d runs of %d frames)\n" % (a.repeat, a.frames))
-    print(markdown(["vertices", "no deformer", "Armature LBS", "Armature DQS", "odeskin",
-                    "odeskin / LBS", "odeskin / DQS"], rows))
     crowd = []
     for kind in ("none", "lbs", "dqs", "odeskin"):
         scene, ob, arm, names = setup(SUBDIVISIONS[0], kind, a.frames)
+        nv0 = len(ob.data.vertices)
         for i in range(CROWD):
             scene.collection.objects.link(bpy.data.objects.new(f"Empty{i}", None))
         crowd.append(time_frames(scene, a.frames, a.repeat))
     print(f"  measured a scene with {CROWD:,} other objects", flush=True)
+    print("\n### frame_set, ms per frame (best of %d runs of %d frames)\n" % (a.repeat, a.frames))
+    print(markdown(["vertices", "no deformer", "Armature LBS", "Armature DQS", "odeskin",
+                    "odeskin / LBS", "odeskin / DQS"], rows))
     print("\n### where odeskin's frame goes, ms\n")
     print(markdown(["vertices", "frame_set", "odeskin handler", "of which: read bones",
                     "force model + solve", "mesh write and the rest", "outside the handler (depsgraph)"],
