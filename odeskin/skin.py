@@ -199,15 +199,15 @@ def unbind(skin, keep_mesh: bool = False) -> None:
 # -------------------------------------------------------------- evaluate
 class _Live:
     """What a skin's frames need that only changes with a bind or a resolution change."""
-    __slots__ = ("key", "ev", "chain", "topology")
+    __slots__ = ("key", "ev", "chain")
 
-    def __init__(self, key, ev, chain, topology):
-        self.key, self.ev, self.chain, self.topology = key, ev, chain, topology
+    def __init__(self, key, ev, chain):
+        self.key, self.ev, self.chain = key, ev, chain
 
 
 def _live(skin) -> _Live:
     s = skin.odeskin
-    key = (s.bind_id, s.subdivisions, s.use_caps)
+    key = (s.bind_id, s.subdivisions)
     hit = _evaluators.get(skin.name)
     if hit is not None and hit.key == key:
         return hit
@@ -221,8 +221,7 @@ def _live(skin) -> _Live:
     chain = [n for n in s.bound_chain.split("\n") if n]
     if len(chain) != len(ev.rig.rest_pose):
         raise InputError("the stored bone chain does not match the rig data: bind again")
-    topology = f"{s.subdivisions}:{int(s.use_caps)}:{ev.n_rows}x{ev.M}"
-    live = _evaluators[skin.name] = _Live(key, ev, chain, topology)
+    live = _evaluators[skin.name] = _Live(key, ev, chain)
     return live
 
 
@@ -252,13 +251,14 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
         raise InputError(f"'{skin.name}' is scaled to zero: give the skin object a scale")
     pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), live.chain, mw.inverted())
     pts = ev.evaluate(pose, stiffness(s))
-    if rebuild_topology or s.topology != live.topology:
+    topology = f"{s.subdivisions}:{int(s.use_caps)}:{ev.n_rows}x{ev.M}"
+    if rebuild_topology or s.topology != topology:
         clear_bake(skin)  # shape keys cannot follow a new topology
         flip = lay.outward_flip(ev.rig.rest_rings)
         loops, starts, _ = lay.grid_topology(ev.n_rows, ev.M, s.use_caps, flip)
         uvs = lay.grid_uvs(ev.sampling.row_s, ev.M, s.use_caps, flip)
         adapter.build_topology(mesh, ev.n_rows, ev.M, loops, starts, uvs)
-        s.topology = live.topology
+        s.topology = topology
     elif len(mesh.vertices) != ev.n_rows * ev.M:
         raise InputError("the skin mesh's topology was edited: press Rebuild to restore it")
     adapter.write_positions(mesh, pts)
