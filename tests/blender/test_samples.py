@@ -139,3 +139,26 @@ def test_sample_joint_bends_to_120_degrees_without_folding(addon, name, curve, b
         bpy.context.view_layer.update()  # the handler rebuilds the skin for the new pose
         assert not skin.odeskin.status.startswith("Error"), skin.odeskin.status
         assert _self_intersections(skin) == 0, (name, deg)
+
+
+RELEASE = ROOT / "tests" / "fixtures" / "release-0.1.0"
+
+
+@pytest.mark.parametrize("name", ["horse_front_leg", "horse_rear_leg"])
+def test_files_saved_by_release_0_1_0_scrub_to_the_same_vertices(addon, name):
+    """Files saved by odeskin 0.1.0 open without binding again and scrub to the vertices that
+    release gave them (recorded by the fixture's record.py with that release's code)."""
+    want = np.load(RELEASE / "frames.npz")
+    bpy.ops.wm.open_mainfile(filepath=str(RELEASE / f"{name}.blend"))
+    scene = bpy.context.scene
+    skins = _skins(scene)
+    keys = sorted(k for k in want.files if k.startswith(name + "/"))
+    assert [f"{name}/{s.name}" for s in skins] == keys
+    for i, f in enumerate(want["frames"]):
+        scene.frame_set(int(f))
+        for s, k in zip(skins, keys):
+            me = s.data
+            co = np.empty(len(me.vertices) * 3, np.float32)
+            me.attributes["position"].data.foreach_get("vector", co)
+            size = np.ptp(want[k][0], axis=0).max()
+            assert np.abs(co.reshape(-1, 3) - want[k][i]).max() <= 1e-6 * size, (name, f)
