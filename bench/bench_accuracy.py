@@ -11,7 +11,8 @@ import numpy as np
 from scipy.integrate import solve_bvp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from odeskin.core import Evaluator, Rig, beam, demo, transforms as tf  # noqa: E402
+from odeskin.core import Evaluator, Rig, beam, transforms as tf  # noqa: E402
+from tests.kit import limbs  # noqa: E402
 
 U = np.linspace(0, 1, 201)
 
@@ -43,7 +44,7 @@ def main():
             nodes = np.linspace(0, 1, n)
             Cn = beam.solve(U, nodes, load(nodes), *bc, D=0.8)
             rows.append((f"load {name}, {n} nodes vs solve_bvp", f"{np.abs(Cn - ref).max() / np.abs(ref - H).max():.1e}"))
-    rings, h, t, m = demo.tube([1.0, 1.0], n_rings=17, n_points=24, radius=0.15, bulge=0.35)
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=17, n_points=24, radius=0.15, bulge=0.35)
     for form in ("JOINT_FRAME", "PLAIN"):
         rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
         ev = Evaluator(rig, 4)
@@ -56,16 +57,16 @@ def main():
             G = np.eye(4)
             G[:3, :3] = tf.exp_rotation(rng.uniform(-3, 3, 3))
             G[:3, 3] = rng.uniform(-3, 3, 3)
-            p = demo.bend_pose(m, h, [0, rng.uniform(-2, 2)])
+            p = limbs.bend_pose(m, h, [0, rng.uniform(-2, 2)])
             worst = max(worst, np.abs(tf.apply(G, ev.evaluate(p)) - ev.evaluate(G @ p)).max() / rig.size)
         rows.append((f"{form.lower()}: rigid motion of all bones, worst of 50 (share of size)", f"{worst:.1e}"))
         for model, theta in (("INTERPOLATION", 1.4), ("EXTRAPOLATION", 0.35)):
             r2 = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
-            pose = demo.bend_pose(m, h, [0, theta])
+            pose = limbs.bend_pose(m, h, [0, theta])
             target = Evaluator(r2, 1).evaluate(pose)
             z = target[..., 2]
             target = target + (target - target.mean(1, keepdims=True)) * (0.2 * np.exp(-((z - 1) / 0.2) ** 2))[..., None]
-            r2.set_target(target, pose, model)
+            r2.set_pose_shape(target, pose, model)
             e2 = Evaluator(r2, 4)
             what = "final" if model == "INTERPOLATION" else "adjacent"
             rows.append((f"{form.lower()}: {model.lower()} at theta_{what[0]} vs the {what} shape (share of size)",

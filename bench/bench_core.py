@@ -11,13 +11,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from odeskin.core import Evaluator, Rig, demo  # noqa: E402
+from odeskin.core import Evaluator, Rig  # noqa: E402
+from tests.kit import limbs  # noqa: E402
 
 SIZES = {8: "8,256", 32: "32,832", 128: "131,136"}  # subdivisions -> vertices (64 around, 17 rings)
 
 
 def limb():
-    rings, h, t, m = demo.tube([1.0, 1.0], n_rings=17, n_points=64, radius=0.15, bulge=0.3)
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=17, n_points=64, radius=0.15, bulge=0.3)
     return rings, h, t, m
 
 
@@ -26,11 +27,11 @@ def make(model, formulation):
     rig = Rig(rings, h, t, m, D_bind=1.0, formulation=formulation)
     if model != "LINEAR":
         theta = 1.4 if model == "INTERPOLATION" else 0.35
-        pose = demo.bend_pose(m, h, [0, theta])
+        pose = limbs.bend_pose(m, h, [0, theta])
         target = Evaluator(rig, 1).evaluate(pose)
         c = target.mean(axis=1, keepdims=True)
         target = target + 0.05 * (target - c)
-        rig.set_target(target, pose, model)
+        rig.set_pose_shape(target, pose, model)
     return rig, h, m
 
 
@@ -49,7 +50,7 @@ def main():
     for model in ("LINEAR", "INTERPOLATION", "EXTRAPOLATION"):
         for form in ("JOINT_FRAME", "PLAIN"):
             rig, h, m = make(model, form)
-            poses = [demo.bend_pose(m, h, [0.1 * np.sin(k), 1.2 * np.sin(0.3 * k)]) for k in range(40)]
+            poses = [limbs.bend_pose(m, h, [0.1 * np.sin(k), 1.2 * np.sin(0.3 * k)]) for k in range(40)]
             cells = []
             for sub in SIZES:
                 ev = Evaluator(rig, sub, dtype=np.float32)

@@ -18,10 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from common import (ROOT, Evaluator, Rig, add_armature_modifier, auto_weights, bpy, demo,
-                    falloff_weights, fresh, grid_mesh, lay, make_armature, make_curve, markdown,
+from common import (ROOT, Evaluator, Rig, add_armature_modifier, auto_weights, bpy, limbs,
+                    falloff_weights, fresh, grid_mesh, grid, make_armature, make_curve, markdown,
                     world_vertices)
-from odeskin.core import metrics, transforms as tf
+from odeskin.core import transforms as tf
+from tests.kit import metrics
 from mathutils.bvhtree import BVHTree  # noqa: E402  (mathutils comes with bpy)
 
 K, M, SUB = 33, 32, 2
@@ -32,7 +33,7 @@ BENDS = (30, 60, 90, 120, 150)
 
 # ------------------------------------------------------------------ scene
 def rest_rings():
-    rings, heads, tails, mats = demo.tube(list(LENGTHS), n_rings=K, n_points=M, radius=RADIUS, bulge=BULGE)
+    rings, heads, tails, mats = limbs.tube(list(LENGTHS), n_rings=K, n_points=M, radius=RADIUS, bulge=BULGE)
     return rings, heads, tails, mats
 
 
@@ -57,7 +58,7 @@ def grid(ob, M=M):
 
 
 def triangles(n_rows, M=M):
-    loops, starts, _ = lay.grid_topology(n_rows, M, False, False)
+    loops, starts, _ = grid.topology(n_rows, M, False, False)
     q = loops.reshape(-1, 4)
     return np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
 
@@ -139,7 +140,7 @@ def armature_twins(rest, ev, Mp, flip, arm, names, W):
 
 
 def quality(limb):
-    from odeskin import skin as skin_mod
+    from odeskin import live
     arm, names, curve = limb["arm"], limb["names"], limb["curve"]
     bone, sign = limb["bone"], limb["sign"]
     Mp = len(curve.data.splines[0].points)
@@ -150,11 +151,11 @@ def quality(limb):
         assert res == {"FINISHED"}, res
         objs[label] = bpy.data.objects[f"q_{form}"]
         objs[label].hide_render = False
-    ev = skin_mod._evaluator(objs["odeskin joint frame (default)"])
+    ev = live.evaluator(objs["odeskin joint frame (default)"])
     rig = ev.rig
     set_pose(arm, names, bone=bone)
     rest = grid(objs["odeskin joint frame (default)"], Mp)
-    flip = lay.outward_flip(rig.rest_rings)
+    flip = grid.outward_flip(rig.rest_rings)
     W = falloff_weights(rig, ev)
     objs.update(armature_twins(rest, ev, Mp, flip, arm, names, W))
     set_pose(arm, names, bone=bone)
@@ -196,7 +197,7 @@ def sculpted_deviation(name):
     at their pose, on a sample as shipped (its own model and animation), with the Armature
     modifier's rows built on the same rest skin."""
     from common import enable_addon
-    from odeskin import adapter, skin as skin_mod
+    from odeskin import adapter, live
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
     enable_addon()
     rest_name, target_name, what, frame = SCULPTED[name]
@@ -211,9 +212,9 @@ def sculpted_deviation(name):
     names = skin.odeskin.bound_chain.split("\n")
     Mp = len(curve.data.splines[0].points)
     sub = skin.odeskin.subdivisions
-    ev = skin_mod._evaluator(skin)
+    ev = live.evaluator(skin)
     rest = grid(skin, Mp)
-    flip = lay.outward_flip(ev.rig.rest_rings)
+    flip = grid.outward_flip(ev.rig.rest_rings)
     W = falloff_weights(ev.rig, ev)
     objs = {f"odeskin ({skin.odeskin.model.lower()} model, default)": skin}
     objs.update(armature_twins(rest, ev, Mp, flip, arm, names, W))
@@ -362,15 +363,15 @@ def held_out():
         set_pose(arm, names, THETA_F)
         objs[f"odeskin interpolation, {tag}"] = bind(
             arm, names, curve, f"interp_{form}", formulation=form, model="INTERPOLATION",
-            target_curve="Final", target_frame=scene.frame_current)
+            pose_shape_curve="Final", pose_frame=scene.frame_current)
         set_pose(arm, names, THETA_A)
         objs[f"odeskin extrapolation, {tag}"] = bind(
             arm, names, curve, f"extrap_{form}", formulation=form, model="EXTRAPOLATION",
-            target_curve="Adjacent", target_frame=scene.frame_current)
+            pose_shape_curve="Adjacent", pose_frame=scene.frame_current)
     rig = Rig(rings, heads, tails, mats, D_bind=1.0)
     ev = Evaluator(rig, SUB)
     rest = ev.evaluate(mats)
-    flip = lay.outward_flip(rings)
+    flip = grid.outward_flip(rings)
     W = falloff_weights(rig, ev)
     set_pose(arm, names)
     twins = {}

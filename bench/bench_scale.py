@@ -8,7 +8,7 @@ import argparse
 import resource
 import time
 
-from common import bpy, demo, fresh, make_armature, make_curve, markdown
+from common import bpy, fresh, limbs, make_armature, make_curve, markdown
 
 
 def rss_mb() -> float:
@@ -27,7 +27,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     scene = fresh()
     arm, names = make_armature([1.0, 1.0, 1.0])
-    rings, *_ = demo.tube([1.0, 1.0, 1.0], n_rings=26, n_points=64, radius=0.15, bulge=0.3)
+    rings, *_ = limbs.tube([1.0, 1.0, 1.0], n_rings=26, n_points=64, radius=0.15, bulge=0.3)
     curve = make_curve(rings)
     for j, (f, ang) in enumerate(((1, 0.0), (a.frames, 1.4))):
         for n, k in zip(names[1:], (1.0, 0.6)):

@@ -11,8 +11,8 @@ import time
 
 import numpy as np
 
-from common import (Evaluator, Rig, add_armature_modifier, bpy, demo, falloff_weights, fresh,
-                    grid_mesh, lay, make_armature, make_curve, markdown)
+from common import (Evaluator, Rig, add_armature_modifier, bpy, falloff_weights, fresh,
+                    grid, grid_mesh, limbs, make_armature, make_curve, markdown)
 
 SUBDIVISIONS = (8, 32, 128)  # 17 rings x 64 points -> 8,256 / 32,832 / 131,136 vertices
 CROWD = 1000  # other objects in the scene for the last table
@@ -41,7 +41,7 @@ def setup(sub, kind, frames):
     scene = fresh()
     arm, names = make_armature([1.0, 1.0])
     animate(arm, names, frames)
-    rings, heads, tails, mats = demo.tube([1.0, 1.0], n_rings=17, n_points=64, radius=0.15, bulge=0.3)
+    rings, heads, tails, mats = limbs.tube([1.0, 1.0], n_rings=17, n_points=64, radius=0.15, bulge=0.3)
     scene.frame_set(1)
     if kind == "odeskin":
         curve = make_curve(rings)
@@ -53,7 +53,7 @@ def setup(sub, kind, frames):
     rig = Rig(rings, heads, tails, mats, D_bind=1.0)
     ev = Evaluator(rig, sub)
     pts = ev.evaluate(mats)
-    ob = grid_mesh("Tube", pts, ev.n_rows, 64, lay.outward_flip(rings))
+    ob = grid_mesh("Tube", pts, ev.n_rows, 64, grid.outward_flip(rings))
     if kind in ("lbs", "dqs"):
         add_armature_modifier(ob, arm, names, falloff_weights(rig, ev), kind == "dqs")
     return scene, ob, arm, names
@@ -62,14 +62,14 @@ def setup(sub, kind, frames):
 def breakdown(skin, arm, names, frames):
     """Where odeskin's time goes, per frame (ms): the handler's own timing of each frame, and
     the two main parts of it measured alone on the same poses."""
-    from odeskin import adapter, skin as skin_mod
+    from odeskin import adapter, live
     scene = bpy.context.scene
-    ev = skin_mod._evaluator(skin)
+    ev = live.evaluator(skin)
     dg = bpy.context.evaluated_depsgraph_get()
     poses, handler = [], []
     for f in range(1, frames + 1):
         scene.frame_set(f)
-        handler.append(skin_mod.timings[skin.name])
+        handler.append(live.timings[skin.name])
         poses.append(adapter.pose_matrices(arm.evaluated_get(dg), names))
     t0 = time.perf_counter()
     for p in poses:

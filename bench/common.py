@@ -12,8 +12,9 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import bpy  # noqa: E402
 
-from odeskin.core import Evaluator, Rig, demo  # noqa: E402
-from odeskin.core import layout as lay  # noqa: E402
+from odeskin.core import Evaluator, Rig  # noqa: E402
+from tests.kit import limbs  # noqa: E402
+from odeskin.core import grid  # noqa: E402
 from bpy_main import run_main  # noqa: E402,F401  (re-exported for the benchmarks)
 
 
@@ -31,7 +32,7 @@ def fresh():
 
 def make_armature(lengths, name="Arm"):
     scene = bpy.context.scene
-    heads, tails, _ = demo.chain(lengths)
+    heads, tails, _ = limbs.chain(lengths)
     arm = bpy.data.objects.new(name, bpy.data.armatures.new(name))
     scene.collection.objects.link(arm)
     bpy.context.view_layer.objects.active = arm
@@ -57,7 +58,7 @@ def make_curve(rings, name="Rings"):
 def grid_mesh(name, points, n_rows, M, flip):
     """A mesh object with odeskin's grid topology at the given positions."""
     me = bpy.data.meshes.new(name)
-    loops, starts, _ = lay.grid_topology(n_rows, M, False, flip)
+    loops, starts, _ = grid.topology(n_rows, M, False, flip)
     me.vertices.add(n_rows * M)
     me.loops.add(len(loops))
     me.polygons.add(len(starts))

@@ -7,8 +7,10 @@ import importlib
 import sys
 
 # Blender-side modules in dependency order (core first), for registering and reloading.
-_SUBMODULES = ("core.transforms", "core.beam", "core.layout", "core.rig", "core.demo", "core",
-               "adapter", "props", "skin", "operators", "ui", "handlers")
+_SUBMODULES = ("core.errors", "core.transforms", "core.beam", "core.patches", "core.grid",
+               "core.joints", "core.forces", "core.rig", "core.evaluate", "core",
+               "errors", "adapter", "registry", "live", "props", "skin", "bake", "operators", "ui",
+               "handlers")
 _REGISTERED = ("props", "operators", "ui", "handlers")
 
 

@@ -6,6 +6,8 @@ from itertools import chain as _chain
 import mathutils
 import numpy as np
 
+from .errors import InputError
+
 DATA_KEY = "odeskin_rig"
 
 try:  # Blender 5 matrices hand numpy their memory; older ones are sequences of rows
@@ -13,10 +15,6 @@ try:  # Blender 5 matrices hand numpy their memory; older ones are sequences of 
     _MATRIX_BUFFER = True
 except TypeError:
     _MATRIX_BUFFER = False
-
-
-class InputError(ValueError):
-    """Input the user can fix; the message is shown in reports and the panel."""
 
 
 # ---------------------------------------------------------------- curves
@@ -164,3 +162,17 @@ def write_positions(mesh, points: np.ndarray) -> None:
     mesh.attributes["position"].data.foreach_set(
         "vector", np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
     mesh.update()
+
+
+def remove_shape_keys(obj, prefix: str) -> int:
+    """Remove the shape keys named with `prefix` (and a Basis left alone); returns how many."""
+    keys = obj.data.shape_keys if obj.data is not None else None
+    if keys is None:
+        return 0
+    found = [kb for kb in keys.key_blocks if kb.name.startswith(prefix)]
+    for kb in found:
+        obj.shape_key_remove(kb)
+    keys = obj.data.shape_keys
+    if keys is not None and len(keys.key_blocks) == 1:
+        obj.shape_key_remove(keys.key_blocks[0])  # the Basis a bake added
+    return len(found)

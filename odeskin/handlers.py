@@ -6,7 +6,7 @@ data across calls, never raise, and guard against re-entry.
 import bpy
 from bpy.app.handlers import persistent
 
-from . import skin as skin_mod
+from . import live, props, registry
 
 _busy = False
 
@@ -17,7 +17,7 @@ def _run(scene, depsgraph, only_armatures=None):
         return
     _busy = True
     try:
-        for ob in skin_mod.skins_in(scene):
+        for ob in registry.skins_in(scene):
             try:
                 if not ob.odeskin.live:
                     continue
@@ -26,7 +26,7 @@ def _run(scene, depsgraph, only_armatures=None):
                     continue
             except ReferenceError:
                 continue
-            skin_mod.evaluate_safely(ob, depsgraph)
+            live.evaluate_safely(ob, depsgraph)
     except Exception as e:  # never raise from a handler
         print(f"odeskin: skipped a frame update: {e}")
     finally:
@@ -45,27 +45,37 @@ def on_depsgraph_update_post(scene, depsgraph=None):
     try:
         objects = [u.id.original for u in depsgraph.updates if isinstance(u.id, bpy.types.Object)]
         names = {o.name for o in objects if o.type == "ARMATURE"}
-        skin_mod.notice_skins(o for o in objects if o.type == "MESH")
+        registry.notice_skins(o for o in objects if o.type == "MESH")
     except Exception:
         return
     if names:
         _run(scene, depsgraph, names)
 
 
+def clear_cache() -> None:
+    live.clear()
+    registry.forget_skins()
+
+
 @persistent
 def on_load_post(*_args):
-    skin_mod.clear_cache()
+    clear_cache()
+    try:  # settings saved under older names
+        for owner in (*bpy.data.scenes, *(o for o in bpy.data.objects if o.library is None)):
+            props.migrate(owner)
+    except Exception as e:  # never raise from a handler
+        print(f"odeskin: could not update settings saved by an older version: {e}")
 
 
 @persistent
 def on_undo_redo(*_args):
-    skin_mod.forget_skins()
+    registry.forget_skins()
 
 
 @persistent
 def on_render_init(scene, *_args):
     try:
-        if skin_mod.skins_in(scene) and not scene.render.use_lock_interface:
+        if registry.skins_in(scene) and not scene.render.use_lock_interface:
             print("odeskin: Render > Lock Interface is off; the skin is rebuilt during the render, "
                   "turn it on to keep the viewport from drawing while it changes")
     except Exception:
@@ -98,4 +108,4 @@ def register():
 
 def unregister():
     _remove_all()
-    skin_mod.clear_cache()
+    clear_cache()

@@ -2,11 +2,11 @@
 from types import SimpleNamespace
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from . import skin as skin_mod
-from .adapter import InputError
-from .props import FORMULATION_ITEMS, MODEL_ITEMS, SETTINGS
+from . import bake, registry, skin as skin_mod
+from .errors import InputError
+from .props import FORMULATION_ITEMS, SETTINGS, model_items
 
 
 def _progress(context):
@@ -31,12 +31,18 @@ class ODESKIN_OT_bind(bpy.types.Operator):
     root_bone: StringProperty(name="Root Bone", description="First bone of the chain (default: the panel's)")
     bones: StringProperty(name="Bone Chain", description="Comma-separated bone names, root to tip")
     curve: StringProperty(name="Rest Curves", description="Curve object name (default: the panel's)")
-    model: EnumProperty(items=MODEL_ITEMS, name="Force Model", description="Force model (default: the panel's)")
+    model: EnumProperty(items=model_items, name="Force Model", description="Force model (default: the panel's)")
     formulation: EnumProperty(items=FORMULATION_ITEMS, name="Formulation",
                               description="Patch formulation (default: the panel's)")
-    target_curve: StringProperty(name="Target Curves", description="Curve object with the final/adjacent skin")
-    target_shape_key: StringProperty(name="Target Shape Key", description="Shape key with the final/adjacent skin")
-    target_frame: IntProperty(name="Target Frame", description="Frame of the final/adjacent pose")
+    pose_shape_curve: StringProperty(name="Pose Shape Curves",
+                                     description="Curve object with the final or adjacent pose shape")
+    pose_shape_key: StringProperty(name="Pose Shape Key",
+                                   description="Shape key of the rest curves with the final or adjacent pose shape")
+    pose_frame: IntProperty(name="Pose Frame", description="Frame at which the armature holds the pose shape's pose")
+    extrapolation_limit: FloatProperty(name="Limit", min=0.0,
+                                       description="Largest theta / theta_a of the extrapolation model (0 = none)")
+    blend_width: FloatProperty(name="Blend Width", min=0.05, max=1.0, default=1.0,
+                               description="Share of each patch over which the joint turns (1 = mid-bone to mid-bone)")
     subdivisions: IntProperty(name="Resolution", min=1, max=512, default=4,
                               description="Skin rings per cross-section interval")
     skin: StringProperty(name="Skin Object", description="Name of the output mesh object (default: <curve>.skin)")
@@ -60,14 +66,14 @@ class ODESKIN_OT_bind(bpy.types.Operator):
                 p.armature = ob
             elif ob.type == "CURVE" and p.curve is None:
                 p.curve = ob
-        for name in ("armature", "curve", "target_curve"):
+        for name in ("armature", "curve", "pose_shape_curve"):
             if self.properties.is_property_set(name) and getattr(self, name):
                 ob = bpy.data.objects.get(getattr(self, name))
                 if ob is None:
                     raise InputError(f"no object named '{getattr(self, name)}'")
                 setattr(p, name, ob)
-        for name in ("root_bone", "bones", "model", "formulation", "target_shape_key",
-                     "target_frame", "subdivisions"):
+        for name in ("root_bone", "bones", "model", "formulation", "pose_shape_key",
+                     "pose_frame", "extrapolation_limit", "blend_width", "subdivisions"):
             if self.properties.is_property_set(name):
                 setattr(p, name, getattr(self, name))
         return p
@@ -94,14 +100,14 @@ class _SkinOperator:
     @classmethod
     def poll(cls, context):
         scene = context.scene
-        if scene is None or not (skin_mod.is_skin(context.active_object) or skin_mod.skins_in(scene)):
+        if scene is None or not (registry.is_skin(context.active_object) or registry.skins_in(scene)):
             cls.poll_message_set("Select an ODE skin (the mesh made by Bind ODE Skin)")
             return False
         return True
 
     def _skin(self, context):
         ob = bpy.data.objects.get(self.skin) if self.skin else context.active_object
-        if not skin_mod.is_skin(ob):
+        if not registry.is_skin(ob):
             name = self.skin or getattr(ob, "name", "the active object")
             self.report({"ERROR"}, f"odeskin: '{name}' is not an ODE skin")
             return None
@@ -179,7 +185,7 @@ class ODESKIN_OT_bake(_SkinOperator, bpy.types.Operator):
         scene = context.scene
         start = self.frame_start if self.properties.is_property_set("frame_start") else scene.frame_start
         end = self.frame_end if self.properties.is_property_set("frame_end") else scene.frame_end
-        n = self._run(context, ob, lambda step: skin_mod.bake(context, ob, start, end, progress=step))
+        n = self._run(context, ob, lambda step: bake.bake(context, ob, start, end, progress=step))
         if n is None:
             return {"CANCELLED"}
         self.report({"INFO"}, f"odeskin: baked {n} frames of '{ob.name}'")

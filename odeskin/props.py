@@ -3,16 +3,21 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-MODEL_ITEMS = [
-    ("LINEAR", "Linear Transformation",
-     "Rest forces follow the bones (paper eq. 1); needs only the rest skin"),
-    ("INTERPOLATION", "Interpolation",
-     "Blend the rest and final-pose force fields by theta / theta_f (paper eq. 2); "
-     "needs a final-pose shape"),
-    ("EXTRAPOLATION", "Extrapolation",
-     "Continue from the rest pose through a pose adjacent to it and beyond; "
-     "needs an adjacent-pose shape"),
-]
+from . import live
+from .core import forces
+
+_model_items = {"key": None, "items": []}  # kept alive: Blender holds their strings
+
+
+def model_items(self=None, context=None):
+    """The Force Model menu, read from the force-model table (odeskin.core.forces)."""
+    table = forces.models()
+    if _model_items["key"] != table:
+        _model_items["items"] = [(m.id, m.name, m.description, m.code) for m in table]
+        _model_items["key"] = table
+    return _model_items["items"]
+
+
 FORMULATION_ITEMS = [
     ("JOINT_FRAME", "Joint Frame",
      "Solve each patch in a frame that turns smoothly about its joint: keeps volume, no folds"),
@@ -24,8 +29,8 @@ STIFFNESS_ITEMS = [
     ("DIRECT", "Rigidity", "Set the flexural rigidity D directly"),
 ]
 # settings copied from the scene template to a skin at bind time
-SETTINGS = ("armature", "root_bone", "bones", "curve", "model", "formulation", "target_curve",
-            "target_shape_key", "target_frame", "extrapolation_limit", "stiffness_mode",
+SETTINGS = ("armature", "root_bone", "bones", "curve", "model", "formulation", "pose_shape_curve",
+            "pose_shape_key", "pose_frame", "extrapolation_limit", "stiffness_mode",
             "youngs_modulus", "thickness", "poisson_ratio", "rigidity", "subdivisions",
             "blend_width", "use_caps", "live")
 
@@ -42,8 +47,7 @@ def _live_update(self, context):
     """Re-evaluate a bound skin when a live setting changes."""
     if not self.is_bound:
         return
-    from . import skin
-    skin.evaluate_safely(self.id_data, context.evaluated_depsgraph_get())
+    live.evaluate_safely(self.id_data, context.evaluated_depsgraph_get())
 
 
 class ODESKIN_PG_rig(bpy.types.PropertyGroup):
@@ -57,21 +61,25 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
     curve: PointerProperty(type=bpy.types.Object, poll=_is_curve, name="Rest Curves",
                            description="Curve object with one closed spline per cross-section ring, "
                                        "root to tip, all with the same point count (never modified)")
-    model: EnumProperty(items=MODEL_ITEMS, name="Force Model", default="LINEAR",
+    model: EnumProperty(items=model_items, name="Force Model", default=forces.LINEAR.code,
                         description="How the sculpting-force field changes from the rest pose")
     formulation: EnumProperty(items=FORMULATION_ITEMS, name="Formulation", default="JOINT_FRAME",
                               description="How the ODE curves of a patch are carried across its joint")
-    target_curve: PointerProperty(type=bpy.types.Object, poll=_is_curve, name="Target Curves",
-                                  description="Curve object holding the final (interpolation) or "
-                                              "adjacent (extrapolation) skin, same layout as the rest curves")
-    target_shape_key: StringProperty(name="Target Shape Key",
-                                     description="Shape key of the rest curves holding the final or "
-                                                 "adjacent skin (used when no target curve is set)")
-    target_frame: IntProperty(name="Target Frame", default=1,
-                              description="Frame at which the armature holds the final or adjacent pose")
+    pose_shape_curve: PointerProperty(
+        type=bpy.types.Object, poll=_is_curve, name="Pose Shape Curves",
+        description="Curve object holding the final pose shape (interpolation) or the adjacent "
+                    "pose shape (extrapolation): the skin sculpted at the Pose Frame, same rings "
+                    "and points as the rest curves")
+    pose_shape_key: StringProperty(
+        name="Pose Shape Key",
+        description="Shape key of the rest curves holding the final or adjacent pose shape "
+                    "(used when no Pose Shape Curves are set)")
+    pose_frame: IntProperty(name="Pose Frame", default=1,
+                            description="Frame at which the armature holds the pose of the pose shape")
     extrapolation_limit: FloatProperty(name="Limit", default=0.0, min=0.0, soft_max=10.0,
                                        description="Largest theta / theta_a the extrapolation model "
-                                                   "reaches (0 = no limit)")
+                                                   "reaches, so the sculpt stops growing past that "
+                                                   "multiple of the adjacent pose's bend (0 = no limit)")
     stiffness_mode: EnumProperty(items=STIFFNESS_ITEMS, name="Stiffness", default="MATERIAL",
                                  description="How the curves' flexural rigidity is given",
                                  update=_live_update)
@@ -113,6 +121,28 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
 
 
 classes = (ODESKIN_PG_rig,)
+
+# settings renamed since odeskin 0.1.0: old name -> new name
+RENAMED = {"target_curve": "pose_shape_curve", "target_shape_key": "pose_shape_key",
+           "target_frame": "pose_frame"}
+
+
+def migrate(owner) -> bool:
+    """Carry settings saved under their 0.1.0 names (an object's or scene's odeskin) over to
+    today's names; returns True if anything was moved."""
+    store = owner.bl_system_properties_get() if hasattr(owner, "bl_system_properties_get") else owner
+    group = store.get("odeskin") if store is not None else None
+    if group is None or not hasattr(group, "keys"):
+        return False
+    moved = False
+    for old, new in RENAMED.items():
+        if old in group.keys():
+            value = group[old]
+            if value is not None:
+                setattr(owner.odeskin, new, value)
+            del group[old]
+            moved = True
+    return moved
 
 
 def register():

@@ -1,7 +1,8 @@
 """The animator's panel: View3D > Sidebar > ODE Skin."""
 import bpy
 
-from . import skin as skin_mod
+from . import live, registry
+from .core import forces
 
 
 def _settings_ui(layout, s, bound):
@@ -17,16 +18,17 @@ def _settings_ui(layout, s, bound):
     col.prop(s, "curve")
     col.prop(s, "model")
     col.prop(s, "formulation")
-    if s.model != "LINEAR":
+    model = next((m for m in forces.models() if m.id == s.model), None)
+    if model is not None and model.pose_shape:
         box = col.box()
-        box.label(text="Final Pose" if s.model == "INTERPOLATION" else "Adjacent Pose")
-        box.prop(s, "target_curve")
+        box.label(text=model.shape_label)
+        box.prop(s, "pose_shape_curve")
         if s.curve is not None and s.curve.data.shape_keys is not None:
-            box.prop_search(s, "target_shape_key", s.curve.data.shape_keys, "key_blocks")
+            box.prop_search(s, "pose_shape_key", s.curve.data.shape_keys, "key_blocks")
         else:
-            box.prop(s, "target_shape_key")
-        box.prop(s, "target_frame")
-        if s.model == "EXTRAPOLATION":
+            box.prop(s, "pose_shape_key")
+        box.prop(s, "pose_frame")
+        if model.uses_limit:
             box.prop(s, "extrapolation_limit")
     col.prop(s, "blend_width")
     col.separator()
@@ -52,13 +54,13 @@ class VIEW3D_PT_odeskin(bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         ob = context.active_object
-        if skin_mod.is_skin(ob):
+        if registry.is_skin(ob):
             s = ob.odeskin
             layout.label(text=f"Skin: {ob.name}", icon="MOD_SKIN")
             _settings_ui(layout, s, True)
             box = layout.box()
             box.label(text=s.status or "Bound", icon="ERROR" if s.status.startswith("Error") else "CHECKMARK")
-            ms = skin_mod.timings.get(ob.name)
+            ms = live.timings.get(ob.name)
             if ms is not None:
                 box.label(text=f"Last evaluation: {ms:.2f} ms")
             row = layout.row(align=True)

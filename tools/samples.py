@@ -349,8 +349,8 @@ def horse_front_leg():
                     + 0.012 * bump(s, 0.20, 0.07)[:, None] * back
                     + 0.008 * bump(s, fetlock, 0.025)[:, None] * front)
     scene.frame_set(1)
-    bind(scene, arm, names, curve, model="INTERPOLATION", target_curve=bpy.data.objects["FrontLeg.final"],
-         target_frame=40, subdivisions=3, use_caps=True)
+    bind(scene, arm, names, curve, model="INTERPOLATION", pose_shape_curve=bpy.data.objects["FrontLeg.final"],
+         pose_frame=40, subdivisions=3, use_caps=True)
     scene.frame_start, scene.frame_end = 1, 40
     setup_render(scene, (360, 450), (2.0, -0.05, 0.55), (0.0, 0.05, 0.55), 1.15, COAT_COLOR)
     label_frames(scene, [(1, "(a) rest"), (10, "(b) frame 10"), (20, "(c) frame 20"),
@@ -396,8 +396,8 @@ def horse_rear_leg():
                     - 0.004 * bump(s, hock + 0.005, 0.02)[:, None] * front
                     + 0.003 * bump(s, hock - 0.01, 0.03)[:, None] * back)
     scene.frame_set(1)
-    bind(scene, arm, names, curve, model="EXTRAPOLATION", target_curve=bpy.data.objects["RearLeg.adjacent"],
-         target_frame=10, subdivisions=3, use_caps=True)
+    bind(scene, arm, names, curve, model="EXTRAPOLATION", pose_shape_curve=bpy.data.objects["RearLeg.adjacent"],
+         pose_frame=10, subdivisions=3, use_caps=True)
     scene.frame_start, scene.frame_end = 1, 40
     setup_render(scene, (360, 450), (2.2, 0.02, 0.75), (0.0, 0.02, 0.75), 1.55, COAT_COLOR)
     label_frames(scene, [(1, "(a) rest"), (10, "(b) adjacent"), (20, "(c) frame 20"),

@@ -1,10 +1,12 @@
 """odeskin's mathematics: numpy only, no Blender imports."""
+from . import forces
 from .beam import flexural_rigidity, solve, load_matrix, hermite_basis, green, rest_force
-from .layout import LayoutError
-from .rig import Rig, Evaluator, RigError, FORMULATIONS, MODELS
-from . import demo
+from .errors import LayoutError, RigError
+from .evaluate import Evaluator
+from .joints import FORMULATIONS
+from .rig import Rig
 
 __all__ = [
     "flexural_rigidity", "solve", "load_matrix", "hermite_basis", "green", "rest_force",
-    "LayoutError", "Rig", "Evaluator", "RigError", "FORMULATIONS", "MODELS", "demo",
+    "LayoutError", "RigError", "Rig", "Evaluator", "FORMULATIONS", "forces",
 ]

@@ -2,14 +2,14 @@
 import bpy
 import numpy as np
 
-from odeskin.core import demo
+from tests.kit import limbs
 
 
 def make_limb(name="Limb", lengths=(1.0, 1.0), n_rings=17, n_points=24, radius=0.15, bulge=0.3,
               location=(0.0, 0.0, 0.0), spline_type="POLY"):
     """An armature (a chain along +Z) and a curve object of rings around it."""
     scene = bpy.context.scene
-    rings, heads, tails, _ = demo.tube(list(lengths), n_rings=n_rings, n_points=n_points,
+    rings, heads, tails, _ = limbs.tube(list(lengths), n_rings=n_rings, n_points=n_points,
                                        radius=radius, bulge=bulge)
     loc = np.asarray(location, float)
     arm_data = bpy.data.armatures.new(name + "Arm")

@@ -44,6 +44,10 @@ def test_zip_holds_the_addon_and_nothing_else(zip_path):
                                              ".git", ".ci/", ".venv"))
            or "__pycache__" in n or n.endswith((".pyc", ".blend", ".blend1", ".zip"))]
     assert not bad, bad
+    # the add-on's own modules and nothing the tests or benchmarks use
+    sources = {f"odeskin/{f.relative_to(ROOT / 'odeskin').as_posix()}" for f in (ROOT / "odeskin").rglob("*.py")}
+    assert {n for n in names if n.startswith("odeskin/") and n.endswith(".py")} == sources
+    assert not [n for n in names if n.endswith(("demo.py", "metrics.py", "limbs.py"))], names
     # everything in the zip is code or the manifest
     assert all(n.endswith((".py", ".toml")) for n in names), names
 
@@ -91,7 +95,8 @@ def test_installed_enabled_and_clean_after_reload_cycles(addon):
 
 def test_core_has_no_blender_imports():
     p = subprocess.run([sys.executable, "-c",
-                        "import sys; import odeskin.core as c; from odeskin.core import demo;"
+                        "import sys, pkgutil, importlib, odeskin.core as c;"
+                        "[importlib.import_module('odeskin.core.' + m.name) for m in pkgutil.iter_modules(c.__path__)];"
                         "assert not any(m.split('.')[0] in ('bpy', 'mathutils') for m in sys.modules), "
                         "[m for m in sys.modules if m.startswith(('bpy','mathutils'))]"],
                        cwd=ROOT, capture_output=True, text=True,

@@ -77,8 +77,8 @@ def test_bad_curves_are_reported_and_nothing_changes(limb, case):
     (dict(root_bone="missing"), "no bone 'missing'"),
     (dict(bones="Limb_bone0,ghost"), "no bone 'ghost'"),
     (dict(curve="LimbArm"), "not a curve"),
-    (dict(model="EXTRAPOLATION"), "adjacent-pose skin"),
-    (dict(model="INTERPOLATION", target_shape_key="Nope"), "no shape key 'Nope'"),
+    (dict(model="EXTRAPOLATION"), "needs the adjacent pose shape"),
+    (dict(model="INTERPOLATION", pose_shape_key="Nope"), "no shape key 'Nope'"),
 ])
 def test_bad_names_and_settings_are_reported(limb, kw, msg):
     arm, curve, names = limb
@@ -94,7 +94,7 @@ def test_target_pose_that_does_not_bend(limb):
     arm, curve, names = limb
     target = _make_curve("Target", list(scenes.curve_points(curve).reshape(13, 12, 4)[..., :3]))
     res, err = _bind(armature=arm.name, root_bone=names[0], curve=curve.name, model="INTERPOLATION",
-                     target_curve=target.name, target_frame=1)
+                     pose_shape_curve=target.name, pose_frame=1)
     assert res == {"CANCELLED"} and "does not bend" in err
 
 
@@ -204,7 +204,7 @@ def test_fuzz_bind_reports_or_works_and_handlers_never_raise(addon, case, capfd)
     before = _snapshot(arm, curve)
     kw = dict(armature="A", root_bone=root, curve="C", model=model)
     if model != "LINEAR":
-        kw.update(target_curve="C", target_frame=1)
+        kw.update(pose_shape_curve="C", pose_frame=1)
     res, err = _bind(**kw)
     assert res in ({"FINISHED"}, {"CANCELLED"})
     if res == {"CANCELLED"}:

@@ -146,7 +146,7 @@ def test_interpolation_from_shape_key_hits_final_shape(limb):
     key = curve.shape_key_add(name="Final")
     key.data.foreach_set("co", final.reshape(-1))  # curve at the origin: world == local
     rest_before = scenes.curve_points(curve)
-    skin = _bind(arm, curve, names, model="INTERPOLATION", target_shape_key="Final", target_frame=20)
+    skin = _bind(arm, curve, names, model="INTERPOLATION", pose_shape_key="Final", pose_frame=20)
     assert np.array_equal(scenes.curve_points(curve), rest_before)
     scene.frame_set(20)
     v = scenes.skin_vertices(skin).reshape(-1, 24, 3)
@@ -255,7 +255,7 @@ def test_bind_reports_bad_input(limb):
     arm, curve, names = limb
     with pytest.raises(RuntimeError, match="no bone 'nope'"):
         bpy.ops.odeskin.bind(armature=arm.name, root_bone="nope", curve=curve.name)
-    with pytest.raises(RuntimeError, match="needs the final-pose skin"):
+    with pytest.raises(RuntimeError, match="needs the final pose shape"):
         bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name,
                              model="INTERPOLATION")
     cu = curve.data

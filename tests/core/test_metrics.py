@@ -1,6 +1,6 @@
 import numpy as np
 
-from odeskin.core import metrics
+from tests.kit import metrics
 
 
 def test_cylinder_volume_and_areas():

@@ -3,14 +3,15 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from odeskin.core import Rig, Evaluator, RigError, demo, transforms as tf
-from odeskin.core.layout import LayoutError
+from odeskin.core import Rig, Evaluator, RigError, transforms as tf
+from tests.kit import limbs
+from odeskin.core import LayoutError
 
 FORMS = ("JOINT_FRAME", "PLAIN")
 
 
 def limb(n_bones=2, n_rings=17, n_points=24):
-    rings, h, t, m = demo.tube([1.0] * n_bones, n_rings=n_rings, n_points=n_points,
+    rings, h, t, m = limbs.tube([1.0] * n_bones, n_rings=n_rings, n_points=n_points,
                                radius=0.15, bulge=0.35)
     return rings, h, t, m
 
@@ -43,11 +44,11 @@ def test_rigid_motion_of_all_bones_moves_skin_rigidly(rv, tr, form, bend, model)
     rings, h, t, m = limb(3)
     rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
     if model != "LINEAR":
-        pose_t = demo.bend_pose(m, h, [0, 0.8, 0.4])
+        pose_t = limbs.bend_pose(m, h, [0, 0.8, 0.4])
         target = Evaluator(rig, 1).evaluate(pose_t)
-        rig.set_target(sculpt(target, h), pose_t, model)
+        rig.set_pose_shape(sculpt(target, h), pose_t, model)
     ev = Evaluator(rig, 3)
-    base_pose = demo.bend_pose(m, h, [0, bend, -0.5 * bend])
+    base_pose = limbs.bend_pose(m, h, [0, bend, -0.5 * bend])
     G = rigid(rv, tr)
     a = ev.evaluate(base_pose)
     b = ev.evaluate(G @ base_pose)
@@ -99,21 +100,21 @@ def test_interpolation_hits_rest_and_final_and_moves_continuously(form):
     rings, h, t, m = limb(2)
     rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
     theta_f = 1.4
-    pose_f = demo.bend_pose(m, h, [0, theta_f])
+    pose_f = limbs.bend_pose(m, h, [0, theta_f])
     final = sculpt(Evaluator(rig, 1).evaluate(pose_f), h)
-    rig.set_target(final, pose_f, "INTERPOLATION")
+    rig.set_pose_shape(final, pose_f, "INTERPOLATION")
     ev = Evaluator(rig, 4)
     rr = ev.sampling.ring_rows
     assert np.abs(ev.evaluate(m)[rr] - rings).max() <= 1e-9 * rig.size
     assert np.abs(ev.evaluate(pose_f)[rr] - final).max() <= 1e-9 * rig.size
     # between: continuous in theta (small steps give small changes), and beyond theta_f clamped
     thetas = np.linspace(0, theta_f, 57)
-    shapes = np.array([ev.evaluate(demo.bend_pose(m, h, [0, th])) for th in thetas])
+    shapes = np.array([ev.evaluate(limbs.bend_pose(m, h, [0, th])) for th in thetas])
     steps = np.abs(np.diff(shapes, axis=0)).max(axis=(1, 2, 3))
     assert steps.max() < 4 * np.median(steps) and steps.max() < 0.05 * rig.size
     # halfway the sculpt is half applied: different from both the linear model and the final
     lin = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
-    mid = demo.bend_pose(m, h, [0, theta_f / 2])
+    mid = limbs.bend_pose(m, h, [0, theta_f / 2])
     assert np.abs(ev.evaluate(mid) - Evaluator(lin, 4).evaluate(mid)).max() > 1e-3
 
 
@@ -122,9 +123,9 @@ def test_extrapolation_hits_adjacent_and_continues_beyond(form):
     rings, h, t, m = limb(2)
     rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
     theta_a = 0.35
-    pose_a = demo.bend_pose(m, h, [0, theta_a])
+    pose_a = limbs.bend_pose(m, h, [0, theta_a])
     adjacent = sculpt(Evaluator(rig, 1).evaluate(pose_a), h, amount=0.01)
-    rig.set_target(adjacent, pose_a, "EXTRAPOLATION")
+    rig.set_pose_shape(adjacent, pose_a, "EXTRAPOLATION")
     ev = Evaluator(rig, 2)
     rr = ev.sampling.ring_rows
     assert np.abs(ev.evaluate(m)[rr] - rings).max() <= 1e-9 * rig.size
@@ -133,13 +134,13 @@ def test_extrapolation_hits_adjacent_and_continues_beyond(form):
     lin = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation=form), 2)
     dev = []
     for k in (1, 2, 3):
-        p = demo.bend_pose(m, h, [0, k * theta_a])
+        p = limbs.bend_pose(m, h, [0, k * theta_a])
         dev.append(np.abs(ev.evaluate(p) - lin.evaluate(p)).max())
     assert dev[0] < dev[1] < dev[2]
     # an optional limit stops the growth
     rig.limit = 2.0
     ev2 = Evaluator(rig, 2)
-    p2, p3 = (demo.bend_pose(m, h, [0, k * theta_a]) for k in (2, 3))
+    p2, p3 = (limbs.bend_pose(m, h, [0, k * theta_a]) for k in (2, 3))
     d2 = np.abs(ev2.evaluate(p2) - lin.evaluate(p2)).max()
     d3 = np.abs(ev2.evaluate(p3) - lin.evaluate(p3)).max()
     assert d3 < dev[2] and abs(d2 - dev[1]) < 1e-12
@@ -158,26 +159,26 @@ def test_stiffness_scales_the_sculpt():
 
 
 @pytest.mark.parametrize("form", FORMS)
-def test_an_evaluator_follows_its_rig_through_set_target(form):
+def test_an_evaluator_follows_its_rig_through_set_pose_shape(form):
     rings, h, t, m = limb(2)
     rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
     ev = Evaluator(rig, 1)
-    pose_f = demo.bend_pose(m, h, [0, 1.0])
+    pose_f = limbs.bend_pose(m, h, [0, 1.0])
     linear = ev.evaluate(pose_f)  # fills the evaluator's caches for the linear model
     final = sculpt(linear, h)
-    rig.set_target(final, pose_f, "INTERPOLATION")
+    rig.set_pose_shape(final, pose_f, "INTERPOLATION")
     assert np.abs(ev.evaluate(pose_f) - final).max() <= 1e-9 * rig.size
-    rig.set_target(sculpt(linear, h, amount=0.02), pose_f, "INTERPOLATION")
+    rig.set_pose_shape(sculpt(linear, h, amount=0.02), pose_f, "INTERPOLATION")
     assert np.abs(ev.evaluate(pose_f) - sculpt(linear, h, amount=0.02)).max() <= 1e-9 * rig.size
 
 
 def test_storage_round_trip_is_identical():
     rings, h, t, m = limb(2)
     rig = Rig(rings, h, t, m, D_bind=1.0)
-    pose_f = demo.bend_pose(m, h, [0, 1.0])
-    rig.set_target(sculpt(Evaluator(rig, 1).evaluate(pose_f), h), pose_f, "INTERPOLATION")
+    pose_f = limbs.bend_pose(m, h, [0, 1.0])
+    rig.set_pose_shape(sculpt(Evaluator(rig, 1).evaluate(pose_f), h), pose_f, "INTERPOLATION")
     back = Rig.from_arrays({k: np.asarray(v).reshape(-1) for k, v in rig.to_arrays().items()})
-    p = demo.bend_pose(m, h, [0, 0.6])
+    p = limbs.bend_pose(m, h, [0, 0.6])
     assert np.array_equal(Evaluator(rig, 3).evaluate(p), Evaluator(back, 3).evaluate(p))
 
 
@@ -187,7 +188,7 @@ def test_blend_profile_turns_no_faster_than_a_smoothstep_over_its_ramp(ju, width
     """Rings fold on the inside of a bend where the turn per unit length peaks, so the profile
     must not crowd the turn into the shorter side of an off-centre joint: its slope stays at the
     1.5 / ramp-length of a smoothstep wherever the joint sits; 0 -> 1 monotone, C1 at the ends."""
-    from odeskin.core.rig import profile
+    from odeskin.core.joints import profile
     u = np.linspace(0.0, 1.0, 4001)
     w = profile(u, ju, width)
     slope = np.gradient(w, u)
@@ -210,10 +211,10 @@ def test_rigs_stored_before_the_profile_version_keep_their_profile():
     back = Rig.from_arrays(old)
     assert back.profile_version == 0
     # a joint off its patch's middle (bones 1.0 and 0.6 long) tells the two profiles apart
-    rings2, h2, t2, m2 = demo.tube([1.0, 0.6], n_rings=17, n_points=24, radius=0.15, bulge=0.35)
+    rings2, h2, t2, m2 = limbs.tube([1.0, 0.6], n_rings=17, n_points=24, radius=0.15, bulge=0.35)
     new_rig = Rig(rings2, h2, t2, m2, D_bind=1.0)
     old_rig = Rig(rings2, h2, t2, m2, D_bind=1.0, profile_version=0)
-    p = demo.bend_pose(m2, h2, [0, 1.5])
+    p = limbs.bend_pose(m2, h2, [0, 1.5])
     a, b = Evaluator(new_rig, 2).evaluate(p), Evaluator(old_rig, 2).evaluate(p)
     assert np.abs(a - b).max() > 1e-3 * new_rig.size
 
@@ -234,7 +235,7 @@ def test_target_that_does_not_bend_is_reported():
     rings, h, t, m = limb(2)
     rig = Rig(rings, h, t, m, D_bind=1.0)
     with pytest.raises(RigError, match="does not bend"):
-        rig.set_target(rings, m, "INTERPOLATION")
+        rig.set_pose_shape(rings, m, "INTERPOLATION")
 
 
 def test_bad_poses_are_reported():

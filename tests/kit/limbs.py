@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import transforms as tf
+from odeskin.core import transforms as tf
 
 
 def bone_matrix(head, tail, roll_ref=(1.0, 0.0, 0.0)) -> np.ndarray:

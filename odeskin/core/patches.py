@@ -1,4 +1,4 @@
-"""Patches on a skeleton and the output mesh layout.
+"""Key rings, patches on a skeleton, and sampling along u (paper section 3).
 
 The skin is K cross-section rings from root to tip, M points each.  Key rings
 (the first ring, the ring nearest the middle of each bone, the last ring) are
@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import LayoutError
 
-class LayoutError(ValueError):
-    """The rings and bones cannot be laid out as patches."""
+
 
 
 @dataclass
@@ -76,6 +76,15 @@ def check_rings(rings) -> np.ndarray:
         k = int(np.argmax(seg <= 1e-9 * size))
         raise LayoutError(f"rings {k} and {k + 1} coincide (zero-length segment)")
     return rings
+
+
+def root_first(rings: np.ndarray, root_head) -> tuple[np.ndarray, bool]:
+    """The rings ordered root to tip: reversed (a copy) when the last ring is nearer the root
+    bone's head than the first.  Returns the rings and whether they were reversed."""
+    head = np.asarray(root_head, float)
+    if np.linalg.norm(rings[0].mean(0) - head) > np.linalg.norm(rings[-1].mean(0) - head):
+        return rings[::-1].copy(), True
+    return rings, False
 
 
 def plan(rings: np.ndarray, heads: np.ndarray, tails: np.ndarray) -> Layout:
@@ -191,68 +200,3 @@ def sample(layout: Layout, subdivisions: int) -> Sampling:
     row_u = np.clip((row_sv - a) / (b - a), 0.0, 1.0)
     return Sampling(row_patch=row_patch, row_u=row_u, row_s=row_sv / s[-1],
                     ring_rows=np.arange(K) * n)
-
-
-def grid_topology(n_rows: int, M: int, caps: bool, flip: bool):
-    """Quads between consecutive rows (closed around), optional n-gon end caps.
-
-    Returns (loop_vertices (nl,), loop_start (nf,), loop_total (nf,), loop_uv_index) where
-    vertices are numbered row * M + j.
-    """
-    r = np.arange(n_rows - 1)[:, None]
-    j = np.arange(M)[None, :]
-    jn = (j + 1) % M
-    quads = np.stack([r * M + j, r * M + jn, (r + 1) * M + jn, (r + 1) * M + j], axis=-1).reshape(-1, 4)
-    if flip:
-        quads = quads[:, ::-1]
-    polys = [quads.reshape(-1)]
-    totals = [np.full(len(quads), 4)]
-    if caps:
-        first = np.arange(M)[::-1]
-        last = (n_rows - 1) * M + np.arange(M)
-        if flip:
-            first, last = first[::-1], last[::-1]
-        polys += [first, last]
-        totals += [np.array([M]), np.array([M])]
-    loops = np.concatenate(polys).astype(np.int32)
-    total = np.concatenate(totals).astype(np.int32)
-    start = np.concatenate([[0], np.cumsum(total)[:-1]]).astype(np.int32)
-    return loops, start, total
-
-
-def grid_uvs(row_s: np.ndarray, M: int, caps: bool, flip: bool) -> np.ndarray:
-    """Per-loop UVs (u along the limb, v around it) matching grid_topology."""
-    n_rows = len(row_s)
-    r = np.arange(n_rows - 1)[:, None]
-    j = np.arange(M)[None, :]
-    vj = j / M
-    vjn = (j + 1) / M
-    u0 = row_s[r] + 0 * j
-    u1 = row_s[r + 1] + 0 * j
-    q = np.stack([
-        np.stack([u0, vj + 0 * r], -1), np.stack([u0, vjn + 0 * r], -1),
-        np.stack([u1, vjn + 0 * r], -1), np.stack([u1, vj + 0 * r], -1)], axis=2).reshape(-1, 4, 2)
-    if flip:
-        q = q[:, ::-1]
-    uvs = [q.reshape(-1, 2)]
-    if caps:
-        # caps take the v of their ring at the end value of u
-        c0 = np.stack([np.full(M, row_s[0]), np.arange(M) / M], -1)
-        c1 = np.stack([np.full(M, row_s[-1]), np.arange(M) / M], -1)
-        c0 = c0[::-1]
-        if flip:
-            c0, c1 = c0[::-1], c1[::-1]
-        uvs += [c0, c1]
-    return np.concatenate(uvs).astype(np.float32)
-
-
-def outward_flip(rings: np.ndarray) -> bool:
-    """True if quads built as in grid_topology would face into the limb."""
-    k = len(rings) // 2
-    P0, P1 = rings[k], rings[k + 1]
-    e_u = P1 - P0
-    e_v = np.roll(P0, -1, axis=0) - P0
-    # quad (r,j) -> (r,j+1) -> (r+1,j+1): normal = e_v x e_u
-    n = np.cross(e_v, e_u)
-    out = P0 - P0.mean(axis=0)
-    return float(np.sum(n * out)) < 0.0

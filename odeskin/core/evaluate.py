@@ -1,0 +1,159 @@
+"""The per-frame kernel: a bound rig's skin (and its force field) for a pose of the bones."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import beam, forces, patches, transforms as tf
+from .errors import RigError
+from .rig import Rig
+
+
+class Evaluator:
+    """Per-frame evaluation of a rig at a fixed output resolution.
+
+    All matrices that depend only on the layout and resolution are built once.  For the
+    joint-frame formulation the solve itself is precomputed (the local curves are affine in
+    1/D and the joints' ratios), so a frame is the bones' joint frames, one vector-matrix
+    product (none for a model without a pose shape) and one batched 3x4 affine product
+    written straight into the (rows, points, 3) output; the plain formulation solves with
+    one matrix product.  Work arrays are coordinate-major (rows, 3 or 4, points).
+    `dtype=np.float32` halves the work for mesh output; float64 is the default for checking.
+    """
+
+    def __init__(self, rig: Rig, subdivisions: int = 4, dtype=np.float64):
+        self.rig = rig
+        self.dtype = np.dtype(dtype)
+        L = rig.layout
+        self.sampling = S = patches.sample(L, subdivisions)
+        nr, nk, ns = len(S.row_u), len(L.key_rings), len(L.slot_u)
+        H = beam.hermite_basis(S.row_u)
+        lengths = L.patch_length()[S.row_patch]
+        rows = np.arange(nr)
+        Hm = np.zeros((nr, nk))
+        Hd = np.zeros((nr, nk))
+        Hm[rows, S.row_patch] = H[:, 0]
+        Hm[rows, S.row_patch + 1] = H[:, 2]
+        Hd[rows, S.row_patch] = H[:, 1] * lengths
+        Hd[rows, S.row_patch + 1] = H[:, 3] * lengths
+        Ag = np.zeros((nr, ns))
+        for p, sl in enumerate(L.patch_slots):
+            r = S.row_patch == p
+            Ag[np.ix_(r, np.arange(ns)[sl])] = beam.load_matrix(S.row_u[r], L.slot_u[sl])
+        self.Hm, self.Hd, self.Ag = Hm, Hd, Ag
+        self.W = np.hstack([Hm, Hd, Ag]).astype(self.dtype)
+        self.M = rig.rest_rings.shape[1]
+        self.row_w = rig.joints.weights(S.row_patch, S.row_u)
+        # per-row frame coefficients (1, sin, 1 - cos, w) scattered into each row's patch block
+        P = L.n_patches
+        at = np.arange(nr)[:, None] * (4 * P) + S.row_patch[:, None] * 4 + np.arange(4)
+        self._coef = np.zeros((nr, 4 * P))
+        self._coef.flat[at[:, 0]] = 1.0
+        self._coef.flat[at[:, 3]] = self.row_w
+        self._at_sin, self._at_cos = at[:, 1], at[:, 2]
+        self._static_local = None  # a model without pose shape: its local curves, cache key
+        self._static_key = None
+        self._basis = None  # built on first use (joint-frame formulation)
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.sampling.row_u)
+
+    def _solve(self, B, T, F, D):
+        """C = Hm B + Hd T + (1/D) A F for all curves at once: (rows, points, 3)."""
+        stacked = np.concatenate([B, T, F / D], axis=0)  # (n, points, 3)
+        n, M = stacked.shape[:2]
+        return (self.W @ stacked.reshape(n, 3 * M).astype(self.dtype)).reshape(self.n_rows, M, 3)
+
+    def _curve_basis(self):
+        """The joint-frame models' local curves are affine in 1/D and in the joints' ratios r:
+        local = G0 + F0 / D + sum_j r_j (Gj + Fj / D), with G the key-ring (Hermite) part and
+        F the force part of the solve.  Rows of the returned (parts, rows * 4 * points) basis,
+        coordinate-major with a fourth row of ones on G0 (homogeneous); and the joints used."""
+        rig, L = self.rig, self.rig.layout
+        nr, M = self.n_rows, self.M
+
+        def cm(A, X):  # A (rows, n) times X (n, points, 3) -> (rows, 3, points)
+            return (A @ X.reshape(len(X), -1)).reshape(nr, M, 3).transpose(0, 2, 1)
+
+        parts = [cm(self.Hm, rig.key_pos) + cm(self.Hd, rig.key_tan), cm(self.Ag, rig.rest_force)]
+        joints = []
+        nb = len(rig.rest_pose)
+        for j in range(nb if rig.force_model.pose_shape else 0):  # no differences without one
+            e = np.zeros(nb)
+            e[j] = 1.0
+            pr, kr = rig.spread(e)
+            if not np.any(kr) and not np.any(pr):
+                continue
+            sr = pr[L.slot_patch]
+            parts.append(cm(self.Hm, kr[:, None, None] * rig.d_key_pos)
+                         + cm(self.Hd, kr[:, None, None] * rig.d_key_tan))
+            parts.append(cm(self.Ag, sr[:, None, None] * rig.d_force))
+            joints.append(j)
+        basis = np.zeros((len(parts), nr, 4, M), dtype=self.dtype)
+        for i, part in enumerate(parts):
+            basis[i, :, :3] = part
+        basis[0, :, 3] = 1.0
+        return basis.reshape(len(parts), -1), np.array(joints, dtype=int)
+
+    def _local(self, r, D):
+        """Local curves (rows, 4, points), homogeneous, for joint ratios r and rigidity D."""
+        rig = self.rig
+        key = (rig.model, rig.revision)
+        if self._basis is None or self._basis[0] != key:  # built once per bound pose shape
+            self._basis = (key,) + self._curve_basis()
+        _, basis, joints = self._basis
+        c = np.empty(len(basis), dtype=self.dtype)
+        c[0], c[1] = 1.0, 1.0 / D
+        c[2::2] = r[joints]
+        c[3::2] = r[joints] / D
+        return (c @ basis).reshape(self.n_rows, 4, self.M)
+
+    def evaluate(self, pose, D: float | None = None) -> np.ndarray:
+        """Skin positions (rows, M, 3), C-contiguous, for bone matrices `pose` (nb, 4, 4)."""
+        rig = self.rig
+        L = rig.layout
+        D = rig.D_bind if D is None else float(D)
+        if not np.isfinite(D) or D <= 0:
+            raise RigError("flexural rigidity must be positive")
+        J = rig.joints
+        Mrel, rv = J.motion(pose)
+        if rig.formulation == "PLAIN":
+            pr, kr = rig.ratios(rv)
+            sr = pr[L.slot_patch]
+            kb = L.key_bone
+            B = tf.apply(Mrel[kb], rig.key_pos + kr[:, None, None] * rig.d_key_pos)
+            T = tf.rotate(Mrel[kb, :3, :3], rig.key_tan + kr[:, None, None] * rig.d_key_tan)
+            F = tf.rotate(J.force_matrices(Mrel), rig.rest_force + sr[:, None, None] * rig.d_force)
+            return self._solve(B, T, F, D)
+        if not forces.get(rig.model).pose_shape:
+            if self._static_key != (D, rig.revision):  # these curves stay from frame to frame
+                self._static_local = self._local(np.zeros(len(rv)), D)
+                self._static_key = (D, rig.revision)
+            local_h = self._static_local
+        else:
+            local_h = self._local(rig.joint_ratios(rv), D)
+        # frame of every row: C @ G, C holding (1, sin, 1 - cos, w) in the row's patch block
+        G, phi = J.frame_maps(Mrel, rv)
+        ang = self.row_w * phi[self.sampling.row_patch]
+        C = self._coef
+        C.flat[self._at_sin] = np.sin(ang)
+        C.flat[self._at_cos] = 1.0 - np.cos(ang)
+        X = (C @ G.reshape(-1, 12)).astype(self.dtype).reshape(-1, 3, 4)
+        out = np.empty((self.n_rows, self.M, 3), dtype=self.dtype)
+        np.matmul(X, local_h, out=out.transpose(0, 2, 1))  # written straight into (rows, M, 3)
+        return out
+
+    def forces(self, pose) -> np.ndarray:
+        """The frame's sculpting-force field F (D C'''' = F) at the curve vertices, in the
+        pose's space: (slots, M, 3), one entry per (patch, ring) slot (a key ring shared by two
+        patches has one in each; `rig.layout.slot_ring` names the ring)."""
+        rig = self.rig
+        L, J = rig.layout, rig.joints
+        Mrel, rv = J.motion(pose)
+        pr, _ = rig.ratios(rv)
+        F_local = rig.rest_force + pr[L.slot_patch][:, None, None] * rig.d_force
+        if rig.formulation == "PLAIN":
+            R = J.force_matrices(Mrel)
+        else:
+            R, _ = J.slot_frames(Mrel, rv)
+        return tf.rotate(R, F_local)

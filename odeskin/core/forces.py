@@ -1,0 +1,109 @@
+"""The force models (paper section 2) as a table: how the sculpting-force field goes from the
+rest pose to any pose.
+
+Every model carries the rest force P^r with the skeleton (the linear transformation T_theta of
+eq. 1).  A model with a pose shape (a sculpted skin at a known pose) also carries the
+difference dP = P^s - P^r between that shape's force and the rest force, in the bones' local
+frames, scaled per joint by a ratio of the joint's rotation theta to its value theta_s at the
+pose shape (eq. 2):
+
+    P^theta = T_theta(P^r) + ratio(theta / theta_s) * T_theta(dP)
+
+The same ratio scales the differences of the key rings and their tangents, so the pose shape
+comes back exactly where the ratio is 1.  An entry says whether the model needs a pose shape,
+what the panel calls it, its limit, and its ratio; props, panel, operators and the rig read this
+table, so a model added with `add()` is offered everywhere.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .errors import RigError
+
+MIN_SHAPE_ANGLE = 1e-3  # radians: a pose shape's pose must bend a joint by more than this
+
+
+def _no_ratio(r: np.ndarray, limit: float) -> np.ndarray:
+    return np.zeros_like(r)
+
+
+@dataclass(frozen=True)
+class ForceModel:
+    id: str                 # identifier, as in scripts: model="INTERPOLATION"
+    code: int               # number stored in .blend files (rig data and the enum): never reuse
+    name: str               # the panel's name
+    description: str        # tooltip
+    pose_shape: str = ""    # the pose shape it needs ("final", "adjacent"), "" for none
+    uses_limit: bool = False  # whether the user's Limit caps the ratio
+    # ratio(r, limit): the share of dP applied at r = theta / theta_s per joint (r >= 0 when
+    # the joint bends towards the pose shape); limit is the user's Limit (0 = none)
+    ratio: Callable[[np.ndarray, float], np.ndarray] = _no_ratio
+
+    @property
+    def shape_label(self) -> str:
+        """What the panel calls the model's pose shape ("Final Pose Shape")."""
+        return f"{self.pose_shape.capitalize()} Pose Shape" if self.pose_shape else ""
+
+
+_TABLE: dict[str, ForceModel] = {}
+
+
+def add(model: ForceModel) -> ForceModel:
+    """Add a force model to the table (its id and code must be new)."""
+    if model.id in _TABLE or any(m.code == model.code for m in _TABLE.values()):
+        raise ValueError(f"a force model with id {model.id!r} or code {model.code} exists")
+    _TABLE[model.id] = model
+    return model
+
+
+def remove(model_id: str) -> None:
+    """Take a force model out of the table (models added by extensions or tests)."""
+    _TABLE.pop(model_id, None)
+
+
+def get(model_id: str) -> ForceModel:
+    try:
+        return _TABLE[model_id]
+    except KeyError:
+        raise RigError(f"unknown force model {model_id!r}") from None
+
+
+def by_code(code: int) -> ForceModel:
+    for m in _TABLE.values():
+        if m.code == int(code):
+            return m
+    raise RigError(f"unknown force model number {int(code)} (saved by a newer odeskin?)")
+
+
+def models() -> tuple[ForceModel, ...]:
+    """The table, in the order the panel lists it."""
+    return tuple(sorted(_TABLE.values(), key=lambda m: m.code))
+
+
+LINEAR = add(ForceModel(
+    "LINEAR", 0, "Linear Transformation",
+    "Rest forces follow the bones (paper eq. 1); needs only the rest skin"))
+INTERPOLATION = add(ForceModel(
+    "INTERPOLATION", 1, "Interpolation",
+    "Blend the rest and final pose force fields by theta / theta_f, clamped to [0, 1] "
+    "(paper eq. 2); needs a final pose shape",
+    pose_shape="final", ratio=lambda r, limit: np.clip(r, 0.0, 1.0)))
+EXTRAPOLATION = add(ForceModel(
+    "EXTRAPOLATION", 2, "Extrapolation",
+    "Continue from the rest pose through a pose adjacent to it and beyond, by theta / theta_a "
+    "up to the Limit; needs an adjacent pose shape",
+    pose_shape="adjacent", uses_limit=True,
+    ratio=lambda r, limit: np.clip(r, 0.0, limit if limit > 0 else np.inf)))
+
+
+def signed_ratios(rv: np.ndarray, axis: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """theta / theta_s per joint: each joint's rotation vector rv (nb, 3) projected on its
+    rotation axis at the pose shape, over that angle.  A joint the pose shape does not bend
+    follows the most bent one."""
+    valid = theta > MIN_SHAPE_ANGLE
+    signed = (rv * axis).sum(axis=1)
+    r = np.where(valid, signed / np.where(valid, theta, 1.0), 0.0)
+    return np.where(valid, r, r[int(np.argmax(theta))])

@@ -1,0 +1,128 @@
+"""A bound skin's frames: its evaluator (cached per bind and resolution), the evaluation for the
+armature's evaluated pose, and the one position write."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import adapter
+from .core import Evaluator, Rig, flexural_rigidity, grid
+from .errors import InputError
+
+BAKE_PREFIX = "odeskin "  # shape keys made by Bake
+
+# skin name -> _Live; rebuilt from the stored arrays when the bind or resolution changed
+_evaluators: dict = {}
+# skin name -> last evaluation time in milliseconds
+timings: dict = {}
+
+
+def clear() -> None:
+    _evaluators.clear()
+    timings.clear()
+
+
+def forget(skin_name: str) -> None:
+    _evaluators.pop(skin_name, None)
+    timings.pop(skin_name, None)
+
+
+def stiffness(settings) -> float:
+    """Flexural rigidity D from a skin's (or the template's) settings."""
+    if settings.stiffness_mode == "DIRECT":
+        if not settings.rigidity > 0:
+            raise InputError("rigidity D must be positive")
+        return float(settings.rigidity)
+    try:
+        return flexural_rigidity(settings.youngs_modulus, settings.thickness, settings.poisson_ratio)
+    except ValueError as e:
+        raise InputError(str(e)) from None
+
+
+class _Live:
+    """What a skin's frames need that only changes with a bind or a resolution change."""
+    __slots__ = ("key", "ev", "chain")
+
+    def __init__(self, key, ev, chain):
+        self.key, self.ev, self.chain = key, ev, chain
+
+
+def _live(skin) -> _Live:
+    s = skin.odeskin
+    key = (s.bind_id, s.subdivisions)
+    hit = _evaluators.get(skin.name)
+    if hit is not None and hit.key == key:
+        return hit
+    arrays = adapter.load(skin)
+    if arrays is None:
+        raise InputError("the skin has lost its rig data: bind again")
+    try:
+        ev = Evaluator(Rig.from_arrays(arrays), s.subdivisions, dtype=np.float32)
+    except (KeyError, ValueError) as e:
+        raise InputError(f"the stored rig data is unreadable ({e}): bind again") from None
+    chain = [n for n in s.bound_chain.split("\n") if n]
+    if len(chain) != len(ev.rig.rest_pose):
+        raise InputError("the stored bone chain does not match the rig data: bind again")
+    live = _evaluators[skin.name] = _Live(key, ev, chain)
+    return live
+
+
+def evaluator(skin) -> Evaluator:
+    """The skin's evaluator (odeskin.core.Evaluator, float32) at its current resolution."""
+    return _live(skin).ev
+
+
+def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
+    """Solve the skin for the armature's evaluated pose and write the mesh positions."""
+    t0 = time.perf_counter()
+    s = skin.odeskin
+    mesh = skin.data
+    if skin.library is not None or mesh is None or mesh.library is not None:
+        raise InputError(f"'{skin.name}' or its mesh is linked from a library and read-only: "
+                         "make it local (or bake the skin in its own file)")
+    if mesh.is_editmode:
+        return  # the user is editing the skin mesh: leave it alone until Edit Mode ends
+    arm = s.armature
+    if arm is None:
+        raise InputError("the armature was deleted: set it again and bind")
+    live = _live(skin)
+    ev = live.ev
+    # the skin is world-locked to the skeleton: evaluating for the bones as seen from the skin
+    # object gives its local coordinates directly (the evaluation commutes with affine maps)
+    mw = skin.evaluated_get(depsgraph).matrix_world
+    if not abs(mw.determinant()) > 1e-18:
+        raise InputError(f"'{skin.name}' is scaled to zero: give the skin object a scale")
+    pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), live.chain, mw.inverted())
+    pts = ev.evaluate(pose, stiffness(s))
+    topology = f"{s.subdivisions}:{int(s.use_caps)}:{ev.n_rows}x{ev.M}"
+    if rebuild_topology or s.topology != topology:
+        adapter.remove_shape_keys(skin, BAKE_PREFIX)  # shape keys cannot follow a new topology
+        flip = grid.outward_flip(ev.rig.rest_rings)
+        loops, starts, _ = grid.topology(ev.n_rows, ev.M, s.use_caps, flip)
+        uvs = grid.uvs(ev.sampling.row_s, ev.M, s.use_caps, flip)
+        adapter.build_topology(mesh, ev.n_rows, ev.M, loops, starts, uvs)
+        s.topology = topology
+    elif len(mesh.vertices) != ev.n_rows * ev.M:
+        raise InputError("the skin mesh's topology was edited: press Rebuild to restore it")
+    adapter.write_positions(mesh, pts)
+    timings[skin.name] = (time.perf_counter() - t0) * 1000
+
+
+def evaluate_safely(skin, depsgraph, rebuild_topology: bool = False) -> bool:
+    """evaluate(), with any error shown in the skin's status instead of raised."""
+    try:
+        evaluate(skin, depsgraph, rebuild_topology)
+    except Exception as e:  # a handler must never raise
+        msg = f"Error: {e}"
+        try:
+            if skin.odeskin.status != msg:
+                skin.odeskin.status = msg
+        except Exception:
+            pass
+        return False
+    else:
+        s = skin.odeskin
+        if s.status.startswith("Error"):
+            s.status = "Bound"
+        return True
