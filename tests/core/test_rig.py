@@ -251,3 +251,49 @@ def test_bad_poses_are_reported():
         ev.evaluate(bad)
     with pytest.raises(RigError, match="expected 2 bone matrices"):
         ev.evaluate(m[:1])
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_force_field_for_display_is_the_rest_force_carried_by_the_bones(form):
+    rings, h, t, m = limb(3)
+    rig = Rig(rings, h, t, m, D_bind=2.0, formulation=form)
+    ev = Evaluator(rig, 2)
+    assert np.abs(ev.forces(m) - rig.rest_force).max() <= 1e-12 * np.abs(rig.rest_force).max()
+    # a rigid motion of the whole skeleton turns the forces with it and does not move them
+    G = rigid([0.4, -1.1, 0.3], [2.0, -1.0, 0.5])
+    pose = limbs.bend_pose(m, h, [0, 0.9, -0.5])
+    a, b = ev.forces(pose), ev.forces(G @ pose)
+    assert np.abs(tf.rotate(G[:3, :3], a) - b).max() <= 1e-9 * np.abs(a).max()
+    assert ev.forces(pose).shape == (len(rig.layout.slot_ring), rings.shape[1], 3)
+
+
+def test_plain_force_field_at_the_final_pose_is_the_final_shapes_inverse():
+    """Eq. 2 at theta = theta_f: the force field is the one whose ODE passes through the final
+    pose shape (the inverse problem solved at that pose, in world space)."""
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation="PLAIN")
+    pose_f = limbs.bend_pose(m, h, [0, 1.2])
+    final = sculpt(Evaluator(rig, 1).evaluate(pose_f), h)
+    rig.set_pose_shape(final, pose_f, "INTERPOLATION")
+    L = rig.layout
+    from odeskin.core import patches
+    want = rig.invert(final[L.slot_ring], final[L.key_rings], patches.tangents(final, L.s, L.key_rings))
+    got = Evaluator(rig, 1).forces(pose_f)
+    assert np.abs(got - want).max() <= 1e-9 * np.abs(want).max()
+
+
+def test_force_model_table_entries():
+    from odeskin.core import forces
+    ids = [m.id for m in forces.models()]
+    assert ids[:3] == ["LINEAR", "INTERPOLATION", "EXTRAPOLATION"]
+    assert [forces.get(i).code for i in ids[:3]] == [0, 1, 2]  # the numbers 0.1.0 files hold
+    assert forces.INTERPOLATION.shape_label == "Final Pose Shape"
+    assert forces.EXTRAPOLATION.shape_label == "Adjacent Pose Shape" and forces.EXTRAPOLATION.uses_limit
+    r = np.array([-0.5, 0.5, 1.5, 3.0])
+    assert np.array_equal(forces.INTERPOLATION.ratio(r, 0.0), [0.0, 0.5, 1.0, 1.0])
+    assert np.array_equal(forces.EXTRAPOLATION.ratio(r, 0.0), [0.0, 0.5, 1.5, 3.0])
+    assert np.array_equal(forces.EXTRAPOLATION.ratio(r, 2.0), [0.0, 0.5, 1.5, 2.0])
+    with pytest.raises(ValueError):
+        forces.add(forces.ForceModel("LINEAR", 50, "x", "x"))
+    with pytest.raises(RigError, match="unknown force model"):
+        Rig(*limb(2), D_bind=1.0, model="NOPE")
