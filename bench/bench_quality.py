@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from common import (ROOT, Evaluator, Rig, add_armature_modifier, auto_weights, bpy, limbs,
-                    falloff_weights, fresh, grid_mesh, grid, make_armature, make_curve, markdown,
+                    falloff_weights, fresh, grid_mesh, make_armature, make_curve, markdown,
                     world_vertices)
-from odeskin.core import transforms as tf
+from odeskin.core import grid as skin_grid, transforms as tf
 from tests.kit import metrics
 from mathutils.bvhtree import BVHTree  # noqa: E402  (mathutils comes with bpy)
 
@@ -58,7 +58,7 @@ def grid(ob, M=M):
 
 
 def triangles(n_rows, M=M):
-    loops, starts, _ = grid.topology(n_rows, M, False, False)
+    loops, starts, _ = skin_grid.topology(n_rows, M, False, False)
     q = loops.reshape(-1, 4)
     return np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
 
@@ -155,7 +155,7 @@ def quality(limb):
     rig = ev.rig
     set_pose(arm, names, bone=bone)
     rest = grid(objs["odeskin joint frame (default)"], Mp)
-    flip = grid.outward_flip(rig.rest_rings)
+    flip = skin_grid.outward_flip(rig.rest_rings)
     W = falloff_weights(rig, ev)
     objs.update(armature_twins(rest, ev, Mp, flip, arm, names, W))
     set_pose(arm, names, bone=bone)
@@ -214,7 +214,7 @@ def sculpted_deviation(name):
     sub = skin.odeskin.subdivisions
     ev = live.evaluator(skin)
     rest = grid(skin, Mp)
-    flip = grid.outward_flip(ev.rig.rest_rings)
+    flip = skin_grid.outward_flip(ev.rig.rest_rings)
     W = falloff_weights(ev.rig, ev)
     objs = {f"odeskin ({skin.odeskin.model.lower()} model, default)": skin}
     objs.update(armature_twins(rest, ev, Mp, flip, arm, names, W))
@@ -371,7 +371,7 @@ def held_out():
     rig = Rig(rings, heads, tails, mats, D_bind=1.0)
     ev = Evaluator(rig, SUB)
     rest = ev.evaluate(mats)
-    flip = grid.outward_flip(rings)
+    flip = skin_grid.outward_flip(rings)
     W = falloff_weights(rig, ev)
     set_pose(arm, names)
     twins = {}
