@@ -59,27 +59,30 @@ def setup(sub, kind, frames):
     return scene, ob, arm, names
 
 
-def breakdown(skin, arm, names, frames):
-    """Where odeskin's time goes, per frame (ms): the handler's own timing of each frame, and
-    the two main parts of it measured alone on the same poses."""
-    from odeskin import adapter, live
+def breakdown(skin, frames, repeat):
+    """Where odeskin's time goes, timed inside the same frames: for each scene.frame_set, the
+    skin handlers' own time, the parts of the skin's evaluation in it, and the frame itself.
+    Returns the mean over repeat x frames of each column (means add up: the remainders are
+    exact differences of the same frames, negative if so measured), and the frames timed."""
+    from odeskin import handlers, live
     scene = bpy.context.scene
-    ev = live.evaluator(skin)
-    dg = bpy.context.evaluated_depsgraph_get()
-    poses, handler = [], []
-    for f in range(1, frames + 1):
-        scene.frame_set(f)
-        handler.append(live.timings[skin.name])
-        poses.append(adapter.pose_matrices(arm.evaluated_get(dg), names))
-    t0 = time.perf_counter()
-    for p in poses:
-        ev.evaluate(p)
-    t_eval = (time.perf_counter() - t0) / len(poses) * 1000
-    t0 = time.perf_counter()
-    for _ in poses:
-        adapter.pose_matrices(arm.evaluated_get(dg), names)
-    t_read = (time.perf_counter() - t0) / len(poses) * 1000
-    return t_read, t_eval, float(np.median(handler))
+    rows = []
+    for _ in range(repeat):
+        scene.frame_set(frames)
+        for f in range(1, frames + 1):
+            handlers.stats.update(ms=0.0, calls=0)
+            before = live.timings.get(skin.name)
+            t0 = time.perf_counter()
+            scene.frame_set(f)
+            frame = (time.perf_counter() - t0) * 1000
+            t = live.timings[skin.name]
+            assert t is not before, "the skin was not evaluated in this frame"
+            rows.append((frame, handlers.stats["ms"], t.read, t.solve, t.write, handlers.stats["calls"]))
+    r = np.array(rows)
+    frame, handler, read, solve, write = r[:, :5].mean(axis=0)
+    return dict(frame=frame, handler=handler, read=read, solve=solve, write=write,
+                rest=handler - read - solve - write, outside=frame - handler,
+                calls=r[:, 5].mean(), n=len(r))
 
 
 def main(argv=None):
@@ -95,9 +98,9 @@ def main(argv=None):
             nv = len(ob.data.vertices)
             ms[kind] = time_frames(scene, a.frames, a.repeat)
             if kind == "odeskin":
-                rd, ev, handler = breakdown(ob, arm, names, a.frames)
-                parts.append((f"{nv:,}", f"{ms[kind]:.3f}", f"{handler:.3f}", f"{rd:.3f}", f"{ev:.3f}",
-                              f"{max(handler - rd - ev, 0):.3f}", f"{max(ms[kind] - handler, 0):.3f}"))
+                b = breakdown(ob, a.frames, a.repeat)
+                parts.append((f"{nv:,}", *(f"{b[k]:.3f}" for k in (
+                    "frame", "handler", "read", "solve", "write", "rest", "outside")), f"{b['calls']:.0f}"))
         rows.append((f"{nv:,}", f"{ms['none']:.3f}", f"{ms['lbs']:.3f}", f"{ms['dqs']:.3f}",
                      f"{ms['odeskin']:.3f}", f"{ms['odeskin'] / ms['lbs']:.2f}",
                      f"{ms['odeskin'] / ms['dqs']:.2f}"))
@@ -113,10 +116,11 @@ def main(argv=None):
     print("\n### frame_set, ms per frame (best of %d runs of %d frames)\n" % (a.repeat, a.frames))
     print(markdown(["vertices", "no deformer", "Armature LBS", "Armature DQS", "odeskin",
                     "odeskin / LBS", "odeskin / DQS"], rows))
-    print("\n### where odeskin's frame goes, ms\n")
-    print(markdown(["vertices", "frame_set", "odeskin handler", "of which: read bones",
-                    "force model + solve", "mesh write and the rest", "outside the handler (depsgraph)"],
-                   parts))
+    print("\n### where odeskin's frame goes, ms (mean of the same %d frames in every column)\n"
+          % (a.repeat * a.frames))
+    print(markdown(["vertices", "frame_set", "odeskin handlers", "of which: read bones",
+                    "force model + solve", "mesh write", "rest of the handlers",
+                    "outside the handlers (Blender)", "handler calls per frame"], parts))
     print(f"\n### frame_set in a scene with {CROWD:,} other objects (empties), {nv0:,} skin vertices, ms\n")
     print(markdown(["no deformer", "Armature LBS", "Armature DQS", "odeskin", "odeskin - no deformer"],
                    [[f"{t:.3f}" for t in crowd] + [f"{crowd[3] - crowd[0]:.3f}"]]))

@@ -3,12 +3,17 @@
 Handlers are persistent (they survive file loads), hold no references to Blender
 data across calls, never raise, and guard against re-entry.
 """
+import functools
+import time
+
 import bpy
 from bpy.app.handlers import persistent
 
 from . import live, props, registry
 
 _busy = False
+# time spent in the skin handlers since the caller last reset it (ms), and their calls
+stats = {"ms": 0.0, "calls": 0}
 
 
 def _run(scene, depsgraph, only_armatures=None):
@@ -31,14 +36,31 @@ def _run(scene, depsgraph, only_armatures=None):
         print(f"odeskin: skipped a frame update: {e}")
     finally:
         _busy = False
+# time spent in the skin handlers since the caller last reset it (ms), and their calls
+stats = {"ms": 0.0, "calls": 0}
+
+
+def _timed(fn):
+    """Count a handler's calls and time (in `stats`, for the speed bench's breakdown)."""
+    @functools.wraps(fn)
+    def timed(*args):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            stats["ms"] += (time.perf_counter() - t0) * 1000
+            stats["calls"] += 1
+    return timed
 
 
 @persistent
+@_timed
 def on_frame_change_post(scene, depsgraph=None):
     _run(scene, depsgraph)
 
 
 @persistent
+@_timed
 def on_depsgraph_update_post(scene, depsgraph=None):
     if _busy or depsgraph is None:
         return

@@ -3,6 +3,7 @@ armature's evaluated pose, and the one position write."""
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -14,7 +15,18 @@ BAKE_PREFIX = "odeskin "  # shape keys made by Bake
 
 # skin name -> _Live; rebuilt from the stored arrays when the bind or resolution changed
 _evaluators: dict = {}
-# skin name -> last evaluation time in milliseconds
+
+
+class Timing(NamedTuple):
+    """Where a skin's last evaluation went, ms: all of it, reading the bones, the force model
+    and solve (odeskin.core), and the mesh write (with its checks)."""
+    total: float
+    read: float
+    solve: float
+    write: float
+
+
+# skin name -> Timing of its last evaluation
 timings: dict = {}
 
 
@@ -93,8 +105,11 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
     mw = skin.evaluated_get(depsgraph).matrix_world
     if not abs(mw.determinant()) > 1e-18:
         raise InputError(f"'{skin.name}' is scaled to zero: give the skin object a scale")
+    t_read = time.perf_counter()
     pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), live.chain, mw.inverted())
+    t_solve = time.perf_counter()
     pts = ev.evaluate(pose, stiffness(s))
+    t_write = time.perf_counter()
     topology = f"{s.subdivisions}:{int(s.use_caps)}:{ev.n_rows}x{ev.M}"
     if rebuild_topology or s.topology != topology:
         adapter.remove_shape_keys(skin, BAKE_PREFIX)  # shape keys cannot follow a new topology
@@ -106,7 +121,9 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
     elif len(mesh.vertices) != ev.n_rows * ev.M:
         raise InputError("the skin mesh's topology was edited: press Rebuild to restore it")
     adapter.write_positions(mesh, pts)
-    timings[skin.name] = (time.perf_counter() - t0) * 1000
+    t1 = time.perf_counter()
+    timings[skin.name] = Timing((t1 - t0) * 1000, (t_solve - t_read) * 1000,
+                                (t_write - t_solve) * 1000, (t1 - t_write) * 1000)
 
 
 def evaluate_safely(skin, depsgraph, rebuild_topology: bool = False) -> bool:

@@ -60,9 +60,9 @@ class VIEW3D_PT_odeskin(bpy.types.Panel):
             _settings_ui(layout, s, True)
             box = layout.box()
             box.label(text=s.status or "Bound", icon="ERROR" if s.status.startswith("Error") else "CHECKMARK")
-            ms = live.timings.get(ob.name)
-            if ms is not None:
-                box.label(text=f"Last evaluation: {ms:.2f} ms")
+            t = live.timings.get(ob.name)
+            if t is not None:
+                box.label(text=f"Last evaluation: {t.total:.2f} ms (solve {t.solve:.2f} ms)")
             row = layout.row(align=True)
             row.operator("odeskin.rebuild", icon="FILE_REFRESH")
             row.operator("odeskin.unbind", icon="X")
