@@ -8,6 +8,7 @@ _index = {"count": -1, "names": ()}
 
 
 def is_skin(obj) -> bool:
+    """A mesh bound by odeskin (local or linked from a library)."""
     return obj is not None and obj.type == "MESH" and obj.odeskin.is_bound
 
 

@@ -44,6 +44,15 @@ def _settings_ui(layout, s, bound):
     col.prop(s, "live")
 
 
+def status_text(ob) -> str:
+    """The skin's status line: its last bind or evaluation, or why a linked skin is not rebuilt."""
+    if ob.library is not None or (ob.data is not None and ob.data.library is not None):
+        lib = (ob.library or ob.data.library).filepath
+        return (f"Error: linked from '{lib}', read-only: not rebuilt here; make it local "
+                "(Object > Library Override or Make Local) or bake it in its own file")
+    return ob.odeskin.status or "Bound"
+
+
 class VIEW3D_PT_odeskin(bpy.types.Panel):
     bl_label = "ODE Skin"
     bl_idname = "VIEW3D_PT_odeskin"
@@ -59,7 +68,8 @@ class VIEW3D_PT_odeskin(bpy.types.Panel):
             layout.label(text=f"Skin: {ob.name}", icon="MOD_SKIN")
             _settings_ui(layout, s, True)
             box = layout.box()
-            box.label(text=s.status or "Bound", icon="ERROR" if s.status.startswith("Error") else "CHECKMARK")
+            status = status_text(ob)
+            box.label(text=status, icon="ERROR" if status.startswith("Error") else "CHECKMARK")
             t = live.timings.get(ob.name)
             if t is not None:
                 box.label(text=f"Last evaluation: {t.total:.2f} ms (solve {t.solve:.2f} ms)")

@@ -100,12 +100,19 @@ def test_appended_or_linked_from_another_file(rig, tmp_path, link, capfd):
     skin = bpy.data.objects["LimbRings.skin"]
     got = _frames(skin)
     if link:
-        # linked data is read-only: the skin shows the library's stored mesh, nothing raises
+        # linked data is read-only: the skin shows the library's stored mesh (the same at
+        # every frame), the panel says why, nothing raises
+        from bl_ext.user_default.odeskin.odeskin import ui
         assert skin.library is not None
+        frozen = list(got.values())
+        assert all(np.array_equal(frozen[0], g) for g in frozen[1:])
+        assert ui.status_text(skin).startswith("Error: linked from"), ui.status_text(skin)
     else:
         for f in want:
             assert np.abs(got[f] - want[f]).max() <= 1e-6
         assert skin.odeskin.status.startswith("Bound")
+        from bl_ext.user_default.odeskin.odeskin import ui
+        assert ui.status_text(skin).startswith("Bound")
     out = capfd.readouterr()
     assert "Traceback" not in out.err
 

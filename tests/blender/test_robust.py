@@ -159,6 +159,21 @@ coord = st.one_of(st.floats(-2, 2, allow_nan=False), st.just(float("nan")), st.j
 
 @st.composite
 def malformed(draw):
+    """A curve and an armature, often malformed; about one in three well formed (a limb that
+    binds), so every force model is reached too."""
+    spline_type = draw(st.sampled_from(["POLY", "BEZIER", "NURBS"]))
+    model = draw(st.sampled_from(["LINEAR", "INTERPOLATION", "EXTRAPOLATION"]))
+    if draw(st.integers(0, 2)) == 0:
+        n_bones = draw(st.integers(2, 3))
+        m = draw(st.integers(4, 9))
+        ang = 2 * np.pi * np.arange(m) / m
+        zs = np.linspace(0.0, 0.5 * n_bones, 4 * n_bones + 1)
+        radius = draw(st.floats(0.03, 0.15))
+        rings = [np.stack([radius * np.cos(ang), radius * np.sin(ang), np.full(m, z)], axis=1) for z in zs]
+        if draw(st.booleans()):
+            rings = rings[::-1]  # tip to root
+        bones = [(np.array([0.0, 0.0, j * 0.5]), np.array([0.0, 0.0, (j + 1) * 0.5])) for j in range(n_bones)]
+        return rings, bones, spline_type, model, "b0"
     n_rings = draw(st.integers(0, 7))
     base = draw(st.integers(3, 8))
     rings = []
@@ -176,8 +191,6 @@ def malformed(draw):
         head = np.array([0.0, 0.0, j * 0.5])
         tail = head + np.array([draw(st.floats(-0.3, 0.3)), draw(st.floats(-0.3, 0.3)), draw(st.floats(-0.1, 0.8))])
         bones.append((head, tail))
-    spline_type = draw(st.sampled_from(["POLY", "BEZIER", "NURBS"]))
-    model = draw(st.sampled_from(["LINEAR", "INTERPOLATION", "EXTRAPOLATION"]))
     root = draw(st.sampled_from(["b0", "b1", "nope"]))
     return rings, bones, spline_type, model, root
 
@@ -201,26 +214,44 @@ def test_fuzz_bind_reports_or_works_and_handlers_never_raise(addon, case, capfd)
         prev = eb
     bpy.ops.object.mode_set(mode="OBJECT")  # zero-length bones are dropped here, as in Blender
     curve = _make_curve("C", rings, spline_type)
+    # the pose bends the chain's second joint from frame 1 to 4, so a pose shape at frame 4
+    # (the rest curves themselves) reaches the interpolation and extrapolation models
+    for name, a in (("b0", 0.5), ("b1", 1.0)):
+        if name in arm.pose.bones:
+            pb = arm.pose.bones[name]
+            pb.rotation_mode = "XYZ"
+            for f, v in ((1, 0.0), (4, a)):
+                pb.rotation_euler = (v, 0.0, 0.0)
+                pb.keyframe_insert("rotation_euler", frame=f)
+    scene.frame_set(1)
     before = _snapshot(arm, curve)
     kw = dict(armature="A", root_bone=root, curve="C", model=model)
     if model != "LINEAR":
-        kw.update(pose_shape_curve="C", pose_frame=1)
+        kw.update(pose_shape_curve="C", pose_frame=4)
     res, err = _bind(**kw)
     assert res in ({"FINISHED"}, {"CANCELLED"})
     if res == {"CANCELLED"}:
         assert "odeskin:" in err, err
     assert _snapshot(arm, curve) == before
-    if "b0" in arm.pose.bones:
-        pb = arm.pose.bones["b0"]
-        pb.rotation_mode = "XYZ"
-        for f, a in ((1, 0.0), (4, 1.0)):
-            pb.rotation_euler = (a, 0.0, 0.0)
-            pb.keyframe_insert("rotation_euler", frame=f)
+    skin = bpy.data.objects.get("C.skin")
+    if res == {"FINISHED"}:
+        REACHED.add(model)
+        assert skin.odeskin.status.startswith("Bound to "), skin.odeskin.status
     for f in (1, 2, 3, 4, 2):
         scene.frame_set(f)
+        if res == {"FINISHED"}:  # what binds also evaluates: no per-frame error is hidden
+            assert not skin.odeskin.status.startswith("Error"), (f, skin.odeskin.status)
     bpy.context.view_layer.update()
     out = capfd.readouterr()
     assert "Traceback" not in out.err and "Traceback" not in out.out, out.err[-2000:]
+
+
+REACHED = set()
+
+
+def test_fuzz_reached_every_force_model():
+    """The fuzz above bound rigs of every model (it runs first, in file order)."""
+    assert REACHED == {"LINEAR", "INTERPOLATION", "EXTRAPOLATION"}, REACHED
 
 
 def test_skin_in_edit_mode_is_left_alone(limb, capfd):
@@ -230,9 +261,14 @@ def test_skin_in_edit_mode_is_left_alone(limb, capfd):
     bpy.context.view_layer.objects.active = skin
     for o in bpy.context.view_layer.objects:
         o.select_set(o == skin)
+    at_entry = _mesh_positions(skin.data)
     bpy.ops.object.mode_set(mode="EDIT")
     for f in (3, 6, 9):
         bpy.context.scene.frame_set(f)
+        # the mesh under the user's edit is not rewritten behind Edit Mode's back, and the
+        # skin does not report the edit as an error
+        assert np.array_equal(_mesh_positions(skin.data), at_entry), f
+        assert skin.odeskin.status.startswith("Bound"), (f, skin.odeskin.status)
     bpy.ops.object.mode_set(mode="OBJECT")
     bpy.context.scene.frame_set(10)
     assert skin.odeskin.status.startswith("Bound")
@@ -240,3 +276,9 @@ def test_skin_in_edit_mode_is_left_alone(limb, capfd):
     bpy.context.scene.frame_set(1)
     assert np.abs(scenes.skin_vertices(skin) - v).max() > 1e-2  # still live after Edit Mode
     assert "Traceback" not in capfd.readouterr().err
+
+
+def _mesh_positions(mesh):
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)  # also in Edit Mode (the mesh, not the edit cage)
+    return co

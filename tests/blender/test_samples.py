@@ -134,10 +134,16 @@ def test_sample_joint_bends_to_120_degrees_without_folding(addon, name, curve, b
         pb.rotation_euler = (0.0, 0.0, 0.0)
     bpy.context.view_layer.update()
     assert _self_intersections(skin) == 0
+    rest = scenes.skin_vertices(skin)
+    pb = arm.pose.bones[bone]
     for deg in (90, 120):
-        arm.pose.bones[bone].rotation_euler = (sign * math.radians(deg), 0.0, 0.0)
+        pb.rotation_euler = (sign * math.radians(deg), 0.0, 0.0)
         bpy.context.view_layer.update()  # the handler rebuilds the skin for the new pose
         assert not skin.odeskin.status.startswith("Error"), skin.odeskin.status
+        # the skin bent with the bone: bending it by 90 degrees or more about its head moves
+        # its tail, and the skin there, by more than its length
+        moved = np.linalg.norm(scenes.skin_vertices(skin) - rest, axis=1).max()
+        assert moved > 0.9 * pb.length * (arm.matrix_world.to_scale()[0]), (name, deg, moved)
         assert _self_intersections(skin) == 0, (name, deg)
 
 

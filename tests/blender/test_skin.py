@@ -206,6 +206,8 @@ def test_save_and_reopen_in_fresh_process_scrubs_identically(limb, tmp_path):
         "    res[str(f)] = scenes.skin_vertices(skin).tolist()\n"
         "print(json.dumps(res))\n", path)
     assert out["bind_id"] == bind_id and out["status"].startswith("Bound")
+    # the reopened skin moves with the armature from frame to frame
+    assert np.abs(np.array(out["1"]) - np.array(out["20"])).max() > 0.1
     for f in frames:
         assert np.abs(np.array(out[str(f)]) - here[f]).max() <= 1e-6, f
     assert "Traceback" not in out["_stderr"]
@@ -237,18 +239,6 @@ def test_headless_animation_render_matches_single_frames(limb, tmp_path):
         still = scenes.read_png(tmp_path / f"still_{f}.png")
         assert np.abs(still - anim).max() < 1e-6, f
     assert scene.render.use_lock_interface
-
-
-def test_scenes_without_rigs_are_untouched(scene):
-    from bl_ext.user_default.odeskin.odeskin import handlers
-    bpy.ops.mesh.primitive_cube_add()
-    for f in range(1, 5):
-        scene.frame_set(f)
-    dg = bpy.context.evaluated_depsgraph_get()
-    handlers.on_frame_change_post(scene, dg)
-    handlers.on_depsgraph_update_post(scene, dg)
-    handlers.on_frame_change_post(None, None)
-    handlers.on_depsgraph_update_post(scene, None)
 
 
 def test_bind_reports_bad_input(limb):

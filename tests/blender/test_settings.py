@@ -1,0 +1,164 @@
+"""Settings a user changes after binding: End Caps, Live Update, stiffness, parenting, bakes."""
+import bpy
+import numpy as np
+import pytest
+
+import scenes
+from conftest import MODULE
+from odeskin.core import Evaluator, Rig, flexural_rigidity
+
+
+def _bind(arm, curve, names, **kw):
+    res = bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name, **kw)
+    assert res == {"FINISHED"}
+    return bpy.data.objects[curve.name + ".skin"]
+
+
+def _addon_module(name):
+    import importlib
+    return importlib.import_module(f"{MODULE}.odeskin.{name}")
+
+
+@pytest.fixture
+def limb(scene):
+    arm, curve, names = scenes.make_limb(n_rings=13, n_points=12)
+    scenes.key_rotation(arm, names[1], 1, 0.0)
+    scenes.key_rotation(arm, names[1], 10, 1.2)
+    scene.frame_start, scene.frame_end = 1, 10
+    scene.frame_set(1)
+    return arm, curve, names
+
+
+def _core(arm, curve, names, D, subdivisions=4):
+    mw = np.array(arm.matrix_world)
+    bones = arm.data.bones
+    mats = np.stack([mw @ np.array(bones[n].matrix_local) for n in names])
+    heads = np.stack([np.array(bones[n].head_local) for n in names])
+    tails = np.stack([np.array(bones[n].tail_local) for n in names])
+    rings = scenes.curve_points(curve).reshape(13, 12, 4)[..., :3]
+    return Evaluator(Rig(rings, heads, tails, mats, D_bind=D), subdivisions)
+
+
+def _pose(arm, names):
+    ob = arm.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    return np.stack([np.array(ob.matrix_world) @ np.array(ob.pose.bones[n].matrix) for n in names])
+
+
+def test_end_caps_close_the_skin_without_moving_it_or_rebuilding_the_evaluator(limb):
+    skin = _bind(*limb)
+    live = _addon_module("live")
+    n_faces, v = len(skin.data.polygons), scenes.skin_vertices(skin)
+    ev = live.evaluator(skin)
+    skin.odeskin.use_caps = True
+    assert len(skin.data.polygons) == n_faces + 2
+    caps = [p for p in skin.data.polygons if p.loop_total == 12]
+    assert len(caps) == 2
+    assert np.array_equal(scenes.skin_vertices(skin), v)
+    assert live.evaluator(skin) is ev  # toggling caps keeps the evaluator
+    # the caps face outwards: away from the limb's middle along its axis
+    co = scenes.skin_vertices(skin)
+    mid = co.mean(axis=0)
+    for p in caps:
+        c = co[list(p.vertices)].mean(axis=0)
+        assert np.dot(np.array(p.normal), c - mid) > 0
+    skin.odeskin.use_caps = False
+    assert len(skin.data.polygons) == n_faces
+    bpy.context.scene.frame_set(7)
+    skin.odeskin.use_caps = True
+    assert len(skin.data.polygons) == n_faces + 2 and skin.odeskin.status.startswith("Bound")
+
+
+def test_live_update_off_freezes_the_skin_and_on_resumes_it(limb):
+    arm, curve, names = limb
+    skin = _bind(*limb)
+    scene = bpy.context.scene
+    at_1 = scenes.skin_vertices(skin)
+    skin.odeskin.live = False
+    scene.frame_set(10)
+    assert np.array_equal(scenes.skin_vertices(skin), at_1)
+    skin.odeskin.live = True  # picks up the current frame at once
+    ref = _core(arm, curve, names, flexural_rigidity(1000.0, 0.1, 0.3)).evaluate(_pose(arm, names))
+    assert np.abs(scenes.skin_vertices(skin) - ref.reshape(-1, 3)).max() <= 1e-5 * 2.3
+    assert np.abs(scenes.skin_vertices(skin) - at_1).max() > 1e-2
+
+
+@pytest.mark.parametrize("change", [
+    dict(youngs_modulus=4000.0),
+    dict(thickness=0.2),
+    dict(stiffness_mode="DIRECT", rigidity=0.5),
+])
+def test_stiffness_changed_after_bind_takes_effect(limb, change):
+    arm, curve, names = limb
+    skin = _bind(*limb)
+    s = skin.odeskin
+    D_bind = flexural_rigidity(s.youngs_modulus, s.thickness, s.poisson_ratio)
+    bpy.context.scene.frame_set(6)
+    before = scenes.skin_vertices(skin)
+    for k, v in change.items():
+        setattr(s, k, v)
+    D = s.rigidity if s.stiffness_mode == "DIRECT" else flexural_rigidity(
+        s.youngs_modulus, s.thickness, s.poisson_ratio)
+    assert D != pytest.approx(D_bind)
+    ev = _core(arm, curve, names, D_bind)
+    want = ev.evaluate(_pose(arm, names), D=D).reshape(-1, 3)
+    got = scenes.skin_vertices(skin)
+    assert np.abs(got - want).max() <= 1e-5 * 2.3
+    assert np.abs(got - before).max() > 1e-4  # the sculpt changed with D
+
+
+def test_parenting_survives_rebuild(limb):
+    arm, curve, names = limb
+    skin = _bind(*limb)
+    empty = bpy.data.objects.new("Holder", None)
+    bpy.context.scene.collection.objects.link(empty)
+    empty.location = (0.3, -0.2, 0.1)
+    skin.parent = empty
+    bpy.context.view_layer.update()
+    assert bpy.ops.odeskin.rebuild(skin=skin.name) == {"FINISHED"}
+    assert skin.parent == empty
+    bpy.context.scene.frame_set(8)
+    ref = _core(arm, curve, names, flexural_rigidity(1000.0, 0.1, 0.3)).evaluate(_pose(arm, names))
+    assert np.abs(scenes.skin_vertices(skin) - ref.reshape(-1, 3)).max() <= 1e-5 * 2.3
+
+
+@pytest.mark.parametrize("how", ["rebuild", "resolution"])
+def test_rebuild_or_resolution_change_removes_a_bake(limb, how):
+    skin = _bind(*limb)
+    assert bpy.ops.odeskin.bake(skin=skin.name, frame_start=1, frame_end=4) == {"FINISHED"}
+    assert skin.data.shape_keys is not None and len(skin.data.shape_keys.key_blocks) == 5
+    skin.odeskin.live = True
+    if how == "rebuild":
+        assert bpy.ops.odeskin.rebuild(skin=skin.name) == {"FINISHED"}
+    else:
+        skin.odeskin.subdivisions = 2
+    assert skin.data.shape_keys is None
+    assert len(skin.data.vertices) == (12 * (4 if how == "rebuild" else 2) + 1) * 12
+
+
+def test_scenes_without_rigs_are_untouched(scene, capfd):
+    handlers = _addon_module("handlers")
+    registry = _addon_module("registry")
+    bpy.ops.mesh.primitive_cube_add()
+    cube = bpy.context.active_object
+    co = np.empty(len(cube.data.vertices) * 3)
+    cube.data.vertices.foreach_get("co", co)
+    names = sorted(o.name for o in bpy.data.objects)
+    meshes = sorted(m.name for m in bpy.data.meshes)
+    handlers.stats.update(ms=0.0, calls=0)
+    for f in range(1, 5):
+        scene.frame_set(f)
+    dg = bpy.context.evaluated_depsgraph_get()
+    handlers.on_frame_change_post(scene, dg)
+    handlers.on_depsgraph_update_post(scene, dg)
+    handlers.on_frame_change_post(None, None)
+    handlers.on_depsgraph_update_post(scene, None)
+    assert handlers.stats["calls"] >= 6  # the handlers ran ...
+    assert registry.skins_in(scene) == []  # ... found no skin ...
+    after = np.empty_like(co)
+    cube.data.vertices.foreach_get("co", after)
+    assert np.array_equal(co, after)  # ... and changed nothing
+    assert sorted(o.name for o in bpy.data.objects) == names
+    assert sorted(m.name for m in bpy.data.meshes) == meshes
+    assert not cube.odeskin.is_bound and cube.odeskin.status == ""
+    out = capfd.readouterr()
+    assert "odeskin" not in out.out and "Traceback" not in out.err
