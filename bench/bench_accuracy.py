@@ -31,10 +31,22 @@ def main():
     C = beam.solve(U, np.linspace(0, 1, 9), np.full(9, F), 0, 0, 0, 0, D)
     exact = F * U ** 2 * (1 - U) ** 2 / (24 * D)
     rows.append(("uniform load vs u^2 (1-u)^2 F / (24 D)", f"{np.abs(C - exact).max() / np.abs(exact).max():.1e}"))
+    from numpy.polynomial import Polynomial as Poly
+    load = Poly([3.0, -20.0, 45.0, -28.0])
+    q = (load / D).integ(4)
+    exact = q(U) - beam.hermite_basis(U) @ np.array([q(0), q.deriv()(0), q(1), q.deriv()(1)])
+    C = beam.solve(U, np.linspace(0, 1, 5), load(np.linspace(0, 1, 5)), 0, 0, 0, 0, D)
+    rows.append(("cubic load, 5 nodes vs its closed form (degree 7)",
+                 f"{np.abs(C - exact).max() / np.abs(exact).max():.1e}"))
     a, P = 0.3, 2.0
-    under = beam.point_load_deflection(np.array([a]), a, P, D)[0]
-    rows.append(("point load, deflection under the load vs P a^3 b^3 / (3 D)",
-                 f"{abs(under - P * a ** 3 * (1 - a) ** 3 / (3 * D)) / (P * a ** 3 * (1 - a) ** 3 / (3 * D)):.1e}"))
+    want = P * a ** 3 * (1 - a) ** 3 / (3 * D)
+    for n in (11, 41, 161):  # a hat of area P narrowing onto u = a, through the solver
+        nodes = np.linspace(0, 1, n)
+        F = np.zeros(n)
+        F[int(round(a * (n - 1)))] = P / nodes[1]
+        under = beam.solve(np.array([a]), nodes, F, 0, 0, 0, 0, D, basis="hat")[0]
+        rows.append((f"point load as a hat on {n} nodes, deflection under it vs P a^3 b^3 / (3 D)",
+                     f"{abs(under - want) / want:.1e}"))
     bc = (0.3, -1.0, 1.2, 2.0)
     H = beam.hermite_basis(U) @ np.array(bc)
     for name, load in (("40 sin(3 pi u) + 5", lambda x: 40 * np.sin(3 * np.pi * x) + 5),

@@ -38,17 +38,26 @@ def test_point_load_deflection_under_load(a):
 
 
 def test_narrow_hat_load_converges_to_point_load():
+    """Through the solver: a hat load of area P narrowing onto u = a converges, at second
+    order, to the closed-form point-load deflection over the whole beam."""
     a, P, D = 0.375, 1.0, 1.0
+    b = 1 - a
+    u = np.linspace(0, 1, 81)
+    left = u <= a
+    exact = np.where(left, P * b ** 2 * u ** 2 * (3 * a - 3 * a * u - b * u) / (6 * D),
+                     P * a ** 2 * (1 - u) ** 2 * (3 * b - 3 * b * (1 - u) - a * (1 - u)) / (6 * D))
+    assert exact[np.argmin(abs(u - a))] == pytest.approx(P * a ** 3 * b ** 3 / (3 * D), rel=1e-12)
     errs = []
     for n in (9, 17, 33, 65):
         nodes = np.linspace(0, 1, n)
         h = nodes[1]
         F = np.zeros(n)
         F[int(round(a * (n - 1)))] = P / h  # hat of area P
-        C = beam.solve(np.array([a]), nodes, F, 0, 0, 0, 0, D, basis="hat")[0]
-        errs.append(abs(C - P * a ** 3 * (1 - a) ** 3 / (3 * D)))
+        C = beam.solve(u, nodes, F, 0, 0, 0, 0, D, basis="hat")
+        errs.append(np.abs(C - exact).max())
     errs = np.array(errs)
     assert np.all(errs[1:] < errs[:-1] / 3.0), errs  # second-order convergence
+    assert errs[-1] < 1e-3 * exact.max(), errs  # 4.9e-4 of the deflection at 65 nodes
 
 
 def _bvp_reference(load, B0, D0, B1, D1, D):
@@ -65,11 +74,11 @@ def _bvp_reference(load, B0, D0, B1, D1, D):
     return sol.sol
 
 
-@pytest.mark.parametrize("load", [
-    lambda x: 40 * np.sin(3 * np.pi * x) + 5,
-    lambda x: 12 * np.exp(2 * x) - 30 * np.cos(np.pi * x),
+@pytest.mark.parametrize("load, tol", [  # 4.5e-5 and 2.6e-8 reached with 33 nodes
+    (lambda x: 40 * np.sin(3 * np.pi * x) + 5, 6e-5),
+    (lambda x: 12 * np.exp(2 * x) - 30 * np.cos(np.pi * x), 5e-8),
 ])
-def test_non_polynomial_load_matches_solve_bvp(load):
+def test_non_polynomial_load_matches_solve_bvp(load, tol):
     B0, D0, B1, D1, D = 0.3, -1.0, 1.2, 2.0, 0.8
     nodes = np.linspace(0, 1, 33)
     C = beam.solve(U, nodes, load(nodes), B0, D0, B1, D1, D)
@@ -77,7 +86,22 @@ def test_non_polynomial_load_matches_solve_bvp(load):
     hermite = beam.hermite_basis(U) @ np.array([B0, D0, B1, D1])
     # relative to the size of the load's deflection
     rel = np.abs(C - ref).max() / np.abs(ref - hermite).max()
-    assert rel <= 1e-4, rel
+    assert rel <= tol, rel
+
+
+@pytest.mark.parametrize("nodes", [np.linspace(0, 1, 5), np.array([0, 0.1, 0.35, 0.4, 0.8, 1.0])])
+def test_cubic_load_is_solved_exactly(nodes):
+    """A cubic load is reproduced exactly by the not-a-knot spline, and its integral against
+    the Green's function (degree 6 on each element) exactly by the quadrature: the solver
+    must give the closed form (a degree-7 polynomial) to rounding."""
+    from numpy.polynomial import Polynomial as Poly
+    load = Poly([3.0, -20.0, 45.0, -28.0])
+    B0, D0, B1, D1, D = 0.2, 0.7, -0.4, 1.5, 0.6
+    q = (load / D).integ(4)  # a particular solution, then the cubic that meets the ends
+    r = np.array([B0 - q(0), D0 - q.deriv()(0), B1 - q(1), D1 - q.deriv()(1)])
+    exact = q(U) + beam.hermite_basis(U) @ r
+    C = beam.solve(U, nodes, load(nodes), B0, D0, B1, D1, D)
+    assert np.abs(C - exact).max() <= 1e-13 * np.abs(exact).max()
 
 
 def test_zero_force_is_cubic_hermite():

@@ -297,3 +297,55 @@ def test_force_model_table_entries():
         forces.add(forces.ForceModel("LINEAR", 50, "x", "x"))
     with pytest.raises(RigError, match="unknown force model"):
         Rig(*limb(2), D_bind=1.0, model="NOPE")
+
+
+@pytest.fixture
+def full_sculpt_model():
+    """A toy model applying the whole pose-shape difference at every pose (ratio 1)."""
+    from odeskin.core import forces
+    model = forces.add(forces.ForceModel("FULL", 91, "Full", "ratio 1", pose_shape="final",
+                                         ratio=lambda r, limit: np.ones_like(r)))
+    yield model
+    forces.remove(model.id)
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("model, limit", [("INTERPOLATION", 0.0), ("EXTRAPOLATION", 0.0),
+                                          ("EXTRAPOLATION", 2.5)])
+def test_the_sculpt_is_applied_by_theta_over_theta_s(form, model, limit, full_sculpt_model):
+    """Eq. 2: the skin at theta is the linear model's plus theta / theta_s (clamped to [0, 1]
+    for interpolation; to [0, Limit] for extrapolation) times the pose shape's whole
+    difference, which the curves, affine in the ratio, carry exactly."""
+    rings, h, t, m = limb(2)
+    theta_s = 0.7
+    pose_s = limbs.bend_pose(m, h, [0, theta_s])
+    lin = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    shape = sculpt(Evaluator(lin, 1).evaluate(pose_s), h)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    rig.set_pose_shape(shape, pose_s, model, limit)
+    full = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    full.set_pose_shape(shape, pose_s, "FULL")
+    ev, ev_full, ev_lin = Evaluator(rig, 2), Evaluator(full, 2), Evaluator(lin, 2)
+    hi = 1.0 if model == "INTERPOLATION" else (limit or np.inf)
+    for theta in np.linspace(-0.5, 4.0 * theta_s, 15):
+        p = limbs.bend_pose(m, h, [0, theta])
+        S, S1, S0 = ev.evaluate(p), ev_full.evaluate(p), ev_lin.evaluate(p)
+        assert np.abs(S1 - S0).max() > 1e-3 * rig.size  # the sculpt is there to be scaled
+        k = np.clip(theta / theta_s, 0.0, hi)
+        assert np.abs(S - (S0 + k * (S1 - S0))).max() <= 1e-9 * rig.size, theta
+
+
+def test_extrapolation_limit_survives_storage():
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=1.0)
+    pose_a = limbs.bend_pose(m, h, [0, 0.35])
+    rig.set_pose_shape(sculpt(Evaluator(rig, 1).evaluate(pose_a), h, amount=0.01), pose_a,
+                       "EXTRAPOLATION", limit=2.0)
+    back = Rig.from_arrays({k: np.asarray(v).reshape(-1) for k, v in rig.to_arrays().items()})
+    assert back.model == "EXTRAPOLATION" and back.limit == 2.0
+    beyond = limbs.bend_pose(m, h, [0, 3 * 0.35])  # past the limit: the sculpt stopped at 2
+    assert np.array_equal(Evaluator(rig, 2).evaluate(beyond), Evaluator(back, 2).evaluate(beyond))
+    unlimited = Rig.from_arrays({**{k: np.asarray(v).reshape(-1) for k, v in rig.to_arrays().items()},
+                                 "limit": np.array([0.0])})
+    assert np.abs(Evaluator(unlimited, 2).evaluate(beyond)
+                  - Evaluator(back, 2).evaluate(beyond)).max() > 1e-6 * rig.size
