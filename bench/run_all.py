@@ -1,7 +1,9 @@
 """Run every benchmark and save their tables under bench/results/ (bench/results/blender-4.5/
 with ODESKIN_BLENDER=4.5).
 
-    python bench/run_all.py [core|speed|quality ...]
+    python bench/run_all.py [accuracy|core|speed|quality|scale|mutation ...]
+
+Without names, all but mutation (which takes some minutes) run.
 """
 import os
 import subprocess
@@ -10,11 +12,12 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ALL = {"accuracy": "bench_accuracy.py", "core": "bench_core.py", "speed": "bench_speed.py", "quality": "bench_quality.py",
-       "scale": "bench_scale.py"}
+       "scale": "bench_scale.py", "mutation": "bench_mutation.py"}
+DEFAULT = ("accuracy", "core", "speed", "quality", "scale")  # mutation takes long: ask for it
 
 
 def main(argv):
-    names = argv or list(ALL)
+    names = argv or list(DEFAULT)
     blender = os.environ.get("ODESKIN_BLENDER", "5.3")  # set by ./run
     out = HERE / "results" if blender == "5.3" else HERE / "results" / f"blender-{blender}"
     out.mkdir(exist_ok=True)
@@ -28,6 +31,8 @@ def main(argv):
         lines = [l for l in p.stdout.splitlines()
                  if l.startswith(("|", "#", "wrote", "  measured")) or not l.strip()]
         text = "\n".join(l for l in lines if not l.startswith("  measured")).strip() + "\n"
+        if n == "mutation":  # its report holds the surviving mutants' diffs
+            text = p.stdout.strip() + "\n"
         (out / f"{n}.md").write_text(text)
         print(text, flush=True)
 

@@ -120,6 +120,11 @@ def pose_matrices(arm_eval, chain, space=None) -> np.ndarray:
         missing = [n for n in chain if n not in pbs]
         raise InputError(f"armature '{arm_eval.name}' has no bone {', '.join(map(repr, missing))} "
                          "(renamed or deleted?): rename it back or bind again") from None
+    return matrices_to_array(mats)
+
+
+def matrices_to_array(mats) -> np.ndarray:
+    """mathutils 4x4 matrices as one numpy array (n, 4, 4)."""
     if _MATRIX_BUFFER:
         return np.array(mats)
     flat = _chain.from_iterable(_chain.from_iterable(mats))  # rows of each matrix, in order

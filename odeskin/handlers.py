@@ -16,7 +16,7 @@ _busy = False
 stats = {"ms": 0.0, "calls": 0}
 
 
-def _run(scene, depsgraph, only_armatures=None):
+def _run(scene, depsgraph, only_armatures=None, written_ahead=False):
     global _busy
     if _busy or scene is None or depsgraph is None:
         return
@@ -31,6 +31,8 @@ def _run(scene, depsgraph, only_armatures=None):
                     continue
             except ReferenceError:
                 continue
+            if written_ahead and _confirmed(ob, scene, depsgraph):
+                continue
             live.evaluate_safely(ob, depsgraph)
     except Exception as e:  # never raise from a handler
         print(f"odeskin: skipped a frame update: {e}")
@@ -38,6 +40,13 @@ def _run(scene, depsgraph, only_armatures=None):
         _busy = False
 # time spent in the skin handlers since the caller last reset it (ms), and their calls
 stats = {"ms": 0.0, "calls": 0}
+
+
+def _confirmed(ob, scene, depsgraph) -> bool:
+    try:
+        return live.confirm(ob, scene, depsgraph)
+    except Exception:
+        return False
 
 
 def _timed(fn):
@@ -55,8 +64,29 @@ def _timed(fn):
 
 @persistent
 @_timed
+def on_frame_change_pre(scene, *_args):
+    """Skins whose pose the action alone decides are written before the frame's evaluation."""
+    global _busy
+    if _busy or scene is None:
+        return
+    _busy = True
+    try:
+        for ob in registry.skins_in(scene):
+            try:
+                if ob.odeskin.live:
+                    live.write_ahead(ob, scene)
+            except Exception:  # the frame's evaluation and the post handler take over
+                pass
+    except Exception:
+        pass
+    finally:
+        _busy = False
+
+
+@persistent
+@_timed
 def on_frame_change_post(scene, depsgraph=None):
-    _run(scene, depsgraph)
+    _run(scene, depsgraph, written_ahead=True)
 
 
 @persistent
@@ -68,6 +98,8 @@ def on_depsgraph_update_post(scene, depsgraph=None):
         objects = [u.id.original for u in depsgraph.updates if isinstance(u.id, bpy.types.Object)]
         names = {o.name for o in objects if o.type == "ARMATURE"}
         registry.notice_skins(o for o in objects if o.type == "MESH")
+        if objects:
+            live.recheck_all()  # a constraint, driver or parent may have come or gone
     except Exception:
         return
     if names:
@@ -105,6 +137,7 @@ def on_render_init(scene, *_args):
 
 
 _HANDLERS = (
+    ("frame_change_pre", on_frame_change_pre),
     ("frame_change_post", on_frame_change_post),
     ("depsgraph_update_post", on_depsgraph_update_post),
     ("load_post", on_load_post),

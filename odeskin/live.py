@@ -10,6 +10,7 @@ import numpy as np
 from . import adapter
 from .core import Evaluator, Rig, flexural_rigidity, grid
 from .errors import InputError
+from .predict import Predictor
 
 BAKE_PREFIX = "odeskin "  # shape keys made by Bake
 
@@ -53,11 +54,16 @@ def stiffness(settings) -> float:
 
 
 class _Live:
-    """What a skin's frames need that only changes with a bind or a resolution change."""
-    __slots__ = ("key", "ev", "chain")
+    """What a skin's frames need that only changes with a bind or a resolution change, and
+    the pose it was written for ahead of the frame's evaluation (frame, pose, world matrix)."""
+    __slots__ = ("key", "ev", "chain", "predictor", "pending", "recheck", "mismatch")
 
     def __init__(self, key, ev, chain):
         self.key, self.ev, self.chain = key, ev, chain
+        self.predictor = None  # (armature name, Predictor), made on first use
+        self.pending = None
+        self.recheck = True
+        self.mismatch = ""
 
 
 def _live(skin) -> _Live:
@@ -85,32 +91,55 @@ def evaluator(skin) -> Evaluator:
     return _live(skin).ev
 
 
-def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
-    """Solve the skin for the armature's evaluated pose and write the mesh positions."""
-    t0 = time.perf_counter()
+def _topology(settings, ev) -> str:
+    """What the skin mesh's topology is built for."""
+    return f"{settings.subdivisions}:{int(settings.use_caps)}:{ev.n_rows}x{ev.M}"
+
+
+def _checked(skin):
+    """The skin's armature and mesh when it can be rebuilt now (None for the mesh in Edit Mode)."""
     s = skin.odeskin
     mesh = skin.data
     if skin.library is not None or mesh is None or mesh.library is not None:
         raise InputError(f"'{skin.name}' or its mesh is linked from a library and read-only: "
                          "make it local (or bake the skin in its own file)")
     if mesh.is_editmode:
-        return  # the user is editing the skin mesh: leave it alone until Edit Mode ends
+        return None, None  # the user is editing the skin mesh: leave it alone until Edit Mode ends
     arm = s.armature
     if arm is None:
         raise InputError("the armature was deleted: set it again and bind")
-    live = _live(skin)
-    ev = live.ev
-    # the skin is world-locked to the skeleton: evaluating for the bones as seen from the skin
-    # object gives its local coordinates directly (the evaluation commutes with affine maps)
-    mw = skin.evaluated_get(depsgraph).matrix_world
+    return arm, mesh
+
+
+def _space(skin, mw):
+    """The skin is world-locked to the skeleton: evaluating for the bones as seen from the skin
+    object gives its local coordinates directly (the evaluation commutes with affine maps)."""
     if not abs(mw.determinant()) > 1e-18:
         raise InputError(f"'{skin.name}' is scaled to zero: give the skin object a scale")
+    return mw.inverted()
+
+
+def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
+    """Solve the skin for the armature's evaluated pose and write the mesh positions."""
+    t0 = time.perf_counter()
+    arm, mesh = _checked(skin)
+    if mesh is None:
+        return
+    live = _live(skin)
+    live.pending = None
+    space = _space(skin, skin.evaluated_get(depsgraph).matrix_world)
     t_read = time.perf_counter()
-    pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), live.chain, mw.inverted())
+    pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), live.chain, space)
+    _write(skin, mesh, live, pose, t0, t_read, rebuild_topology)
+
+
+def _write(skin, mesh, live, pose, t0, t_read, rebuild_topology=False):
+    s = skin.odeskin
+    ev = live.ev
     t_solve = time.perf_counter()
     pts = ev.evaluate(pose, stiffness(s))
     t_write = time.perf_counter()
-    topology = f"{s.subdivisions}:{int(s.use_caps)}:{ev.n_rows}x{ev.M}"
+    topology = _topology(s, ev)
     if rebuild_topology or s.topology != topology:
         adapter.remove_shape_keys(skin, BAKE_PREFIX)  # shape keys cannot follow a new topology
         flip = grid.outward_flip(ev.rig.rest_rings)
@@ -124,6 +153,86 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
     t1 = time.perf_counter()
     timings[skin.name] = Timing((t1 - t0) * 1000, (t_solve - t_read) * 1000,
                                 (t_write - t_solve) * 1000, (t1 - t_write) * 1000)
+
+
+# ------------------------------------------------- one evaluation per frame
+POSE_TOLERANCE = 1e-5  # share of the rig's size a predicted bone matrix may be off by
+
+
+def _predictor(live, arm):
+    if live.predictor is None or live.predictor[0] != arm.name:
+        live.predictor = (arm.name, Predictor(arm, live.chain))
+        live.recheck = True
+    return live.predictor[1]
+
+
+def recheck_all() -> None:
+    """After an edit (a constraint, a driver, a parent...): check every rig's pose again."""
+    for live in _evaluators.values():
+        live.recheck = True
+        live.mismatch = ""
+
+
+def single_pass_reason(skin, scene) -> str:
+    """Why the skin cannot be written before the frame's evaluation ("" if it can)."""
+    s = skin.odeskin
+    if not s.single_pass:
+        return "One Evaluation per Frame is off"
+    arm, mesh = _checked(skin)
+    if mesh is None:
+        return "the skin is in Edit Mode"
+    live = _live(skin)
+    if live.mismatch:
+        return live.mismatch
+    pred = _predictor(live, arm)
+    if live.recheck:
+        pred.check(scene, arm, skin)
+        live.recheck = False
+    return pred.reason
+
+
+def write_ahead(skin, scene) -> bool:
+    """Before the frame's evaluation: write the skin for the pose the armature's action gives
+    at this frame, where that pose can be predicted. The frame's one evaluation then carries
+    the new mesh; confirm() checks the prediction afterwards."""
+    t0 = time.perf_counter()
+    live = _live(skin)
+    live.pending = None
+    if single_pass_reason(skin, scene):
+        return False
+    s = skin.odeskin
+    if s.topology != _topology(s, live.ev):
+        return False  # a new topology is built after the evaluation
+    arm, mesh = s.armature, skin.data
+    mw = skin.matrix_world.copy()
+    t_read = time.perf_counter()
+    pose = live.predictor[1].pose(scene, arm, _space(skin, mw))
+    _write(skin, mesh, live, pose, t0, t_read)
+    live.pending = (scene.frame_current, scene.frame_subframe, pose)
+    return True
+
+
+def confirm(skin, scene, depsgraph) -> bool:
+    """After the frame's evaluation: True if the skin was written ahead for exactly the pose
+    Blender evaluated (nothing more to do); otherwise the caller evaluates it as usual, and a
+    prediction that missed turns the rig's one-evaluation path off."""
+    live = _evaluators.get(skin.name)
+    if live is None or live.pending is None:
+        return False
+    frame, subframe, predicted = live.pending
+    live.pending = None
+    if (frame, subframe) != (scene.frame_current, scene.frame_subframe):
+        return False
+    arm = skin.odeskin.armature
+    space = _space(skin, skin.evaluated_get(depsgraph).matrix_world)
+    actual = adapter.pose_matrices(arm.evaluated_get(depsgraph), live.chain, space)
+    off = np.abs(actual - predicted).max(axis=(1, 2))
+    if off.max() <= POSE_TOLERANCE * max(live.ev.rig.size, 1e-9):
+        return True
+    bone = live.chain[int(np.argmax(off))]
+    live.mismatch = (f"the action's pose of bone '{bone}' differed from Blender's evaluation "
+                     f"by {off.max():.2g}")
+    return False
 
 
 def evaluate_safely(skin, depsgraph, rebuild_topology: bool = False) -> bool:

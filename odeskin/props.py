@@ -32,7 +32,7 @@ STIFFNESS_ITEMS = [
 SETTINGS = ("armature", "root_bone", "bones", "curve", "model", "formulation", "pose_shape_curve",
             "pose_shape_key", "pose_frame", "extrapolation_limit", "stiffness_mode",
             "youngs_modulus", "thickness", "poisson_ratio", "rigidity", "subdivisions",
-            "blend_width", "use_caps", "live")
+            "blend_width", "use_caps", "live", "single_pass")
 
 
 def _is_armature(self, obj):
@@ -109,6 +109,11 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
     live: BoolProperty(name="Live Update", default=True,
                        description="Rebuild the skin on frame changes and while posing",
                        update=_live_update)
+    single_pass: BoolProperty(
+        name="One Evaluation per Frame", default=True,
+        description="Where the armature is driven by its action's F-Curves alone, write the skin "
+                    "before Blender evaluates the frame, so the scene is evaluated once per frame "
+                    "instead of twice (checked against the evaluated pose every frame)")
     # state written by the add-on
     is_bound: BoolProperty(name="Bound", default=False, options={"HIDDEN"},
                            description="This object is a skin made by odeskin")

@@ -42,6 +42,7 @@ def _settings_ui(layout, s, bound):
     col.prop(s, "subdivisions")
     col.prop(s, "use_caps")
     col.prop(s, "live")
+    col.prop(s, "single_pass")
 
 
 def status_text(ob) -> str:
@@ -51,6 +52,17 @@ def status_text(ob) -> str:
         return (f"Error: linked from '{lib}', read-only: not rebuilt here; make it local "
                 "(Object > Library Override or Make Local) or bake it in its own file")
     return ob.odeskin.status or "Bound"
+
+
+def frame_path_text(ob, scene) -> str:
+    """How the skin follows frame changes: within the frame's one evaluation, or after it."""
+    try:
+        why = live.single_pass_reason(ob, scene)
+    except Exception as e:
+        why = str(e)
+    if not why:
+        return "Per frame: one evaluation (pose from the action's F-Curves)"
+    return f"Per frame: after the frame's evaluation ({why})"
 
 
 class VIEW3D_PT_odeskin(bpy.types.Panel):
@@ -70,6 +82,7 @@ class VIEW3D_PT_odeskin(bpy.types.Panel):
             box = layout.box()
             status = status_text(ob)
             box.label(text=status, icon="ERROR" if status.startswith("Error") else "CHECKMARK")
+            box.label(text=frame_path_text(ob, context.scene))
             t = live.timings.get(ob.name)
             if t is not None:
                 box.label(text=f"Last evaluation: {t.total:.2f} ms (solve {t.solve:.2f} ms)")

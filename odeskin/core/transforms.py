@@ -26,11 +26,13 @@ def log_rotation(R: np.ndarray) -> np.ndarray:
     angle = np.arctan2(s2, R.trace(axis1=-2, axis2=-1) - 1.0)
     # angle / (2 sin angle) -> 1/2 as the angle -> 0 (and w = 0 at exactly 0)
     rv = w * (angle / np.maximum(s2, 1e-300))[..., None]
-    # Near pi the antisymmetric part vanishes: take the axis from R + I.
+    # Near pi the antisymmetric part vanishes: take the axis from the symmetric part,
+    # (R + R^T) / 2 - cos(angle) I = (1 - cos(angle)) k k^T.
     near_pi = angle > np.pi - 1e-4
     if near_pi.any():
         Rp = R[near_pi]
-        S = (Rp + np.eye(3)) / 2.0
+        cos = (np.trace(Rp, axis1=-2, axis2=-1) - 1.0) / 2.0
+        S = (Rp + np.swapaxes(Rp, -1, -2)) / 2.0 - cos[:, None, None] * np.eye(3)
         idx = np.argmax(np.diagonal(S, axis1=-2, axis2=-1), axis=-1)
         axis = S[np.arange(len(Rp)), :, idx]
         axis /= np.linalg.norm(axis, axis=-1, keepdims=True)

@@ -15,7 +15,8 @@ TYPES = ("ODESKIN_OT_bind", "ODESKIN_OT_unbind", "ODESKIN_OT_rebuild", "ODESKIN_
 def _property_group_registered(name):
     return any(c.__name__ == name and getattr(c, "is_registered", False)
                for c in bpy.types.PropertyGroup.__subclasses__())
-HANDLER_LISTS = ("frame_change_post", "depsgraph_update_post", "load_post", "render_init")
+HANDLER_LISTS = ("frame_change_pre", "frame_change_post", "depsgraph_update_post", "load_post",
+                 "undo_post", "redo_post", "render_init")
 
 
 def test_manifest_passes_official_validator():
@@ -84,7 +85,7 @@ def test_installed_enabled_and_clean_after_reload_cycles(addon):
         addon_utils.disable(MODULE, default_set=True)
         addon_utils.enable(MODULE, default_set=True, refresh_handled=False)
         assert _registered() == list(TYPES)
-        for attr in ("frame_change_post", "depsgraph_update_post"):
+        for attr in ("frame_change_pre", "frame_change_post", "depsgraph_update_post"):
             n = sum("odeskin" in getattr(h, "__module__", "") for h in getattr(bpy.app.handlers, attr))
             assert n == 1, (attr, n)
     addon_utils.disable(MODULE, default_set=True)

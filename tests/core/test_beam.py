@@ -89,13 +89,16 @@ def test_non_polynomial_load_matches_solve_bvp(load, tol):
     assert rel <= tol, rel
 
 
-@pytest.mark.parametrize("nodes", [np.linspace(0, 1, 5), np.array([0, 0.1, 0.35, 0.4, 0.8, 1.0])])
-def test_cubic_load_is_solved_exactly(nodes):
+@pytest.mark.parametrize("nodes, degree", [
+    (np.linspace(0, 1, 5), 3), (np.array([0, 0.1, 0.35, 0.4, 0.8, 1.0]), 3),
+    (np.array([0.0, 0.3, 1.0]), 2),  # three nodes: the spline is their parabola
+])
+def test_polynomial_load_is_solved_exactly(nodes, degree):
     """A cubic load is reproduced exactly by the not-a-knot spline, and its integral against
     the Green's function (degree 6 on each element) exactly by the quadrature: the solver
     must give the closed form (a degree-7 polynomial) to rounding."""
     from numpy.polynomial import Polynomial as Poly
-    load = Poly([3.0, -20.0, 45.0, -28.0])
+    load = Poly([3.0, -20.0, 45.0, -28.0][:degree + 1])
     B0, D0, B1, D1, D = 0.2, 0.7, -0.4, 1.5, 0.6
     q = (load / D).integ(4)  # a particular solution, then the cubic that meets the ends
     r = np.array([B0 - q(0), D0 - q.deriv()(0), B1 - q(1), D1 - q.deriv()(1)])
@@ -154,6 +157,10 @@ def test_rest_force_inversion_reproduces_nodes():
         if n >= 4:
             t = (nodes[0] - nodes[1]) / (nodes[2] - nodes[1])
             assert np.allclose(F[0], F[1] + t * (F[2] - F[1]))
+            t = (nodes[-1] - nodes[-2]) / (nodes[-3] - nodes[-2])
+            assert np.allclose(F[-1], F[-2] + t * (F[-3] - F[-2]))
+        else:  # one interior node: both ends copy it
+            assert np.allclose(F[0], F[1]) and np.allclose(F[-1], F[1])
 
 
 def test_straight_or_cubic_rest_curve_needs_no_force():

@@ -349,3 +349,149 @@ def test_extrapolation_limit_survives_storage():
                                  "limit": np.array([0.0])})
     assert np.abs(Evaluator(unlimited, 2).evaluate(beyond)
                   - Evaluator(back, 2).evaluate(beyond)).max() > 1e-6 * rig.size
+
+
+# ------------------------------------------------------------- layout and joints
+def test_ring_tangents_are_exact_for_a_quadratic_limb():
+    """Tangents d/ds at the rings come from the parabola through each ring and its
+    neighbours: exact where the limb's rings lie on a quadratic in s (uneven spacing too)."""
+    from odeskin.core import patches
+    z = np.array([0.0, 0.1, 0.35, 0.5, 0.9, 1.2, 1.25, 1.6])
+    ang = 2 * np.pi * np.arange(6) / 6
+    r = 0.1 + 0.3 * z - 0.1 * z ** 2          # radius, quadratic in z (= s here)
+    dr = 0.3 - 0.2 * z
+    rings = np.stack([r[:, None] * np.cos(ang), r[:, None] * np.sin(ang),
+                      np.broadcast_to(z[:, None], (8, 6))], axis=-1)
+    want = np.stack([dr[:, None] * np.cos(ang), dr[:, None] * np.sin(ang), np.ones((8, 6))], axis=-1)
+    s = patches.ring_parameter(rings)
+    assert np.allclose(s, z)
+    got = patches.tangents(rings, s, np.arange(8))
+    assert np.abs(got - want).max() < 1e-12
+
+
+def test_key_rings_sit_nearest_each_bones_middle_and_end_patches_follow_the_nearest_joint():
+    from odeskin.core import patches
+    rings, h, t, m = limbs.tube([1.0, 0.5, 0.8], n_rings=47, n_points=8, radius=0.1)
+    L = patches.plan(rings, h, t)
+    z = rings[:, 0, 2]
+    mids = (h[:, 2] + t[:, 2]) / 2
+    assert list(L.key_rings[1:-1]) == [int(np.argmin(abs(z - mz))) for mz in mids]
+    assert L.key_rings[0] == 0 and L.key_rings[-1] == 46
+    assert list(L.patch_joint) == [1, 1, 2, 2]   # the end patches lie inside bones 0 and 2
+    # each joint's place in its patch, as a share of the patch's length
+    for p in (1, 2):
+        a, b = z[L.key_rings[p]], z[L.key_rings[p + 1]]
+        assert L.joint_u[p] == pytest.approx((h[p, 2] - a) / (b - a), abs=1e-12)
+
+
+def test_output_rings_subdivide_each_ring_interval_evenly():
+    from odeskin.core import patches
+    rings, h, t, m = limbs.tube([1.0, 0.6], n_rings=9, n_points=6, radius=0.1)
+    rings[:, :, 2] = np.array([0, 0.1, 0.3, 0.6, 0.8, 1.0, 1.2, 1.5, 1.6])[:, None]
+    L = patches.plan(rings, h, t)
+    S = patches.sample(L, 4)
+    s = L.s
+    want = np.concatenate([np.linspace(a, b, 5)[:-1] for a, b in zip(s[:-1], s[1:])] + [[s[-1]]])
+    assert np.allclose(S.row_s * s[-1], want)
+    assert np.array_equal(S.ring_rows, np.arange(9) * 4)
+    for r, (p, u) in enumerate(zip(S.row_patch, S.row_u)):
+        a, b = s[L.key_rings[p]], s[L.key_rings[p + 1]]
+        assert a - 1e-12 <= want[r] <= b + 1e-12
+        assert u == pytest.approx((want[r] - a) / (b - a), abs=1e-12)
+
+
+def test_version_0_profile_puts_weight_one_half_at_the_joint():
+    from odeskin.core.joints import profile
+    u = np.linspace(0, 1, 201)
+    for ju in (0.2, 0.5, 0.7):
+        for width in (1.0, 0.5):
+            w = profile(u, ju, width, version=0)
+            assert profile(ju, ju, width, version=0) == pytest.approx(0.5, abs=1e-12)
+            assert w[0] == 0.0 and w[-1] == 1.0 and np.all(np.diff(w) >= -1e-12)
+            # the power-law remap: u ** (log 1/2 / log ju), then a ramp of the given width
+            t = np.clip((u ** (np.log(0.5) / np.log(ju)) - 0.5) / width + 0.5, 0, 1)
+            assert np.allclose(w, t * t * (3 - 2 * t))
+    # version 1 with a narrow ramp turns only around the joint
+    w1 = profile(u, 0.3, 0.4)
+    assert np.all(w1[u <= 0.3 - 0.4 * 0.3] == 0.0) and np.all(w1[u >= 0.3 + 0.4 * 0.7] == 1.0)
+
+
+@settings(max_examples=30, deadline=None)
+@given(rv=vec3, tr=vec3, scale=st.floats(0.2, 5.0), form=st.sampled_from(FORMS))
+def test_uniform_scaling_of_the_skeleton_scales_the_skin(rv, tr, scale, form):
+    """A similarity of every bone (a scaled armature) moves the skin by that similarity."""
+    rings, h, t, m = limb(3)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    ev = Evaluator(rig, 2)
+    G = rigid(rv, tr)
+    G[:3, :3] *= scale
+    pose = limbs.bend_pose(m, h, [0, 0.7, -0.4])
+    a, b = ev.evaluate(pose), ev.evaluate(G @ pose)
+    assert np.abs(tf.apply(G, a) - b).max() <= 1e-9 * rig.size * max(scale, 1.0)
+
+
+def test_a_bone_scaled_alone_keeps_its_joint_rotation():
+    """Scale on one bone leaves the relative rotation of its joint not quite a rotation: the
+    nearest rotation is taken, so the joint turns as it would unscaled."""
+    from odeskin.core.joints import orthonormal
+    rings, h, t, m = limb(3)
+    rig = Rig(rings, h, t, m, D_bind=1.0)
+    pose = limbs.bend_pose(m, h, [0, 0.6, 0.3])
+    scaled = pose.copy()
+    scaled[2, :3, :3] = scaled[2, :3, :3] @ np.diag([1.0, 1.5, 1.0])
+    _, rv = rig.joints.motion(pose)
+    _, rv_s = rig.joints.motion(scaled)
+    assert np.abs(rv - rv_s).max() < 1e-9
+    Q = tf.exp_rotation(np.array([[0.2, -0.4, 1.0]]))[0] @ np.diag([1.0, 2.0, 0.5])
+    R = orthonormal(Q[None])[0]
+    assert np.allclose(R @ R.T, np.eye(3)) and np.linalg.det(R) > 0
+
+
+@pytest.mark.parametrize("angle", [np.pi, np.pi - 3e-5, np.pi - 2e-4])
+def test_rotation_log_near_a_half_turn(angle):
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        k = rng.normal(size=3)
+        k /= np.linalg.norm(k)
+        R = tf.exp_rotation(k * angle)
+        rv = tf.log_rotation(R[None])[0]
+        assert np.linalg.norm(rv) == pytest.approx(angle, abs=1e-9)
+        assert np.abs(tf.exp_rotation(rv) - R).max() < 1e-9
+        if angle < np.pi:  # the axis keeps its sign short of the half turn
+            assert np.dot(rv, k) > 0
+
+
+def test_storage_round_trip_keeps_formulation_and_profile():
+    rings, h, t, m = limbs.tube([1.0, 0.6], n_rings=17, n_points=24, radius=0.15, bulge=0.35)
+    for form in FORMS:
+        rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form, blend_width=0.6)
+        back = Rig.from_arrays({k: np.asarray(v).reshape(-1) for k, v in rig.to_arrays().items()})
+        assert back.formulation == form and back.profile_version == 1 and back.blend_width == 0.6
+        p = limbs.bend_pose(m, h, [0, 1.3])
+        assert np.array_equal(Evaluator(rig, 2).evaluate(p), Evaluator(back, 2).evaluate(p))
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_a_pose_shapes_sculpt_scales_with_one_over_D(form):
+    """Away from the key rings the curves are affine in 1/D, sculpt differences included:
+    S(D) = S_inf + K / D for the interpolation model as for the linear one."""
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    pose_f = limbs.bend_pose(m, h, [0, 1.0])
+    rig.set_pose_shape(sculpt(Evaluator(rig, 1).evaluate(pose_f), h), pose_f, "INTERPOLATION")
+    ev = Evaluator(rig, 3)
+    p = limbs.bend_pose(m, h, [0, 0.6])
+    S1, S2, S4 = (ev.evaluate(p, D=d) for d in (1.0, 2.0, 4.0))
+    assert np.abs((S1 - S2) - 2 * (S2 - S4)).max() <= 1e-9 * rig.size
+    assert np.abs(S1 - S2).max() > 1e-4 * rig.size
+
+
+def test_a_joint_the_pose_shape_does_not_bend_follows_the_most_bent_one():
+    from odeskin.core import forces
+    rings, h, t, m = limb(3)
+    rig = Rig(rings, h, t, m, D_bind=1.0)
+    pose_f = limbs.bend_pose(m, h, [0, 0.9, 0.0])  # only the first joint bends
+    rig.set_pose_shape(sculpt(Evaluator(rig, 1).evaluate(pose_f), h), pose_f, "EXTRAPOLATION")
+    _, rv = rig.joints.motion(limbs.bend_pose(m, h, [0, 0.45, 0.2]))
+    r = forces.signed_ratios(rv, rig.joint_axis, rig.joint_theta)
+    assert r[1] == pytest.approx(0.5, abs=1e-12) and r[2] == pytest.approx(0.5, abs=1e-12)
