@@ -159,11 +159,18 @@ def _write(skin, mesh, live, pose, t0, t_read, rebuild_topology=False):
 POSE_TOLERANCE = 1e-5  # share of the rig's size a predicted bone matrix may be off by
 
 
-def _predictor(live, arm):
-    if live.predictor is None or live.predictor[0] != arm.name:
-        live.predictor = (arm.name, Predictor(arm, live.chain))
-        live.recheck = True
-    return live.predictor[1]
+def _predictor(live, arm, scene, skin):
+    """The rig's pose predictor, made again after any edit (bones renamed, reparented...)."""
+    if live.recheck or live.predictor is None or live.predictor[0] != arm.name:
+        live.recheck = False
+        try:
+            pred = Predictor(arm, live.chain)
+            pred.check(scene, arm, skin)
+        except KeyError as e:
+            live.predictor = None
+            return f"bone {e} is missing"
+        live.predictor = (arm.name, pred)
+    return live.predictor[1].reason
 
 
 def recheck_all() -> None:
@@ -184,11 +191,7 @@ def single_pass_reason(skin, scene) -> str:
     live = _live(skin)
     if live.mismatch:
         return live.mismatch
-    pred = _predictor(live, arm)
-    if live.recheck:
-        pred.check(scene, arm, skin)
-        live.recheck = False
-    return pred.reason
+    return _predictor(live, arm, scene, skin)
 
 
 def write_ahead(skin, scene) -> bool:
@@ -209,6 +212,8 @@ def write_ahead(skin, scene) -> bool:
     pose = live.predictor[1].pose(scene, arm, _space(skin, mw))
     _write(skin, mesh, live, pose, t0, t_read)
     live.pending = (scene.frame_current, scene.frame_subframe, pose)
+    if s.status.startswith("Error"):
+        s.status = "Bound"
     return True
 
 

@@ -1,0 +1,150 @@
+"""One evaluation per frame: skins written before the frame's evaluation where the action alone
+decides the pose, after it otherwise, with the same skin either way."""
+import importlib
+
+import bpy
+import numpy as np
+import pytest
+
+import scenes
+from conftest import MODULE, ROOT
+
+SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
+
+
+def _mod(name):
+    return importlib.import_module(f"{MODULE}.odeskin.{name}")
+
+
+def _skins(scene):
+    return sorted((o for o in scene.objects if o.type == "MESH" and o.odeskin.is_bound), key=lambda o: o.name)
+
+
+def _positions(skin):
+    me = skin.data
+    co = np.empty(len(me.vertices) * 3, np.float32)
+    me.attributes["position"].data.foreach_get("vector", co)
+    return co.reshape(-1, 3)
+
+
+def _scrub(scene, skins, frames):
+    out = {}
+    for f in frames:
+        scene.frame_set(f)
+        out[f] = [_positions(s).copy() for s in skins]
+    return out
+
+
+@pytest.mark.parametrize("name", SAMPLES)
+def test_samples_scrub_the_same_with_one_evaluation_per_frame(addon, name):
+    ui, live = _mod("ui"), _mod("live")
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
+    scene = bpy.context.scene
+    skins = _skins(scene)
+    frames = list(range(scene.frame_start, scene.frame_end + 1)) + [scene.frame_start + 3, scene.frame_end]
+    written = []
+    write_ahead = live.write_ahead
+
+    def counting(skin, sc):
+        ok = write_ahead(skin, sc)
+        written.append(ok)
+        return ok
+    live.write_ahead = counting
+    try:
+        fast = _scrub(scene, skins, frames)
+    finally:
+        live.write_ahead = write_ahead
+    assert written and all(written[len(skins):])  # every frame after the first went ahead
+    for s in skins:
+        assert ui.frame_path_text(s, scene).startswith("Per frame: one evaluation"), ui.frame_path_text(s, scene)
+        s.odeskin.single_pass = False
+    slow = _scrub(scene, skins, frames)
+    for f in frames:
+        for a, b, s in zip(fast[f], slow[f], skins):
+            size = np.ptp(b, axis=0).max()
+            assert np.abs(a - b).max() <= 1e-6 * size, (name, f, s.name)
+    for s in skins:
+        assert "One Evaluation per Frame is off" in ui.frame_path_text(s, scene)
+
+
+def _limb(scene):
+    arm, curve, names = scenes.make_limb(n_rings=17, n_points=16)
+    scenes.key_rotation(arm, names[1], 1, 0.0)
+    scenes.key_rotation(arm, names[1], 20, 1.4)
+    scene.frame_start, scene.frame_end = 1, 20
+    scene.frame_set(1)
+    assert bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name) == {"FINISHED"}
+    return arm, curve, names, bpy.data.objects[curve.name + ".skin"]
+
+
+def _add_constraint(arm, names):
+    c = arm.pose.bones[names[0]].constraints.new("COPY_ROTATION")
+    target = bpy.data.objects.new("Spinner", None)
+    bpy.context.scene.collection.objects.link(target)
+    target.rotation_euler = (0.0, 0.0, 0.0)
+    target.keyframe_insert("rotation_euler", frame=1)
+    target.rotation_euler = (0.0, 0.8, 0.0)
+    target.keyframe_insert("rotation_euler", frame=20)
+    c.target = target
+    return "has constraints"
+
+
+def _add_driver(arm, names):
+    pb = arm.pose.bones[names[0]]
+    pb.rotation_mode = "XYZ"
+    fc = pb.driver_add("rotation_euler", 2)
+    fc.driver.type = "SCRIPTED"
+    fc.driver.expression = "frame * 0.03"
+    return "has drivers"
+
+
+def _add_ik(arm, names):
+    target = bpy.data.objects.new("IKTarget", None)
+    bpy.context.scene.collection.objects.link(target)
+    target.location = (0.6, 0.0, 1.6)
+    target.keyframe_insert("location", frame=1)
+    target.location = (0.9, 0.3, 1.0)
+    target.keyframe_insert("location", frame=20)
+    c = arm.pose.bones[names[1]].constraints.new("IK")
+    c.target = target
+    c.chain_count = 2
+    return "has constraints"
+
+
+@pytest.mark.parametrize("add", [_add_constraint, _add_driver, _add_ik])
+def test_rigs_with_constraints_drivers_or_ik_fall_back_and_stay_exact(scene, add):
+    from test_skin import _core_reference, _pose
+    ui = _mod("ui")
+    arm, curve, names, skin = _limb(scene)
+    why = add(arm, names)
+    bpy.context.view_layer.update()
+    ev = _core_reference(arm, curve, names, 17, 16)
+    moved = []
+    for f in (4, 9, 15, 20, 2):
+        scene.frame_set(f)
+        assert why in ui.frame_path_text(skin, scene), ui.frame_path_text(skin, scene)
+        ref = ev.evaluate(_pose(arm, names)).reshape(-1, 3)
+        v = scenes.skin_vertices(skin)
+        assert np.abs(v - ref).max() <= 1e-5 * 2.3, f
+        moved.append(v)
+    assert np.abs(moved[0] - moved[3]).max() > 1e-2
+
+
+def test_a_missed_prediction_is_caught_in_the_same_frame(scene, monkeypatch):
+    """Every prediction is checked against the evaluated pose: one that misses is replaced in
+    the same frame by the skin of the evaluated pose, and the rig leaves the fast path."""
+    from test_skin import _core_reference, _pose
+    live, ui = _mod("live"), _mod("ui")
+    arm, curve, names, skin = _limb(scene)
+    ev = _core_reference(arm, curve, names, 17, 16)
+    monkeypatch.setattr(live.Predictor, "pose", lambda self, sc, a, space: live.adapter.pose_matrices(
+        a, self_chain(self, a), space))  # the pose of the frame before: always one frame late
+    for f in (5, 12):
+        scene.frame_set(f)
+        ref = ev.evaluate(_pose(arm, names)).reshape(-1, 3)
+        assert np.abs(scenes.skin_vertices(skin) - ref).max() <= 1e-5 * 2.3, f
+    assert "differed from Blender's evaluation" in ui.frame_path_text(skin, scene)
+
+
+def self_chain(pred, arm):
+    return [pred.names[i] for i in pred.chain]
