@@ -15,7 +15,7 @@ from common import (Evaluator, Rig, add_armature_modifier, bpy, falloff_weights,
                     grid, grid_mesh, limbs, make_armature, make_curve, markdown)
 
 SUBDIVISIONS = (8, 32, 128)  # 17 rings x 64 points -> 8,256 / 32,832 / 131,136 vertices
-CROWD = 1000  # other objects in the scene for the last table
+CROWD = (100, 1000, 10000)  # other objects in the scene for the last table
 
 
 def animate(arm, names, frames):
@@ -106,13 +106,22 @@ def main(argv=None):
                      f"{ms['odeskin'] / ms['dqs']:.2f}"))
         print(f"  measured {nv:,} vertices", flush=True)
     crowd = []
-    for kind in ("none", "lbs", "dqs", "odeskin"):
-        scene, ob, arm, names = setup(SUBDIVISIONS[0], kind, a.frames)
-        nv0 = len(ob.data.vertices)
-        for i in range(CROWD):
-            scene.collection.objects.link(bpy.data.objects.new(f"Empty{i}", None))
-        crowd.append(time_frames(scene, a.frames, a.repeat))
-    print(f"  measured a scene with {CROWD:,} other objects", flush=True)
+    for n_other in CROWD:
+        frames = a.frames if n_other <= 1000 else max(a.frames // 3, 10)
+        row = {}
+        for kind in ("none", "lbs", "dqs", "odeskin"):
+            scene, ob, arm, names = setup(SUBDIVISIONS[0], kind, a.frames)
+            nv0 = len(ob.data.vertices)
+            for i in range(n_other):
+                scene.collection.objects.link(bpy.data.objects.new(f"Empty{i}", None))
+            if kind == "odeskin":
+                for single_pass in (True, False):
+                    ob.odeskin.single_pass = single_pass
+                    row[("odeskin", single_pass)] = time_frames(scene, frames, a.repeat)
+            else:
+                row[kind] = time_frames(scene, frames, a.repeat)
+        crowd.append((n_other, row))
+        print(f"  measured a scene with {n_other:,} other objects", flush=True)
     print("\n### frame_set, ms per frame (best of %d runs of %d frames)\n" % (a.repeat, a.frames))
     print(markdown(["vertices", "no deformer", "Armature LBS", "Armature DQS", "odeskin",
                     "odeskin / LBS", "odeskin / DQS"], rows))
@@ -121,9 +130,19 @@ def main(argv=None):
     print(markdown(["vertices", "frame_set", "odeskin handlers", "of which: read bones",
                     "force model + solve", "mesh write", "rest of the handlers",
                     "outside the handlers (Blender)", "handler calls per frame"], parts))
-    print(f"\n### frame_set in a scene with {CROWD:,} other objects (empties), {nv0:,} skin vertices, ms\n")
-    print(markdown(["no deformer", "Armature LBS", "Armature DQS", "odeskin", "odeskin - no deformer"],
-                   [[f"{t:.3f}" for t in crowd] + [f"{crowd[3] - crowd[0]:.3f}"]]))
+    print(f"\n### frame_set in a scene crowded with other objects (empties), {nv0:,} skin vertices, ms\n")
+    table = []
+    for n_other, r in crowd:
+        base = r["none"]
+        lbs = r["lbs"] - base
+        one, two = r[("odeskin", True)] - base, r[("odeskin", False)] - base
+        table.append((f"{n_other:,}", f"{base:.3f}", f"{r['lbs']:.3f}", f"{r['dqs']:.3f}",
+                      f"{r[('odeskin', True)]:.3f}", f"{r[('odeskin', False)]:.3f}",
+                      f"{lbs:.3f}", f"{one:.3f}", f"{one / lbs:.1f}", f"{two / lbs:.1f}"))
+    print(markdown(["other objects", "no deformer", "Armature LBS", "Armature DQS",
+                    "odeskin, one evaluation", "odeskin, after the evaluation", "LBS extra",
+                    "odeskin extra (one evaluation)", "odeskin extra / LBS extra",
+                    "same, after the evaluation"], table))
 
 
 if __name__ == "__main__":

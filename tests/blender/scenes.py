@@ -108,3 +108,20 @@ def read_png(path):
     px = np.array(img.pixels[:]).reshape(img.size[1], img.size[0], img.channels)
     bpy.data.images.remove(img)
     return px
+
+
+def animated_limb(scene, n_rings=13, n_points=16, end_frame=20, angle=1.4):
+    """make_limb() with its second bone keyed from straight (frame 1) to `angle` (end_frame)."""
+    arm, curve, names = make_limb(n_rings=n_rings, n_points=n_points)
+    key_rotation(arm, names[1], 1, 0.0)
+    key_rotation(arm, names[1], end_frame, angle)
+    scene.frame_start, scene.frame_end = 1, end_frame
+    scene.frame_set(1)
+    return arm, curve, names
+
+
+def bind(arm, curve, names, **kw):
+    """Bind the limb's skin by operator (it must succeed); returns the skin object."""
+    res = bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name, **kw)
+    assert res == {"FINISHED"}, res
+    return bpy.data.objects[kw.get("skin") or curve.name + ".skin"]

@@ -13,13 +13,8 @@ from conftest import MODULE, run_fresh
 
 @pytest.fixture
 def rig(scene):
-    arm, curve, names = scenes.make_limb(n_rings=13, n_points=16)
-    scenes.key_rotation(arm, names[1], 1, 0.0)
-    scenes.key_rotation(arm, names[1], 20, 1.4)
-    scene.frame_start, scene.frame_end = 1, 20
-    scene.frame_set(1)
-    assert bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name) == {"FINISHED"}
-    return arm, curve, names, bpy.data.objects[curve.name + ".skin"]
+    arm, curve, names = scenes.animated_limb(scene, n_rings=13, n_points=16)
+    return arm, curve, names, scenes.bind(arm, curve, names)
 
 
 def _frames(skin, frames=(1, 7, 14, 20)):

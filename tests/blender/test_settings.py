@@ -8,12 +8,6 @@ from conftest import MODULE
 from odeskin.core import Evaluator, Rig, flexural_rigidity
 
 
-def _bind(arm, curve, names, **kw):
-    res = bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name, **kw)
-    assert res == {"FINISHED"}
-    return bpy.data.objects[curve.name + ".skin"]
-
-
 def _addon_module(name):
     import importlib
     return importlib.import_module(f"{MODULE}.odeskin.{name}")
@@ -21,12 +15,7 @@ def _addon_module(name):
 
 @pytest.fixture
 def limb(scene):
-    arm, curve, names = scenes.make_limb(n_rings=13, n_points=12)
-    scenes.key_rotation(arm, names[1], 1, 0.0)
-    scenes.key_rotation(arm, names[1], 10, 1.2)
-    scene.frame_start, scene.frame_end = 1, 10
-    scene.frame_set(1)
-    return arm, curve, names
+    return scenes.animated_limb(scene, n_rings=13, n_points=12, end_frame=10, angle=1.2)
 
 
 def _core(arm, curve, names, D, subdivisions=4):
@@ -45,7 +34,7 @@ def _pose(arm, names):
 
 
 def test_end_caps_close_the_skin_without_moving_it_or_rebuilding_the_evaluator(limb):
-    skin = _bind(*limb)
+    skin = scenes.bind(*limb)
     live = _addon_module("live")
     n_faces, v = len(skin.data.polygons), scenes.skin_vertices(skin)
     ev = live.evaluator(skin)
@@ -70,7 +59,7 @@ def test_end_caps_close_the_skin_without_moving_it_or_rebuilding_the_evaluator(l
 
 def test_live_update_off_freezes_the_skin_and_on_resumes_it(limb):
     arm, curve, names = limb
-    skin = _bind(*limb)
+    skin = scenes.bind(*limb)
     scene = bpy.context.scene
     at_1 = scenes.skin_vertices(skin)
     skin.odeskin.live = False
@@ -89,7 +78,7 @@ def test_live_update_off_freezes_the_skin_and_on_resumes_it(limb):
 ])
 def test_stiffness_changed_after_bind_takes_effect(limb, change):
     arm, curve, names = limb
-    skin = _bind(*limb)
+    skin = scenes.bind(*limb)
     s = skin.odeskin
     D_bind = flexural_rigidity(s.youngs_modulus, s.thickness, s.poisson_ratio)
     bpy.context.scene.frame_set(6)
@@ -108,7 +97,7 @@ def test_stiffness_changed_after_bind_takes_effect(limb, change):
 
 def test_parenting_survives_rebuild(limb):
     arm, curve, names = limb
-    skin = _bind(*limb)
+    skin = scenes.bind(*limb)
     empty = bpy.data.objects.new("Holder", None)
     bpy.context.scene.collection.objects.link(empty)
     empty.location = (0.3, -0.2, 0.1)
@@ -123,7 +112,7 @@ def test_parenting_survives_rebuild(limb):
 
 @pytest.mark.parametrize("how", ["rebuild", "resolution"])
 def test_rebuild_or_resolution_change_removes_a_bake(limb, how):
-    skin = _bind(*limb)
+    skin = scenes.bind(*limb)
     assert bpy.ops.odeskin.bake(skin=skin.name, frame_start=1, frame_end=4) == {"FINISHED"}
     assert skin.data.shape_keys is not None and len(skin.data.shape_keys.key_blocks) == 5
     skin.odeskin.live = True

@@ -68,24 +68,23 @@ def test_samples_scrub_the_same_with_one_evaluation_per_frame(addon, name):
 
 
 def _limb(scene):
-    arm, curve, names = scenes.make_limb(n_rings=17, n_points=16)
-    scenes.key_rotation(arm, names[1], 1, 0.0)
-    scenes.key_rotation(arm, names[1], 20, 1.4)
-    scene.frame_start, scene.frame_end = 1, 20
-    scene.frame_set(1)
-    assert bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name) == {"FINISHED"}
-    return arm, curve, names, bpy.data.objects[curve.name + ".skin"]
+    arm, curve, names = scenes.animated_limb(scene, n_rings=17, n_points=16)
+    return arm, curve, names, scenes.bind(arm, curve, names)
+
+
+def _animated_empty(name, attr, start, end):
+    """An empty whose `attr` is keyed from `start` (frame 1) to `end` (frame 20)."""
+    ob = bpy.data.objects.new(name, None)
+    bpy.context.scene.collection.objects.link(ob)
+    for frame, value in ((1, start), (20, end)):
+        setattr(ob, attr, value)
+        ob.keyframe_insert(attr, frame=frame)
+    return ob
 
 
 def _add_constraint(arm, names):
     c = arm.pose.bones[names[0]].constraints.new("COPY_ROTATION")
-    target = bpy.data.objects.new("Spinner", None)
-    bpy.context.scene.collection.objects.link(target)
-    target.rotation_euler = (0.0, 0.0, 0.0)
-    target.keyframe_insert("rotation_euler", frame=1)
-    target.rotation_euler = (0.0, 0.8, 0.0)
-    target.keyframe_insert("rotation_euler", frame=20)
-    c.target = target
+    c.target = _animated_empty("Spinner", "rotation_euler", (0.0, 0.0, 0.0), (0.0, 0.8, 0.0))
     return "has constraints"
 
 
@@ -99,14 +98,8 @@ def _add_driver(arm, names):
 
 
 def _add_ik(arm, names):
-    target = bpy.data.objects.new("IKTarget", None)
-    bpy.context.scene.collection.objects.link(target)
-    target.location = (0.6, 0.0, 1.6)
-    target.keyframe_insert("location", frame=1)
-    target.location = (0.9, 0.3, 1.0)
-    target.keyframe_insert("location", frame=20)
     c = arm.pose.bones[names[1]].constraints.new("IK")
-    c.target = target
+    c.target = _animated_empty("IKTarget", "location", (0.6, 0.0, 1.6), (0.9, 0.3, 1.0))
     c.chain_count = 2
     return "has constraints"
 
