@@ -16,7 +16,19 @@ _busy = False
 stats = {"ms": 0.0, "calls": 0}
 
 
-def _run(scene, depsgraph, only_armatures=None, written_ahead=False):
+def _moved(ob, names) -> bool:
+    """The object or one of its parents is among `names`."""
+    depth = 0
+    while ob is not None and depth < 64:
+        if ob.name in names:
+            return True
+        ob, depth = ob.parent, depth + 1
+    return False
+
+
+def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=frozenset()):
+    """Rebuild the scene's live skins (only those whose armature is in `only_armatures`, or
+    that moved with their object or a parent, when given)."""
     global _busy
     if _busy or scene is None or depsgraph is None:
         return
@@ -27,7 +39,8 @@ def _run(scene, depsgraph, only_armatures=None, written_ahead=False):
                 if not ob.odeskin.live:
                     continue
                 arm = ob.odeskin.armature
-                if only_armatures is not None and (arm is None or arm.name not in only_armatures):
+                if only_armatures is not None and (arm is None or arm.name not in only_armatures) \
+                        and not _moved(ob, moved):
                     continue
             except ReferenceError:
                 continue
@@ -95,15 +108,18 @@ def on_depsgraph_update_post(scene, depsgraph=None):
     if _busy or depsgraph is None:
         return
     try:
-        objects = [u.id.original for u in depsgraph.updates if isinstance(u.id, bpy.types.Object)]
+        updates = [u for u in depsgraph.updates if isinstance(u.id, bpy.types.Object)]
+        objects = [u.id.original for u in updates]
         names = {o.name for o in objects if o.type == "ARMATURE"}
+        # a skin moved with its object or a parent is put back on the skeleton at once
+        moved = {u.id.original.name for u in updates if u.is_updated_transform}
         registry.notice_skins(o for o in objects if o.type == "MESH")
         if objects:
             live.recheck_all()  # a constraint, driver or parent may have come or gone
     except Exception:
         return
-    if names:
-        _run(scene, depsgraph, names)
+    if names or moved:
+        _run(scene, depsgraph, names, moved=moved)
 
 
 def clear_cache() -> None:

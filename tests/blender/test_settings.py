@@ -151,3 +151,24 @@ def test_scenes_without_rigs_are_untouched(scene, capfd):
     assert not cube.odeskin.is_bound and cube.odeskin.status == ""
     out = capfd.readouterr()
     assert "odeskin" not in out.out and "Traceback" not in out.err
+
+
+def test_the_skin_stays_on_the_skeleton_the_moment_its_object_or_parent_moves(limb):
+    arm, curve, names = limb
+    skin = scenes.bind(*limb)
+    bpy.context.scene.frame_set(6)
+    D = flexural_rigidity(1000.0, 0.1, 0.3)
+    want = _core(arm, curve, names, D).evaluate(_pose(arm, names)).reshape(-1, 3)
+    assert np.abs(scenes.skin_vertices(skin) - want).max() <= 1e-5 * 2.3
+    skin.location = (0.7, -0.3, 0.2)
+    skin.rotation_euler = (0.3, 0.0, 0.5)
+    bpy.context.view_layer.update()  # no frame change, no pose edit
+    assert np.abs(scenes.skin_vertices(skin) - want).max() <= 1e-5 * 2.3
+    holder = bpy.data.objects.new("Holder", None)
+    bpy.context.scene.collection.objects.link(holder)
+    skin.parent = holder
+    bpy.context.view_layer.update()
+    holder.location = (-1.0, 0.5, 0.0)
+    holder.scale = (1.5, 1.5, 1.5)
+    bpy.context.view_layer.update()
+    assert np.abs(scenes.skin_vertices(skin) - want).max() <= 1e-5 * 2.3 * 1.5
