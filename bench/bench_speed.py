@@ -115,9 +115,15 @@ def main(argv=None):
             for i in range(n_other):
                 scene.collection.objects.link(bpy.data.objects.new(f"Empty{i}", None))
             if kind == "odeskin":
-                for single_pass in (True, False):
-                    ob.odeskin.single_pass = single_pass
-                    row[("odeskin", single_pass)] = time_frames(scene, frames, a.repeat)
+                from odeskin import live
+                chosen = live.SINGLE_PASS_MIN_OBJECTS
+                live.SINGLE_PASS_MIN_OBJECTS = 0  # both paths at every scene size
+                try:
+                    for single_pass in (True, False):
+                        ob.odeskin.single_pass = single_pass
+                        row[("odeskin", single_pass)] = time_frames(scene, frames, a.repeat)
+                finally:
+                    live.SINGLE_PASS_MIN_OBJECTS = chosen
             else:
                 row[kind] = time_frames(scene, frames, a.repeat)
         crowd.append((n_other, row))

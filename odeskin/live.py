@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import adapter
+from . import adapter, registry
 from .core import Evaluator, Rig, flexural_rigidity, grid
 from .errors import InputError
 from .predict import Predictor
@@ -157,6 +157,9 @@ def _write(skin, mesh, live, pose, t0, t_read, rebuild_topology=False):
 
 # ------------------------------------------------- one evaluation per frame
 POSE_TOLERANCE = 1e-5  # share of the rig's size a predicted bone matrix may be off by
+# Writing ahead costs a prediction and a check (about 0.1 ms a skin) and saves Blender's second
+# pass over the scene (about 1 us an object): it pays in files with more objects than this.
+SINGLE_PASS_MIN_OBJECTS = 300
 
 
 def _predictor(live, arm, scene, skin):
@@ -185,6 +188,9 @@ def single_pass_reason(skin, scene) -> str:
     s = skin.odeskin
     if not s.single_pass:
         return "One Evaluation per Frame is off"
+    n = registry.object_count()
+    if n < SINGLE_PASS_MIN_OBJECTS:
+        return f"the file has {n} objects; writing ahead pays from {SINGLE_PASS_MIN_OBJECTS}"
     arm, mesh = _checked(skin)
     if mesh is None:
         return "the skin is in Edit Mode"

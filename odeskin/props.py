@@ -113,7 +113,8 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
         name="One Evaluation per Frame", default=True,
         description="Where the armature is driven by its action's F-Curves alone, write the skin "
                     "before Blender evaluates the frame, so the scene is evaluated once per frame "
-                    "instead of twice (checked against the evaluated pose every frame)")
+                    "instead of twice (checked against the evaluated pose every frame; used in "
+                    "files with a few hundred objects or more, where it pays)")
     # state written by the add-on
     is_bound: BoolProperty(name="Bound", default=False, options={"HIDDEN"},
                            description="This object is a skin made by odeskin")

@@ -25,6 +25,11 @@ def notice_skins(objects) -> None:
         forget_skins()
 
 
+def object_count() -> int:
+    """len(bpy.data.objects) as skins_in() last saw it (a guess of the scene's size)."""
+    return max(_index["count"], 0)
+
+
 def skins_in(scene):
     """The bound skins of a scene, without visiting every object of the file each frame:
     the list of skin names is redone only when objects were added or removed, a listed
