@@ -109,12 +109,20 @@ def main(argv=None):
     for n_other in CROWD:
         frames = a.frames if n_other <= 1000 else max(a.frames // 3, 10)
         row = {}
-        for kind in ("none", "lbs", "dqs", "odeskin"):
-            scene, ob, arm, names = setup(SUBDIVISIONS[0], kind, a.frames)
+        for kind in ("none", "lbs", "dqs", "odeskin", "tag"):
+            scene, ob, arm, names = setup(SUBDIVISIONS[0], "none" if kind == "tag" else kind, a.frames)
             nv0 = len(ob.data.vertices)
             for i in range(n_other):
                 scene.collection.objects.link(bpy.data.objects.new(f"Empty{i}", None))
-            if kind == "odeskin":
+            if kind == "tag":  # no odeskin: a handler that only tags the mesh before each frame
+                def tag(_scene, *_args, mesh=ob.data):
+                    mesh.update_tag()
+                bpy.app.handlers.frame_change_pre.append(tag)
+                try:
+                    row[kind] = time_frames(scene, frames, a.repeat)
+                finally:
+                    bpy.app.handlers.frame_change_pre.remove(tag)
+            elif kind == "odeskin":
                 from odeskin import live
                 chosen = live.SINGLE_PASS_MIN_OBJECTS
                 live.SINGLE_PASS_MIN_OBJECTS = 0  # both paths at every scene size
@@ -144,11 +152,11 @@ def main(argv=None):
         one, two = r[("odeskin", True)] - base, r[("odeskin", False)] - base
         table.append((f"{n_other:,}", f"{base:.3f}", f"{r['lbs']:.3f}", f"{r['dqs']:.3f}",
                       f"{r[('odeskin', True)]:.3f}", f"{r[('odeskin', False)]:.3f}",
-                      f"{lbs:.3f}", f"{one:.3f}", f"{one / lbs:.1f}", f"{two / lbs:.1f}"))
+                      f"{r['tag']:.3f}", f"{lbs:.3f}", f"{one:.3f}", f"{r['tag'] - base:.3f}"))
     print(markdown(["other objects", "no deformer", "Armature LBS", "Armature DQS",
-                    "odeskin, one evaluation", "odeskin, after the evaluation", "LBS extra",
-                    "odeskin extra (one evaluation)", "odeskin extra / LBS extra",
-                    "same, after the evaluation"], table))
+                    "odeskin, one evaluation", "odeskin, after the evaluation",
+                    "a handler that only tags the mesh", "LBS extra", "odeskin extra (one evaluation)",
+                    "tag-only extra"], table))
 
 
 if __name__ == "__main__":
