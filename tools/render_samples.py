@@ -9,6 +9,8 @@ For users with a Blender program, the same frames come from
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 import time
 from pathlib import Path
@@ -68,11 +70,12 @@ def render_sample(name, out_dir, step=1, log=print):
     frames = list(range(scene.frame_start, scene.frame_end + 1, step))
     r.use_stamp = False
     t0 = time.perf_counter()
-    for i, f in enumerate(frames):
+    for f in frames:
         scene.frame_set(f)
         r.filepath = str(folder / f"frame_{f:04d}.png")
         bpy.ops.render.render(write_still=True)
-        log(f"[{name}] frame {f} ({i + 1}/{len(frames)})")
+    log(f"[{name}] frames {frames[0]}-{frames[-1]}{f' every {step}' if step > 1 else ''}: "
+        f"{len(frames)} images in {folder} ({time.perf_counter() - t0:.1f} s)")
     panels = []
     r.use_stamp = True
     for f, label in sheet_panels(scene):
@@ -96,17 +99,44 @@ def render_sample(name, out_dir, step=1, log=print):
     return sheet_path
 
 
+@contextlib.contextmanager
+def blender_output_to(path):
+    """Send what Blender itself prints (a "Saved:" line per image, its GPU probing) to a log
+    file; yields a function that prints to the terminal."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with open(path, "ab") as log:
+        os.dup2(log.fileno(), 1)
+        os.dup2(log.fileno(), 2)
+        try:
+            yield lambda text: os.write(saved[0], (text + "\n").encode())
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description="Render odeskin's sample blends headless")
     ap.add_argument("out", nargs="?", default=str(ROOT / "out"), help="output folder (default: out/)")
     ap.add_argument("--samples", nargs="*", default=list(SAMPLES), help="which samples")
     ap.add_argument("--step", type=int, default=1, help="render every Nth frame of the animations")
     a = ap.parse_args(argv)
+    Path(a.out).mkdir(parents=True, exist_ok=True)
+    log_path = Path(a.out) / "render.log"
+    log_path.write_bytes(b"")
     for n in a.samples:
         print(f"odeskin: rendering {n}; with a Blender program: "
               f"blender -b sample_blends/{n}.blend -o //../{Path(a.out).name}/{n}/frame_#### -a", flush=True)
-        render_sample(n, a.out, a.step, log=lambda m: print(m, flush=True))
-    print(f"odeskin: done, images in {a.out}")
+        with blender_output_to(log_path) as say:
+            render_sample(n, a.out, a.step, log=say)
+    print(f"odeskin: done, images in {a.out}; Blender's own output is in {log_path}. Headless, "
+          "Blender reports that it found no Vulkan device and retries EGL configurations before "
+          "it renders with software OpenGL: those lines are expected and harmless.")
 
 
 if __name__ == "__main__":

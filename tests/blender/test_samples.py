@@ -90,6 +90,11 @@ def test_main_job_writes_contact_sheets_with_distinct_panels(addon, tmp_path):
                        env=dict(ENV, PATH="/usr/bin:/bin"), timeout=900)
     assert p.returncode == 0, p.stderr[-3000:]
     assert "blender -b sample_blends/fingers.blend" in p.stdout
+    # a quiet job: a line per sample, frame range and sheet; Blender's own lines in the log
+    lines = (p.stdout + p.stderr).strip().splitlines()
+    assert len(lines) <= 3 * len(SAMPLES) + 1, lines
+    assert not any("Saved:" in l or "EGL" in l or "Vulkan" in l for l in lines[:-1]), lines
+    assert "Saved:" in (tmp_path / "render.log").read_text()
     for name in SAMPLES:
         sheet = tmp_path / f"{name}_sheet.png"
         assert sheet.exists()
