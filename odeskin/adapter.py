@@ -147,6 +147,21 @@ def load(obj) -> dict | None:
     return out
 
 
+def new_ring_curve(name, rings, collection):
+    """A curve object with one closed poly spline per ring (K, M, 3), in world space."""
+    import bpy
+    cu = bpy.data.curves.new(name, "CURVE")
+    cu.dimensions = "3D"
+    for ring in np.asarray(rings, float):
+        sp = cu.splines.new("POLY")
+        sp.points.add(len(ring) - 1)
+        sp.points.foreach_set("co", np.hstack([ring, np.ones((len(ring), 1))]).reshape(-1))
+        sp.use_cyclic_u = True
+    ob = bpy.data.objects.new(name, cu)
+    collection.objects.link(ob)
+    return ob
+
+
 # ------------------------------------------------------------------ mesh
 def build_topology(mesh, n_rows, M, loops, starts, uvs) -> None:
     """Replace the mesh geometry with a fixed grid; materials are kept."""

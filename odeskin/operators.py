@@ -5,6 +5,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from . import bake, registry, skin as skin_mod
+from .core import forces
 from .errors import InputError
 from .props import FORMULATION_ITEMS, SETTINGS, model_items
 
@@ -192,5 +193,35 @@ class ODESKIN_OT_bake(_SkinOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild, ODESKIN_OT_bake)
+class ODESKIN_OT_add_pose_shape(_SkinOperator, bpy.types.Operator):
+    """Make the skin at this frame into the final (or adjacent) pose shape: a curve object to sculpt, set on the skin with this frame. Sculpt it, then Rebuild"""
+    bl_idname = "odeskin.add_pose_shape"
+    bl_label = "Add Pose Shape"
+    bl_options = {"REGISTER", "UNDO"}
+
+    skin: StringProperty(**SKIN_NAME)
+    model: EnumProperty(items=model_items, name="Force Model",
+                        description="Model that uses the pose shape (default: the skin's, or Interpolation)")
+
+    def execute(self, context):
+        ob = self._skin(context)
+        if ob is None:
+            return {"CANCELLED"}
+        if self.properties.is_property_set("model"):
+            model = self.model
+        else:  # the skin's model if it takes a pose shape, else interpolation
+            model = ob.odeskin.model
+            if not any(m.id == model and m.pose_shape for m in forces.models()):
+                model = forces.INTERPOLATION.id
+        shape = self._run(context, ob, lambda step: skin_mod.add_pose_shape(context, ob, model))
+        if shape is None:
+            return {"CANCELLED"}
+        ob.odeskin.status = (f"Pose shape '{shape.name}' made at frame {ob.odeskin.pose_frame}: "
+                             "sculpt it, then press Rebuild")
+        self.report({"INFO"}, f"odeskin: {ob.odeskin.status}")
+        return {"FINISHED"}
+
+
+classes = (ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild, ODESKIN_OT_bake,
+           ODESKIN_OT_add_pose_shape)
 register, unregister = bpy.utils.register_classes_factory(classes)

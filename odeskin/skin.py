@@ -5,6 +5,7 @@ import random
 import time
 
 import bpy
+import numpy as np
 
 from . import adapter, live, registry
 from .core import Rig, RigError, LayoutError, forces, patches
@@ -109,6 +110,43 @@ def _skin_object(context, curve, skin_name):
     cols = [c for c in curve.users_collection if c.library is None and c.override_library is None]
     (cols[0] if cols else context.scene.collection).objects.link(obj)
     return obj
+
+
+def add_pose_shape(context, skin, model_id: str):
+    """Make the skin's rings at the current frame into a pose shape to sculpt: a curve object
+    (same rings and points as the rest curves, in world space) set on the skin with the frame
+    and `model_id`. Rebuild binds it. Returns the curve object."""
+    try:
+        model = forces.get(model_id)
+    except RigError as e:
+        raise InputError(str(e)) from None
+    if not model.pose_shape:
+        raise InputError(f"the {model.name.lower()} model uses no pose shape: choose one that does")
+    s = skin.odeskin
+    curve = s.curve
+    if curve is None:
+        raise InputError("the skin's rest curves are gone: set Rest Curves again first")
+    dg = context.evaluated_depsgraph_get()
+    live.evaluate(skin, dg)  # the skin of this frame, whatever came before
+    ev = live.evaluator(skin)
+    me = skin.data
+    co = np.empty(len(me.vertices) * 3, np.float32)
+    me.attributes["position"].data.foreach_get("vector", co)
+    mw = np.array(skin.evaluated_get(dg).matrix_world)
+    rings = co.reshape(ev.n_rows, ev.M, 3)[ev.sampling.ring_rows].astype(float) @ mw[:3, :3].T + mw[:3, 3]
+    chain = [n for n in s.bound_chain.split("\n") if n]
+    head = adapter.rest_bones(s.armature, chain[:1])[0][0]
+    if patches.root_first(adapter.read_rings(curve), head)[1]:
+        rings = rings[::-1]  # the rest curves run tip to root: so does their pose shape
+    cols = [c for c in curve.users_collection if c.library is None and c.override_library is None]
+    shape = adapter.new_ring_curve(f"{curve.name}.{model.pose_shape}", rings,
+                                   cols[0] if cols else context.scene.collection)
+    shape.hide_render = True
+    s.model = model.id
+    s.pose_shape_curve = shape
+    s.pose_shape_key = ""
+    s.pose_frame = context.scene.frame_current
+    return shape
 
 
 def unbind(skin, keep_mesh: bool = False) -> None:

@@ -89,7 +89,9 @@ class VIEW3D_PT_odeskin(bpy.types.Panel):
             row = layout.row(align=True)
             row.operator("odeskin.rebuild", icon="FILE_REFRESH")
             row.operator("odeskin.unbind", icon="X")
-            layout.operator("odeskin.bake", icon="SHAPEKEY_DATA")
+            row = layout.row(align=True)
+            row.operator("odeskin.add_pose_shape", icon="SCULPTMODE_HLT")
+            row.operator("odeskin.bake", icon="SHAPEKEY_DATA")
         else:
             s = context.scene.odeskin
             layout.label(text="New skin")

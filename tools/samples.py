@@ -119,15 +119,8 @@ def rename_bones(arm, new_names):
 
 
 def make_curve(name, rings, hide=False):
-    cu = bpy.data.curves.new(name, "CURVE")
-    cu.dimensions = "3D"
-    for ring in rings:
-        sp = cu.splines.new("POLY")
-        sp.points.add(len(ring) - 1)
-        sp.points.foreach_set("co", np.hstack([ring, np.ones((len(ring), 1))]).reshape(-1))
-        sp.use_cyclic_u = True
-    ob = bpy.data.objects.new(name, cu)
-    bpy.context.scene.collection.objects.link(ob)
+    from odeskin import adapter
+    ob = adapter.new_ring_curve(name, rings, bpy.context.scene.collection)
     ob.hide_render = True
     ob.hide_set(hide)
     return ob

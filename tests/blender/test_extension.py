@@ -8,7 +8,8 @@ import bpy
 
 from conftest import MODULE, ROOT, build_tool
 
-TYPES = ("ODESKIN_OT_bind", "ODESKIN_OT_unbind", "ODESKIN_OT_rebuild", "ODESKIN_OT_bake", "VIEW3D_PT_odeskin",
+TYPES = ("ODESKIN_OT_bind", "ODESKIN_OT_unbind", "ODESKIN_OT_rebuild", "ODESKIN_OT_bake",
+         "ODESKIN_OT_add_pose_shape", "VIEW3D_PT_odeskin",
          "ODESKIN_PG_rig")
 
 
@@ -112,7 +113,7 @@ def test_every_property_has_a_tooltip(addon):
     from bl_ext.user_default.odeskin.odeskin import props
     missing = [p.identifier for p in props.ODESKIN_PG_rig.bl_rna.properties
                if p.identifier not in ("rna_type", "name") and not p.description]
-    for op in ("bind", "unbind", "rebuild", "bake"):
+    for op in ("bind", "unbind", "rebuild", "bake", "add_pose_shape"):
         assert getattr(bpy.types, f"ODESKIN_OT_{op}").__doc__, op
         rna = getattr(bpy.ops.odeskin, op).get_rna_type()
         missing += [f"{op}.{p.identifier}" for p in rna.properties

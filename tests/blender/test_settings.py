@@ -172,3 +172,59 @@ def test_the_skin_stays_on_the_skeleton_the_moment_its_object_or_parent_moves(li
     holder.scale = (1.5, 1.5, 1.5)
     bpy.context.view_layer.update()
     assert np.abs(scenes.skin_vertices(skin) - want).max() <= 1e-5 * 2.3 * 1.5
+
+
+@pytest.mark.parametrize("reverse", [False, True])
+def test_add_pose_shape_then_rebuild_reproduces_the_sculpt_at_that_pose(scene, reverse):
+    """Add Pose Shape at a bent frame, sculpt the curve it makes, Rebuild: the skin passes
+    through the sculpted rings at that frame and through the rest rings at rest."""
+    arm, curve, names = scenes.animated_limb(scene, n_rings=13, n_points=12, end_frame=10, angle=1.2)
+    if reverse:  # rings drawn tip to root
+        pts = scenes.curve_points(curve).reshape(13, 12, 4)[::-1]
+        curve.data.splines.clear()
+        for ring in pts:
+            scenes.add_spline(curve.data, ring[:, :3])
+    rest = scenes.curve_points(curve).reshape(13, 12, 4)[..., :3].copy()
+    skin = scenes.bind(arm, curve, names)
+    scene.frame_set(10)
+    before = scenes.skin_vertices(skin).reshape(-1, 12, 3)[::4]
+    res = bpy.ops.odeskin.add_pose_shape(skin=skin.name)
+    assert res == {"FINISHED"}
+    s = skin.odeskin
+    shape = s.pose_shape_curve
+    assert shape is not None and s.model == "INTERPOLATION" and s.pose_frame == 10
+    got = scenes.curve_points(shape).reshape(13, 12, 4)[..., :3]
+    assert np.abs((got[::-1] if reverse else got) - before).max() <= 1e-5 * 2.3
+    assert np.array_equal(scenes.curve_points(curve).reshape(13, 12, 4)[..., :3], rest)
+    # sculpt: swell the rings around the elbow
+    sculpted = got.copy()
+    c = sculpted.mean(axis=1, keepdims=True)
+    sculpted[5:8] += 0.15 * (sculpted[5:8] - c[5:8])
+    shape.data.splines.clear()
+    for ring in sculpted:
+        scenes.add_spline(shape.data, ring)
+    assert bpy.ops.odeskin.rebuild(skin=skin.name) == {"FINISHED"}
+    scene.frame_set(10)
+    v = scenes.skin_vertices(skin).reshape(-1, 12, 3)[::4]
+    want = sculpted[::-1] if reverse else sculpted
+    assert np.abs(v - want).max() <= 1e-5 * 2.3
+    scene.frame_set(1)
+    v = scenes.skin_vertices(skin).reshape(-1, 12, 3)[::4]
+    assert np.abs(v - (rest[::-1] if reverse else rest)).max() <= 1e-5 * 2.3
+    # and it can be undone like every operator (the UI pushes the undo step after it)
+    assert "UNDO" in bpy.types.ODESKIN_OT_add_pose_shape.bl_options
+    skin_name, shape_name = skin.name, shape.name
+    bpy.ops.ed.undo_push(message="before another pose shape")
+    n = len(bpy.data.objects)
+    assert bpy.ops.odeskin.add_pose_shape(skin=skin.name) == {"FINISHED"}
+    bpy.ops.ed.undo_push(message="Add Pose Shape")
+    assert len(bpy.data.objects) == n + 1
+    bpy.ops.ed.undo()
+    assert len(bpy.data.objects) == n
+    assert bpy.data.objects[skin_name].odeskin.pose_shape_curve.name == shape_name
+
+
+def test_add_pose_shape_refuses_a_model_without_one(limb):
+    skin = scenes.bind(*limb)
+    with pytest.raises(RuntimeError, match="uses no pose shape"):
+        bpy.ops.odeskin.add_pose_shape(skin=skin.name, model="LINEAR")
