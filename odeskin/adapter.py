@@ -18,22 +18,107 @@ except TypeError:
 
 
 # ---------------------------------------------------------------- curves
-def _spline_points(spline) -> np.ndarray:
-    if spline.type == "BEZIER":
-        pts = spline.bezier_points
-        co = np.empty(len(pts) * 3)
-        pts.foreach_get("co", co)
-        return co.reshape(-1, 3)
-    pts = spline.points
-    co = np.empty(len(pts) * 4)
-    pts.foreach_get("co", co)
-    return co.reshape(-1, 4)[:, :3]
+def _bezier_ring(co, left, right, resolution: int, cyclic: bool) -> np.ndarray:
+    """A Bezier spline as Blender draws it: `resolution` points per span, evenly in t."""
+    n = len(co)
+    spans = n if cyclic else n - 1
+    t = np.arange(resolution) / resolution
+    b = np.stack([(1 - t) ** 3, 3 * (1 - t) ** 2 * t, 3 * (1 - t) * t * t, t ** 3])[:, None, :, None]
+    i = np.arange(spans)
+    j = (i + 1) % n
+    pts = (b[0] * co[i][:, None] + b[1] * right[i][:, None] + b[2] * left[j][:, None]
+           + b[3] * co[j][:, None]).reshape(-1, 3)
+    return pts if cyclic else np.vstack([pts, co[-1:]])
+
+
+def _get(collection, attr, width=3) -> np.ndarray:
+    out = np.empty(len(collection) * width)
+    collection.foreach_get(attr, out)
+    return out.reshape(-1, width)
+
+
+def _blender_evaluated(curve_obj, points=None) -> list:
+    """Each spline's points as Blender evaluates it (NURBS), in the object's space: the curve
+    data is copied without bevel or extrusion (and with `points` as its control points, for a
+    shape key), evaluated on a temporary object, and removed."""
+    import bpy
+    data = curve_obj.data.copy()
+    ob = None
+    try:
+        data.bevel_depth = 0.0
+        data.extrude = 0.0
+        data.bevel_mode = "ROUND"
+        data.taper_object = None
+        if points is not None:
+            for sp, pts in zip(data.splines, points):
+                co = _get(sp.points, "co", 4)
+                co[:, :3] = pts
+                sp.points.foreach_set("co", co.reshape(-1))
+        ob = bpy.data.objects.new("odeskin evaluation", data)
+        bpy.context.scene.collection.objects.link(ob)
+        if data.shape_keys is not None:
+            ob.shape_key_clear()
+        dg = bpy.context.evaluated_depsgraph_get()
+        dg.update()
+        ev = ob.evaluated_get(dg)
+        me = ev.to_mesh()
+        try:
+            co = _get(me.vertices, "co")
+        finally:
+            ev.to_mesh_clear()
+    finally:
+        if ob is not None:
+            bpy.data.objects.remove(ob)
+        bpy.data.curves.remove(data)
+    K = len(curve_obj.data.splines)
+    if len(co) % K:
+        raise InputError(f"curve '{curve_obj.name}': its rings do not evaluate to the same number of "
+                         "points (give every spline the same type, points, order and resolution)")
+    return list(co.reshape(K, -1, 3))
+
+
+def _evaluated_rings(curve_obj, shape_key: str = "") -> list:
+    """Each spline as Blender evaluates it (its own resolution): poly splines by their points,
+    Bezier splines sampled as Blender draws them, NURBS by Blender's own evaluation."""
+    splines = curve_obj.data.splines
+    block = None
+    if shape_key:
+        keys = curve_obj.data.shape_keys
+        if keys is None or shape_key not in keys.key_blocks:
+            raise InputError(f"curve '{curve_obj.name}' has no shape key '{shape_key}'")
+        block = keys.key_blocks[shape_key].data
+    rings, nurbs, start = [], False, 0
+    for sp in splines:
+        n = len(sp.bezier_points) if sp.type == "BEZIER" else len(sp.points)
+        if block is not None:
+            part = [block[k] for k in range(start, start + n)]
+            co = np.array([p.co[:] for p in part], float)
+        elif sp.type == "BEZIER":
+            co = _get(sp.bezier_points, "co")
+        else:
+            co = _get(sp.points, "co", 4)[:, :3]
+        if sp.type == "BEZIER":
+            src = part if block is not None else sp.bezier_points
+            if block is not None:
+                left = np.array([p.handle_left[:] for p in part], float)
+                right = np.array([p.handle_right[:] for p in part], float)
+            else:
+                left, right = _get(src, "handle_left"), _get(src, "handle_right")
+            co = _bezier_ring(co, left, right, max(int(sp.resolution_u), 1), sp.use_cyclic_u)
+        elif sp.type == "NURBS":
+            nurbs = True
+        rings.append(co)
+        start += n
+    if nurbs:
+        return _blender_evaluated(curve_obj, rings if block is not None else None)
+    return rings
 
 
 def read_rings(curve_obj, matrix_world=None, shape_key: str = "") -> np.ndarray:
     """Cross-section rings (K, M, 3) in world space from a curve object's splines.
 
-    Each spline is one ring, root to tip; poly, NURBS or Bezier (control points).
+    Each spline is one ring, root to tip; poly, Bezier or NURBS, taken as Blender draws it
+    (Bezier and NURBS at their resolution, so the skin lies on the displayed curve).
     With `shape_key`, the points of that shape key are read instead.
     """
     if curve_obj is None:
@@ -50,16 +135,11 @@ def read_rings(curve_obj, matrix_world=None, shape_key: str = "") -> np.ndarray:
     if len(set(counts)) != 1:
         raise InputError(f"curve '{curve_obj.name}': every ring needs the same number of points, "
                          f"found {sorted(set(counts))} (ring sizes {counts[:12]}{'...' if len(counts) > 12 else ''})")
-    if shape_key:
-        keys = curve_obj.data.shape_keys
-        if keys is None or shape_key not in keys.key_blocks:
-            raise InputError(f"curve '{curve_obj.name}' has no shape key '{shape_key}'")
-        data = keys.key_blocks[shape_key].data
-        co = np.empty(len(data) * 3)
-        data.foreach_get("co", co)
-        pts = co.reshape(len(splines), counts[0], 3)
-    else:
-        pts = np.stack([_spline_points(s) for s in splines])
+    rings = _evaluated_rings(curve_obj, shape_key)
+    if len({len(r) for r in rings}) != 1:
+        raise InputError(f"curve '{curve_obj.name}': its rings are drawn with different numbers of "
+                         "points (give every spline the same type and resolution)")
+    pts = np.stack(rings)
     mw = np.array(curve_obj.matrix_world if matrix_world is None else matrix_world, dtype=float)
     if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(mw))):
         raise InputError(f"curve '{curve_obj.name}' has NaN or infinite coordinates")

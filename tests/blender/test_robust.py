@@ -3,7 +3,7 @@ never a change to the user's objects."""
 import bpy
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, example, given, settings, strategies as st
 
 import scenes
 
@@ -157,6 +157,17 @@ def test_damage_after_bind_is_shown_in_status_and_recovers(limb, capfd):
 coord = st.one_of(st.floats(-2, 2, allow_nan=False), st.just(float("nan")), st.just(float("inf")))
 
 
+def well_formed(model, spline_type, n_bones=2, m=6, radius=0.1, reverse=False):
+    """A limb that binds: straight bones along z, rings around them (tip to root if `reverse`)."""
+    ang = 2 * np.pi * np.arange(m) / m
+    zs = np.linspace(0.0, 0.5 * n_bones, 4 * n_bones + 1)
+    rings = [np.stack([radius * np.cos(ang), radius * np.sin(ang), np.full(m, z)], axis=1) for z in zs]
+    if reverse:
+        rings = rings[::-1]
+    bones = [(np.array([0.0, 0.0, j * 0.5]), np.array([0.0, 0.0, (j + 1) * 0.5])) for j in range(n_bones)]
+    return rings, bones, spline_type, model, "b0"
+
+
 @st.composite
 def malformed(draw):
     """A curve and an armature, often malformed; about one in three well formed (a limb that
@@ -164,16 +175,8 @@ def malformed(draw):
     spline_type = draw(st.sampled_from(["POLY", "BEZIER", "NURBS"]))
     model = draw(st.sampled_from(["LINEAR", "INTERPOLATION", "EXTRAPOLATION"]))
     if draw(st.integers(0, 2)) == 0:
-        n_bones = draw(st.integers(2, 3))
-        m = draw(st.integers(4, 9))
-        ang = 2 * np.pi * np.arange(m) / m
-        zs = np.linspace(0.0, 0.5 * n_bones, 4 * n_bones + 1)
-        radius = draw(st.floats(0.03, 0.15))
-        rings = [np.stack([radius * np.cos(ang), radius * np.sin(ang), np.full(m, z)], axis=1) for z in zs]
-        if draw(st.booleans()):
-            rings = rings[::-1]  # tip to root
-        bones = [(np.array([0.0, 0.0, j * 0.5]), np.array([0.0, 0.0, (j + 1) * 0.5])) for j in range(n_bones)]
-        return rings, bones, spline_type, model, "b0"
+        return well_formed(model, spline_type, n_bones=draw(st.integers(2, 3)), m=draw(st.integers(4, 9)),
+                           radius=draw(st.floats(0.03, 0.15)), reverse=draw(st.booleans()))
     n_rings = draw(st.integers(0, 7))
     base = draw(st.integers(3, 8))
     rings = []
@@ -195,8 +198,11 @@ def malformed(draw):
     return rings, bones, spline_type, model, root
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 @given(case=malformed())
+@example(case=well_formed("LINEAR", "BEZIER", reverse=True))
+@example(case=well_formed("INTERPOLATION", "NURBS", n_bones=3))
+@example(case=well_formed("EXTRAPOLATION", "POLY"))
 def test_fuzz_bind_reports_or_works_and_handlers_never_raise(addon, case, capfd):
     rings, bones, spline_type, model, root = case
     bpy.ops.wm.read_homefile(use_empty=True)

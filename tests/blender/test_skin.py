@@ -269,13 +269,58 @@ def test_skin_operators_by_name_without_the_skin_active(limb):
     assert not kept.odeskin.is_bound and len(kept.data.vertices) > 0
 
 
+def _drawn_rings(curve, K):
+    """The curve as Blender evaluates and draws it, per ring, in world space."""
+    dg = bpy.context.evaluated_depsgraph_get()
+    ev = curve.evaluated_get(dg)
+    me = ev.to_mesh()
+    co = np.empty(len(me.vertices) * 3)
+    me.vertices.foreach_get("co", co)
+    ev.to_mesh_clear()
+    mw = np.array(curve.matrix_world)
+    return (co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]).reshape(K, -1, 3)
+
+
 @pytest.mark.parametrize("spline_type", ["BEZIER", "NURBS"])
-def test_bezier_and_nurbs_rings_bind_through_their_control_points(scene, spline_type):
-    arm, curve, names = scenes.make_limb(spline_type=spline_type, n_rings=9, n_points=12)
+def test_bezier_and_nurbs_rings_bind_as_blender_draws_them(scene, spline_type):
+    """The rest skin lies on the curves as displayed (at their resolution), not on the control
+    polygon: within 1 % of the ring radius of Blender's own evaluation of the curve."""
+    arm, curve, names = scenes.make_limb(spline_type=spline_type, n_rings=9, n_points=6)
+    for sp in curve.data.splines:
+        sp.resolution_u = 5
+    drawn = _drawn_rings(curve, 9)
     skin = _bind(arm, curve, names, subdivisions=2)
-    v = scenes.skin_vertices(skin).reshape(-1, 12, 3)[::2]
-    pts = scenes.curve_points(curve).reshape(9, 12, -1)[..., :3]
-    assert np.abs(v - pts).max() <= 1e-6 * 2.3
+    M = drawn.shape[1]
+    assert M > 6 and len(skin.data.vertices) == (8 * 2 + 1) * M
+    v = scenes.skin_vertices(skin).reshape(-1, M, 3)[::2]
+    radius = np.linalg.norm(drawn - drawn.mean(axis=1, keepdims=True), axis=2).min()
+    assert np.abs(v - drawn).max() <= 0.01 * radius
+    # and the control points alone would not do: the control polygon lies off the curve
+    control = scenes.curve_points(curve).reshape(9, 6, -1)[..., :3]
+    dist = np.linalg.norm(control[:, :, None] - drawn[:, None], axis=-1).min(axis=2)
+    assert dist.max() > 0.01 * radius or spline_type == "BEZIER"
+
+
+def test_bezier_circles_as_blender_adds_them(scene):
+    """Bezier circles (4 points, round handles): the skin's cross-section is the circle's."""
+    arm, curve, names = scenes.make_limb(n_rings=9, n_points=4)
+    curve.data.splines.clear()
+    for z in np.linspace(0.0, 2.0, 9):
+        sp = curve.data.splines.new("BEZIER")
+        sp.bezier_points.add(3)
+        k = 0.5522847498 * 0.15  # the handle length of Blender's Bezier circle
+        for p, a in zip(sp.bezier_points, np.arange(4) * np.pi / 2):
+            c, s_ = np.cos(a), np.sin(a)
+            p.co = (0.15 * c, 0.15 * s_, z)
+            p.handle_left = (0.15 * c + k * s_, 0.15 * s_ - k * c, z)
+            p.handle_right = (0.15 * c - k * s_, 0.15 * s_ + k * c, z)
+        sp.use_cyclic_u = True
+        sp.resolution_u = 12
+    skin = _bind(arm, curve, names, subdivisions=1)
+    v = scenes.skin_vertices(skin).reshape(9, -1, 3)
+    r = np.linalg.norm(v[..., :2], axis=2)
+    assert v.shape[1] == 48 and np.abs(r - 0.15).max() <= 0.01 * 0.15
+    assert np.abs(v - _drawn_rings(curve, 9)).max() <= 1e-5
 
 
 def test_rings_given_tip_to_root_are_turned_around(scene):
