@@ -9,9 +9,9 @@ import sys
 # Blender-side modules in dependency order (core first), for registering and reloading.
 _SUBMODULES = ("core.errors", "core.transforms", "core.beam", "core.patches", "core.grid",
                "core.joints", "core.forces", "core.rig", "core.evaluate", "core",
-               "errors", "adapter", "registry", "live", "props", "skin", "bake", "operators", "ui",
-               "handlers")
-_REGISTERED = ("props", "operators", "ui", "handlers")
+               "errors", "adapter", "display", "registry", "predict", "live", "props", "skin", "bake",
+               "operators", "ui", "handlers")
+_REGISTERED = ("props", "operators", "ui", "display", "handlers")
 
 
 def reload_submodules():

@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import adapter, registry
+from . import adapter, display, registry
 from .core import Evaluator, Rig, flexural_rigidity, grid
 from .errors import InputError
 from .predict import Predictor
@@ -34,11 +34,13 @@ timings: dict = {}
 def clear() -> None:
     _evaluators.clear()
     timings.clear()
+    display.clear()
 
 
 def forget(skin_name: str) -> None:
     _evaluators.pop(skin_name, None)
     timings.pop(skin_name, None)
+    display.clear(skin_name)
 
 
 def stiffness(settings) -> float:
@@ -150,6 +152,8 @@ def _write(skin, mesh, live, pose, t0, t_read, rebuild_topology=False):
     elif len(mesh.vertices) != ev.n_rows * ev.M:
         raise InputError("the skin mesh's topology was edited: press Rebuild to restore it")
     adapter.write_positions(mesh, pts)
+    if s.show_forces:
+        display.show(skin, ev, pose, pts)
     t1 = time.perf_counter()
     timings[skin.name] = Timing((t1 - t0) * 1000, (t_solve - t_read) * 1000,
                                 (t_write - t_solve) * 1000, (t1 - t_write) * 1000)

@@ -3,7 +3,7 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-from . import live
+from . import display, live
 from .core import forces
 
 _model_items = {"key": None, "items": []}  # kept alive: Blender holds their strings
@@ -32,7 +32,7 @@ STIFFNESS_ITEMS = [
 SETTINGS = ("armature", "root_bone", "bones", "curve", "model", "formulation", "pose_shape_curve",
             "pose_shape_key", "pose_frame", "extrapolation_limit", "stiffness_mode",
             "youngs_modulus", "thickness", "poisson_ratio", "rigidity", "subdivisions",
-            "blend_width", "use_caps", "live", "single_pass")
+            "blend_width", "use_caps", "live", "single_pass", "show_forces")
 
 
 def _is_armature(self, obj):
@@ -41,6 +41,16 @@ def _is_armature(self, obj):
 
 def _is_curve(self, obj):
     return obj.type == "CURVE"
+
+
+def _forces_update(self, context):
+    """Show or hide the force field of a bound skin."""
+    if not self.is_bound:
+        return
+    if self.show_forces:
+        live.evaluate_safely(self.id_data, context.evaluated_depsgraph_get())
+    else:
+        display.hide(self.id_data)
 
 
 def _live_update(self, context):
@@ -115,6 +125,11 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
                     "before Blender evaluates the frame, so the scene is evaluated once per frame "
                     "instead of twice (checked against the evaluated pose every frame; used in "
                     "files with a few hundred objects or more, where it pays)")
+    show_forces: BoolProperty(
+        name="Show Forces", default=False, update=_forces_update,
+        description="Draw the sculpting forces as arrows along the curves in the viewport, and "
+                    "write their magnitude to the skin's 'odeskin_force' colour attribute (blue: "
+                    "none, red: the largest) for any render engine")
     # state written by the add-on
     is_bound: BoolProperty(name="Bound", default=False, options={"HIDDEN"},
                            description="This object is a skin made by odeskin")

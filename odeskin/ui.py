@@ -43,6 +43,8 @@ def _settings_ui(layout, s, bound):
     col.prop(s, "use_caps")
     col.prop(s, "live")
     col.prop(s, "single_pass")
+    if bound:
+        col.prop(s, "show_forces")
 
 
 def status_text(ob) -> str:

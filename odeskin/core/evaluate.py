@@ -53,6 +53,7 @@ class Evaluator:
         self._static_local = None  # a model without pose shape: its local curves, cache key
         self._static_key = None
         self._basis = None  # built on first use (joint-frame formulation)
+        self._row_interp = None  # rows from curve vertices, for row_forces()
 
     @property
     def n_rows(self) -> int:
@@ -157,3 +158,20 @@ class Evaluator:
         else:
             R, _ = J.slot_frames(Mrel, rv)
         return tf.rotate(R, F_local)
+
+    def row_forces(self, pose) -> np.ndarray:
+        """The force field at every output ring (rows, M, 3): forces(pose) interpolated
+        linearly in u between the curve vertices of each row's patch."""
+        if self._row_interp is None:
+            L, S = self.rig.layout, self.sampling
+            A = np.zeros((self.n_rows, len(L.slot_u)))
+            for r, (p, u) in enumerate(zip(S.row_patch, S.row_u)):
+                sl = L.patch_slots[p]
+                us = L.slot_u[sl]
+                k = int(np.clip(np.searchsorted(us, u, side="right") - 1, 0, len(us) - 2))
+                t = (u - us[k]) / (us[k + 1] - us[k])
+                A[r, sl.start + k] = 1.0 - t
+                A[r, sl.start + k + 1] = t
+            self._row_interp = A
+        F = self.forces(pose)
+        return (self._row_interp @ F.reshape(len(F), -1)).reshape(self.n_rows, self.M, 3)

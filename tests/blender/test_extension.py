@@ -68,6 +68,10 @@ def _leftovers():
     for owner in (bpy.types.Object, bpy.types.Scene):
         if hasattr(owner, "odeskin"):
             left.append(f"{owner.__name__}.odeskin")
+    import sys
+    display = sys.modules.get(f"{MODULE}.odeskin.display")
+    if display is not None and display._handle is not None:
+        left.append("the viewport's force-arrow draw handler")
     return left
 
 

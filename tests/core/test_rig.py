@@ -495,3 +495,23 @@ def test_a_joint_the_pose_shape_does_not_bend_follows_the_most_bent_one():
     _, rv = rig.joints.motion(limbs.bend_pose(m, h, [0, 0.45, 0.2]))
     r = forces.signed_ratios(rv, rig.joint_axis, rig.joint_theta)
     assert r[1] == pytest.approx(0.5, abs=1e-12) and r[2] == pytest.approx(0.5, abs=1e-12)
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_forces_at_the_output_rings_pass_through_the_curve_vertices(form):
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    ev = Evaluator(rig, 3)
+    pose = limbs.bend_pose(m, h, [0, 0.8])
+    F, Fr = ev.forces(pose), ev.row_forces(pose)
+    L, S = rig.layout, ev.sampling
+    # at an input ring the row's force is its curve vertex's force in the row's patch
+    for k, r in enumerate(S.ring_rows):
+        p = S.row_patch[r]
+        slot = L.patch_slots[p].start + int(np.argmin(abs(L.slot_u[L.patch_slots[p]] - S.row_u[r])))
+        assert np.abs(Fr[r] - F[slot]).max() <= 1e-12 * np.abs(F).max()
+    # between two rings of one patch: on the segment between their forces
+    k = next(k for k in range(len(rings) - 1) if k + 1 not in set(L.key_rings))
+    r = S.ring_rows[k] + 1
+    a, b = Fr[S.ring_rows[k]], Fr[S.ring_rows[k + 1]]
+    assert np.abs(Fr[r] - (a + (b - a) / 3)).max() <= 1e-9 * np.abs(F).max()
