@@ -438,11 +438,18 @@ def plots(table, poses, results, out):
     files = []
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     bends = [p for p in poses if "bend" in p[0]]
-    for k in table:
+    default = next(k for k in table if "(default)" in k)
+    others = [k for k in table if k != default]
+    styles = {k: dict(lw=1.3, ls=("-", "--", ":", "-.")[i % 4], marker="o^vsDP"[i % 6], ms=5, zorder=2)
+              for i, k in enumerate(others)}
+    # odeskin's default drawn last, thick and black, so rows that match it do not hide it
+    styles[default] = dict(lw=3.0, color="black", marker="s", ms=7, zorder=10)
+    for k in others + [default]:
         xs = [p[1] for p in bends]
-        axes[0].plot(xs, [(table[k][p[0]][0] - 1) * 100 for p in bends], marker="o", label=k)
-        axes[1].plot(xs, [table[k][p[0]][1] * 100 for p in bends], marker="o", label=k)
-        axes[2].plot(xs, [table[k][p[0]][2] for p in bends], marker="o", label=k)
+        st = styles[k]
+        axes[0].plot(xs, [(table[k][p[0]][0] - 1) * 100 for p in bends], label=k, **st)
+        axes[1].plot(xs, [table[k][p[0]][1] * 100 for p in bends], label=k, **st)
+        axes[2].plot(xs, [table[k][p[0]][2] for p in bends], label=k, **st)
     axes[0].set_ylabel("volume change from rest (%)")
     axes[1].set_ylabel("smallest joint cross-section (% of rest)")
     axes[2].set_ylabel("intersecting triangle pairs")
