@@ -59,6 +59,62 @@ def sheet_panels(scene):
     return out or [(scene.frame_start, "(a) start"), (scene.frame_end, "(b) end")]
 
 
+BONE_COLOR = (0.85, 0.12, 0.10, 1.0)
+
+
+def bone_sticks(scene):
+    """A temporary mesh of square sticks along every posed bone (renders do not draw
+    armatures), in world space; returns the object."""
+    dg = bpy.context.evaluated_depsgraph_get()
+    verts, faces = [], []
+    for arm in (o for o in scene.objects if o.type == "ARMATURE"):
+        ev = arm.evaluated_get(dg)
+        mw = np.array(ev.matrix_world)
+        for pb in ev.pose.bones:
+            m = mw @ np.array(pb.matrix)
+            x, y, z, head = m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3]
+            length = pb.length * np.linalg.norm(y)
+            y = y / np.linalg.norm(y)
+            r = 0.06 * length
+            x, z = x / np.linalg.norm(x) * r, z / np.linalg.norm(z) * r
+            base = len(verts)
+            for end in (head, head + y * length):
+                verts += [end + x + z, end - x + z, end - x - z, end + x - z]
+            faces += [(base + a, base + b, base + 4 + b, base + 4 + a)
+                      for a, b in ((0, 1), (1, 2), (2, 3), (3, 0))]
+            faces += [(base + 3, base + 2, base + 1, base), (base + 4, base + 5, base + 6, base + 7)]
+    me = bpy.data.meshes.new("odeskin bones")
+    me.from_pydata([tuple(v) for v in verts], [], faces)
+    ob = bpy.data.objects.new("odeskin bones", me)
+    ob.color = BONE_COLOR
+    scene.collection.objects.link(ob)
+    return ob
+
+
+def render_bones_panel(scene, frame, path):
+    """The pose at `frame` with the bones drawn inside the see-through skin."""
+    scene.frame_set(frame)
+    sh = scene.display.shading
+    saved = sh.color_type, sh.show_xray, sh.xray_alpha
+    sticks = bone_sticks(scene)
+    colors = {}
+    try:
+        for ob in scene.objects:
+            if ob.type == "MESH" and ob is not sticks:
+                colors[ob.name] = tuple(ob.color)
+                ob.color = tuple(sh.single_color) + (1.0,)
+        sh.color_type, sh.show_xray, sh.xray_alpha = "OBJECT", True, 0.55
+        scene.render.filepath = str(path)
+        bpy.ops.render.render(write_still=True)
+    finally:
+        sh.color_type, sh.show_xray, sh.xray_alpha = saved
+        for name, c in colors.items():
+            bpy.data.objects[name].color = c
+        me = sticks.data
+        bpy.data.objects.remove(sticks)
+        bpy.data.meshes.remove(me)
+
+
 def render_sample(name, out_dir, step=1, log=print):
     blend = ROOT / "sample_blends" / f"{name}.blend"
     bpy.ops.wm.open_mainfile(filepath=str(blend))
@@ -85,6 +141,11 @@ def render_sample(name, out_dir, step=1, log=print):
         r.filepath = str(path)
         bpy.ops.render.render(write_still=True)
         panels.append(read_png(path))
+    last = sheet_panels(scene)[-1][0]
+    r.stamp_note_text = f"({chr(ord('a') + len(panels))}) bones, frame {last}"
+    path = folder / f"panel_bones_{last:04d}.png"
+    render_bones_panel(scene, last, path)
+    panels.append(read_png(path))
     r.use_stamp = False
     gap = 6
     h = max(p.shape[0] for p in panels)

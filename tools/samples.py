@@ -276,7 +276,8 @@ def fingers():
         scene.frame_set(1)
         skins.append(bind(scene, arm, names, curve, model="LINEAR", subdivisions=3, use_caps=True))
     scene.frame_start, scene.frame_end = 1, 34
-    setup_render(scene, (480, 360), (-0.30, -0.10, 0.22), (0.0, 0.075, -0.01), 0.20)
+    # from the side and a little above, so the curl toward the palm shows
+    setup_render(scene, (480, 360), (-0.26, -0.08, 0.10), (0.0, 0.06, -0.025), 0.20)
     label_frames(scene, [(1, "(a) rest"), (12, "(b) frame 12"), (22, "(c) frame 22"), (34, "(d) frame 34")])
     return scene
 
