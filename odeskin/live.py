@@ -57,7 +57,7 @@ def stiffness(settings) -> float:
 
 class _Live:
     """What a skin's frames need that only changes with a bind or a resolution change, and
-    the pose it was written for ahead of the frame's evaluation (frame, pose, world matrix)."""
+    the pose it was written for ahead of the frame's evaluation (frame, subframe, pose)."""
     __slots__ = ("key", "ev", "chain", "predictor", "pending", "recheck", "mismatch")
 
     def __init__(self, key, ev, chain):

@@ -94,17 +94,21 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
                                  description="How the curves' flexural rigidity is given",
                                  update=_live_update)
     youngs_modulus: FloatProperty(name="Young's Modulus (E)", default=1000.0, min=1e-6, soft_max=1e6,
-                                  description="Stiffness of the skin material; a stiffer skin shows "
-                                              "less of the sculpted bulges than at bind time",
+                                  description="Young's modulus E of the skin material (Pa, with the thickness "
+                                              "in metres). Bind reproduces your rings at any stiffness; "
+                                              "afterwards the sculpted bulges and creases scale by D at "
+                                              "bind / D now (stiffer: flatter, softer: stronger)",
                                   update=_live_update)
     thickness: FloatProperty(name="Thickness (h)", default=0.1, min=1e-6, soft_max=10.0,
-                             description="Skin thickness; rigidity grows with its cube",
+                             description="Skin thickness h (m); the rigidity D grows with its cube",
                              update=_live_update)
     poisson_ratio: FloatProperty(name="Poisson's Ratio (nu)", default=0.3, min=0.0, max=0.499,
-                                 description="Poisson's ratio of the skin material, in [0, 0.5)",
+                                 description="Poisson's ratio nu of the skin material, in [0, 0.5) (about 0.45 for "
+                                         "flesh); D grows by 1 / (1 - nu^2)",
                                  update=_live_update)
     rigidity: FloatProperty(name="Rigidity (D)", default=0.0916, min=1e-9, soft_max=1e6,
-                            description="Flexural rigidity D = E h^3 / (12 (1 - nu^2))",
+                            description="Flexural rigidity D = E h^3 / (12 (1 - nu^2)) (N m); only its ratio to "
+                                        "the value at bind changes the skin",
                             update=_live_update)
     subdivisions: IntProperty(name="Resolution", default=4, min=1, soft_max=64, max=512,
                               description="Skin rings per cross-section interval along u "
