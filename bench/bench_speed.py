@@ -109,19 +109,31 @@ def main(argv=None):
     for n_other in CROWD:
         frames = a.frames if n_other <= 1000 else max(a.frames // 3, 10)
         row = {}
-        for kind in ("none", "lbs", "dqs", "odeskin", "tag"):
-            scene, ob, arm, names = setup(SUBDIVISIONS[0], "none" if kind == "tag" else kind, a.frames)
+        for kind in ("none", "lbs", "dqs", "odeskin", "tag", "key"):
+            scene, ob, arm, names = setup(SUBDIVISIONS[0], "none" if kind in ("tag", "key") else kind,
+                                          a.frames)
             nv0 = len(ob.data.vertices)
             for i in range(n_other):
                 scene.collection.objects.link(bpy.data.objects.new(f"Empty{i}", None))
-            if kind == "tag":  # no odeskin: a handler that only tags the mesh before each frame
-                def tag(_scene, *_args, mesh=ob.data):
-                    mesh.update_tag()
-                bpy.app.handlers.frame_change_pre.append(tag)
+            if kind in ("tag", "key"):  # no odeskin: a handler that only tags the mesh, or that
+                # writes its positions to a shape key, before each frame
+                if kind == "key":
+                    ob.shape_key_add(name="Basis")
+                    block = ob.shape_key_add(name="Written")
+                    block.value = 1.0
+                    co = np.empty(nv0 * 3, np.float32)
+                    block.data.foreach_get("co", co)
+
+                def write(_scene, *_args, mesh=ob.data, kind=kind):
+                    if kind == "tag":
+                        mesh.update_tag()
+                    else:
+                        block.data.foreach_set("co", co)
+                bpy.app.handlers.frame_change_pre.append(write)
                 try:
                     row[kind] = time_frames(scene, frames, a.repeat)
                 finally:
-                    bpy.app.handlers.frame_change_pre.remove(tag)
+                    bpy.app.handlers.frame_change_pre.remove(write)
             elif kind == "odeskin":
                 from odeskin import live
                 chosen = live.SINGLE_PASS_MIN_OBJECTS
@@ -152,11 +164,13 @@ def main(argv=None):
         one, two = r[("odeskin", True)] - base, r[("odeskin", False)] - base
         table.append((f"{n_other:,}", f"{base:.3f}", f"{r['lbs']:.3f}", f"{r['dqs']:.3f}",
                       f"{r[('odeskin', True)]:.3f}", f"{r[('odeskin', False)]:.3f}",
-                      f"{r['tag']:.3f}", f"{lbs:.3f}", f"{one:.3f}", f"{r['tag'] - base:.3f}"))
+                      f"{r['tag']:.3f}", f"{r['key']:.3f}", f"{lbs:.3f}", f"{one:.3f}",
+                      f"{r['tag'] - base:.3f}", f"{r['key'] - base:.3f}"))
     print(markdown(["other objects", "no deformer", "Armature LBS", "Armature DQS",
                     "odeskin, one evaluation", "odeskin, after the evaluation",
-                    "a handler that only tags the mesh", "LBS extra", "odeskin extra (one evaluation)",
-                    "tag-only extra"], table))
+                    "a handler that only tags the mesh", "a handler that writes a shape key",
+                    "LBS extra", "odeskin extra (one evaluation)", "tag-only extra",
+                    "shape-key-write extra"], table))
 
 
 if __name__ == "__main__":
