@@ -77,10 +77,17 @@ def _blender_evaluated(curve_obj, points=None) -> list:
     return list(co.reshape(K, -1, 3))
 
 
+def _vectors(items, attr) -> np.ndarray:
+    """xyz of `attr` of spline points or shape-key points (n, 3)."""
+    if hasattr(items, "foreach_get"):
+        width = len(getattr(items[0], attr)) if len(items) else 3
+        return _get(items, attr, width)[:, :3]
+    return np.array([tuple(getattr(p, attr))[:3] for p in items], float).reshape(-1, 3)
+
+
 def _evaluated_rings(curve_obj, shape_key: str = "") -> list:
     """Each spline as Blender evaluates it (its own resolution): poly splines by their points,
     Bezier splines sampled as Blender draws them, NURBS by Blender's own evaluation."""
-    splines = curve_obj.data.splines
     block = None
     if shape_key:
         keys = curve_obj.data.shape_keys
@@ -88,25 +95,16 @@ def _evaluated_rings(curve_obj, shape_key: str = "") -> list:
             raise InputError(f"curve '{curve_obj.name}' has no shape key '{shape_key}'")
         block = keys.key_blocks[shape_key].data
     rings, nurbs, start = [], False, 0
-    for sp in splines:
-        n = len(sp.bezier_points) if sp.type == "BEZIER" else len(sp.points)
-        if block is not None:
-            part = [block[k] for k in range(start, start + n)]
-            co = np.array([p.co[:] for p in part], float)
-        elif sp.type == "BEZIER":
-            co = _get(sp.bezier_points, "co")
-        else:
-            co = _get(sp.points, "co", 4)[:, :3]
+    for sp in curve_obj.data.splines:
+        points = sp.bezier_points if sp.type == "BEZIER" else sp.points
+        n = len(points)
+        if block is not None:  # the shape key's points of this spline
+            points = [block[k] for k in range(start, start + n)]
+        co = _vectors(points, "co")
         if sp.type == "BEZIER":
-            src = part if block is not None else sp.bezier_points
-            if block is not None:
-                left = np.array([p.handle_left[:] for p in part], float)
-                right = np.array([p.handle_right[:] for p in part], float)
-            else:
-                left, right = _get(src, "handle_left"), _get(src, "handle_right")
-            co = _bezier_ring(co, left, right, max(int(sp.resolution_u), 1), sp.use_cyclic_u)
-        elif sp.type == "NURBS":
-            nurbs = True
+            co = _bezier_ring(co, _vectors(points, "handle_left"), _vectors(points, "handle_right"),
+                              max(int(sp.resolution_u), 1), sp.use_cyclic_u)
+        nurbs = nurbs or sp.type == "NURBS"
         rings.append(co)
         start += n
     if nurbs:
@@ -255,6 +253,13 @@ def build_topology(mesh, n_rows, M, loops, starts, uvs) -> None:
     uv = mesh.uv_layers.new(name="UVMap")
     uv.data.foreach_set("uv", uvs.reshape(-1))
     mesh.polygons.foreach_set("use_smooth", np.ones(len(starts), dtype=bool))
+
+
+def read_positions(mesh) -> np.ndarray:
+    """The mesh's vertex positions (n, 3), float32."""
+    co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.attributes["position"].data.foreach_get("vector", co)
+    return co.reshape(-1, 3)
 
 
 def write_positions(mesh, points: np.ndarray) -> None:

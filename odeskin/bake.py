@@ -1,8 +1,6 @@
 """Baking a skin into shape keys, so a file plays and renders without odeskin."""
 from __future__ import annotations
 
-import numpy as np
-
 from . import adapter, live
 from .errors import InputError
 
@@ -28,9 +26,7 @@ def bake(context, skin, frame_start: int, frame_end: int, progress=None) -> int:
         for i, f in enumerate(frames):
             scene.frame_set(f)
             live.evaluate(skin, context.evaluated_depsgraph_get())
-            co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-            mesh.attributes["position"].data.foreach_get("vector", co)
-            shots.append(co)
+            shots.append(adapter.read_positions(mesh).reshape(-1))
             if progress is not None:
                 progress(0.8 * (i + 1) / len(frames), f"baking frame {f} ({i + 1}/{len(frames)})")
     finally:

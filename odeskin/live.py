@@ -102,7 +102,7 @@ def _checked(skin):
     """The skin's armature and mesh when it can be rebuilt now (None for the mesh in Edit Mode)."""
     s = skin.odeskin
     mesh = skin.data
-    if skin.library is not None or mesh is None or mesh.library is not None:
+    if mesh is None or registry.linked_library(skin) is not None:
         raise InputError(f"'{skin.name}' or its mesh is linked from a library and read-only: "
                          "make it local (or bake the skin in its own file)")
     if mesh.is_editmode:

@@ -211,7 +211,7 @@ class ODESKIN_OT_add_pose_shape(_SkinOperator, bpy.types.Operator):
             model = self.model
         else:  # the skin's model if it takes a pose shape, else interpolation
             model = ob.odeskin.model
-            if not any(m.id == model and m.pose_shape for m in forces.models()):
+            if not getattr(forces.find(model), "pose_shape", ""):
                 model = forces.INTERPOLATION.id
         shape = self._run(context, ob, lambda step: skin_mod.add_pose_shape(context, ob, model))
         if shape is None:

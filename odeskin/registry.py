@@ -12,6 +12,12 @@ def is_skin(obj) -> bool:
     return obj is not None and obj.type == "MESH" and obj.odeskin.is_bound
 
 
+def linked_library(obj):
+    """The library a skin or its mesh is linked from (read-only data), or None."""
+    mesh = obj.data
+    return obj.library or (mesh.library if mesh is not None else None)
+
+
 def forget_skins() -> None:
     """Make the next skins_in() list the file's skins again (after bind, unbind, undo, load)."""
     _index["count"] = -1

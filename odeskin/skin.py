@@ -129,11 +129,9 @@ def add_pose_shape(context, skin, model_id: str):
     dg = context.evaluated_depsgraph_get()
     live.evaluate(skin, dg)  # the skin of this frame, whatever came before
     ev = live.evaluator(skin)
-    me = skin.data
-    co = np.empty(len(me.vertices) * 3, np.float32)
-    me.attributes["position"].data.foreach_get("vector", co)
+    co = adapter.read_positions(skin.data).reshape(ev.n_rows, ev.M, 3)
     mw = np.array(skin.evaluated_get(dg).matrix_world)
-    rings = co.reshape(ev.n_rows, ev.M, 3)[ev.sampling.ring_rows].astype(float) @ mw[:3, :3].T + mw[:3, 3]
+    rings = co[ev.sampling.ring_rows].astype(float) @ mw[:3, :3].T + mw[:3, 3]
     chain = [n for n in s.bound_chain.split("\n") if n]
     head = adapter.rest_bones(s.armature, chain[:1])[0][0]
     if patches.root_first(adapter.read_rings(curve), head)[1]:

@@ -18,7 +18,7 @@ def _settings_ui(layout, s, bound):
     col.prop(s, "curve")
     col.prop(s, "model")
     col.prop(s, "formulation")
-    model = next((m for m in forces.models() if m.id == s.model), None)
+    model = forces.find(s.model)
     if model is not None and model.pose_shape:
         box = col.box()
         box.label(text=model.shape_label)
@@ -49,9 +49,9 @@ def _settings_ui(layout, s, bound):
 
 def status_text(ob) -> str:
     """The skin's status line: its last bind or evaluation, or why a linked skin is not rebuilt."""
-    if ob.library is not None or (ob.data is not None and ob.data.library is not None):
-        lib = (ob.library or ob.data.library).filepath
-        return (f"Error: linked from '{lib}', read-only: not rebuilt here; make it local "
+    lib = registry.linked_library(ob)
+    if lib is not None:
+        return (f"Error: linked from '{lib.filepath}', read-only: not rebuilt here; make it local "
                 "(Object > Library Override or Make Local) or bake it in its own file")
     return ob.odeskin.status or "Bound"
 

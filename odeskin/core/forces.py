@@ -64,6 +64,11 @@ def remove(model_id: str) -> None:
     _TABLE.pop(model_id, None)
 
 
+def find(model_id: str) -> ForceModel | None:
+    """The table's entry for `model_id`, or None."""
+    return _TABLE.get(model_id)
+
+
 def get(model_id: str) -> ForceModel:
     try:
         return _TABLE[model_id]

@@ -333,3 +333,26 @@ def test_rings_given_tip_to_root_are_turned_around(scene):
     skin = _bind(arm, curve, names, subdivisions=1)
     v = scenes.skin_vertices(skin).reshape(-1, 12, 3)
     assert np.abs(v - pts).max() <= 1e-6 * 2.3  # root first, as the bones run
+
+
+@pytest.mark.parametrize("spline_type", ["POLY", "BEZIER", "NURBS"])
+def test_a_shape_key_of_the_rings_is_read_as_drawn_too(scene, spline_type):
+    """A pose shape given as a shape key goes through the same evaluation as the rings: a key
+    equal to the basis reads the same, a key moved by an offset reads moved by it."""
+    import importlib
+    from mathutils import Vector
+    from conftest import MODULE
+    adapter = importlib.import_module(f"{MODULE}.odeskin.adapter")
+    arm, curve, names = scenes.make_limb(spline_type=spline_type, n_rings=9, n_points=6)
+    curve.shape_key_add(name="Basis")
+    curve.shape_key_add(name="Same")
+    moved = curve.shape_key_add(name="Moved")
+    for p in moved.data:
+        p.co = p.co + Vector((0.0, 0.05, 0.0))
+        if spline_type == "BEZIER":
+            p.handle_left = p.handle_left + Vector((0.0, 0.05, 0.0))
+            p.handle_right = p.handle_right + Vector((0.0, 0.05, 0.0))
+    rings = adapter.read_rings(curve)
+    assert rings.shape[1] > 6 or spline_type == "POLY"
+    assert np.array_equal(adapter.read_rings(curve, shape_key="Same"), rings)
+    assert np.abs(adapter.read_rings(curve, shape_key="Moved") - (rings + [0.0, 0.05, 0.0])).max() < 1e-6
