@@ -44,6 +44,8 @@ class ODESKIN_OT_bind(bpy.types.Operator):
                                        description="Largest theta / theta_a of the extrapolation model (0 = none)")
     blend_width: FloatProperty(name="Blend Width", min=0.05, max=1.0, default=1.0,
                                description="Share of each patch over which the joint turns (1 = mid-bone to mid-bone)")
+    joint_reach: FloatProperty(name="Joint Reach", min=0.5, max=4.0, default=1.5,
+                               description="Elbow: how far either side of a joint the skin bends, in limb radii")
     subdivisions: IntProperty(name="Resolution", min=1, max=512, default=4,
                               description="Skin rings per cross-section interval")
     skin: StringProperty(name="Skin Object", description="Name of the output mesh object (default: <curve>.skin)")
@@ -74,7 +76,8 @@ class ODESKIN_OT_bind(bpy.types.Operator):
                     raise InputError(f"no object named '{getattr(self, name)}'")
                 setattr(p, name, ob)
         for name in ("root_bone", "bones", "model", "formulation", "pose_shape_key",
-                     "pose_frame", "extrapolation_limit", "blend_width", "subdivisions"):
+                     "pose_frame", "extrapolation_limit", "blend_width", "joint_reach",
+                     "subdivisions"):
             if self.properties.is_property_set(name):
                 setattr(p, name, getattr(self, name))
         return p

@@ -19,6 +19,11 @@ def model_items(self=None, context=None):
 
 
 FORMULATION_ITEMS = [
+    ("AUTO", "Automatic",
+     "Elbow for the linear model, Joint Frame for models with a pose shape"),
+    ("ELBOW", "Elbow",
+     "Key rings near each joint, the rest rigid on its bones; the joint's curves wrap round the "
+     "bend, keep their volume by a pressure and crease on the inside by contact"),
     ("JOINT_FRAME", "Joint Frame",
      "Solve each patch in a frame that turns smoothly about its joint: keeps volume, no folds"),
     ("PLAIN", "Plain",
@@ -32,7 +37,7 @@ STIFFNESS_ITEMS = [
 SETTINGS = ("armature", "root_bone", "bones", "curve", "model", "formulation", "pose_shape_curve",
             "pose_shape_key", "pose_frame", "extrapolation_limit", "stiffness_mode",
             "youngs_modulus", "thickness", "poisson_ratio", "rigidity", "subdivisions",
-            "blend_width", "use_caps", "live", "single_pass", "show_forces")
+            "blend_width", "joint_reach", "use_caps", "live", "single_pass", "show_forces")
 
 
 def _is_armature(self, obj):
@@ -73,8 +78,9 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
                                        "root to tip, all with the same point count (never modified)")
     model: EnumProperty(items=model_items, name="Force Model", default=forces.LINEAR.code,
                         description="How the sculpting-force field changes from the rest pose")
-    formulation: EnumProperty(items=FORMULATION_ITEMS, name="Formulation", default="JOINT_FRAME",
-                              description="How the ODE curves of a patch are carried across its joint")
+    formulation: EnumProperty(items=FORMULATION_ITEMS, name="Formulation", default="AUTO",
+                              description="How the ODE curves of a patch are carried across its joint "
+                                          "(used at bind)")
     pose_shape_curve: PointerProperty(
         type=bpy.types.Object, poll=_is_curve, name="Pose Shape Curves",
         description="Curve object holding the final pose shape (interpolation) or the adjacent "
@@ -115,8 +121,12 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
                                           "(1 = only the input rings); changing it rebuilds the topology",
                               update=_live_update)
     blend_width: FloatProperty(name="Blend Width", default=1.0, min=0.05, max=1.0, subtype="FACTOR",
-                               description="Share of each patch over which the joint turns "
-                                           "(1 = mid-bone to mid-bone); used at bind")
+                               description="Joint Frame and Plain: share of each patch over which the "
+                                           "joint turns (1 = mid-bone to mid-bone); used at bind")
+    joint_reach: FloatProperty(name="Joint Reach", default=1.5, min=0.5, max=4.0,
+                               description="Elbow: how far either side of a joint the skin bends, in "
+                                           "limb radii at the joint; beyond it the skin rides rigidly "
+                                           "on its bone. Used at bind")
     use_caps: BoolProperty(name="End Caps", default=False,
                            description="Close both ends of the skin with a polygon",
                            update=_live_update)

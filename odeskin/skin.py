@@ -18,6 +18,14 @@ def _log(progress, value, text):
         progress(value, text)
 
 
+def resolve_formulation(params, model) -> str:
+    """The formulation a bind uses: Automatic means Elbow for the linear model and Joint
+    Frame for a model with a pose shape."""
+    if params.formulation == "AUTO":
+        return "JOINT_FRAME" if model.pose_shape else "ELBOW"
+    return params.formulation
+
+
 def bind(context, params, skin_name: str = "", progress=None):
     """Bind a skin from `params` (anything with the SETTINGS attributes). Returns the skin object."""
     t0 = time.perf_counter()
@@ -41,8 +49,8 @@ def bind(context, params, skin_name: str = "", progress=None):
     D = live.stiffness(params)
     try:
         _log(progress, 0.3, "computing the rest force")
-        rig = Rig(rings, heads, tails, mats, D_bind=D, formulation=params.formulation,
-                  blend_width=params.blend_width)
+        rig = Rig(rings, heads, tails, mats, D_bind=D, formulation=resolve_formulation(params, model),
+                  blend_width=params.blend_width, joint_reach=getattr(params, "joint_reach", 1.5))
         if model.pose_shape:
             _log(progress, 0.5, f"computing the {model.pose_shape} pose shape's force")
             shape, pose = _read_pose_shape(context, params, model, curve, arm, chain)

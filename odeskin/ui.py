@@ -30,7 +30,8 @@ def _settings_ui(layout, s, bound):
         box.prop(s, "pose_frame")
         if model.uses_limit:
             box.prop(s, "extrapolation_limit")
-    col.prop(s, "blend_width")
+    elbow = s.formulation == "ELBOW" or (s.formulation == "AUTO" and not (model and model.pose_shape))
+    col.prop(s, "joint_reach" if elbow else "blend_width")
     col.separator()
     col.prop(s, "stiffness_mode")
     if s.stiffness_mode == "MATERIAL":

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import beam, forces, patches, transforms as tf
+from . import beam, elbow, forces, patches, transforms as tf
 from .errors import RigError
 from .rig import Rig
 
@@ -54,6 +54,7 @@ class Evaluator:
         self._static_key = None
         self._basis = None  # built on first use (joint-frame formulation)
         self._row_interp = None  # rows from curve vertices, for row_forces()
+        self._elbow = elbow.Elbow(self) if rig.formulation == "ELBOW" else None
 
     @property
     def n_rows(self) -> int:
@@ -118,14 +119,19 @@ class Evaluator:
             raise RigError("flexural rigidity must be positive")
         J = rig.joints
         Mrel, rv = J.motion(pose)
-        if rig.formulation == "PLAIN":
-            pr, kr = rig.ratios(rv)
+        if rig.formulation in ("PLAIN", "ELBOW"):
+            r = rig.joint_ratios(rv)
+            pr, kr = rig.spread(r)
             sr = pr[L.slot_patch]
             kb = L.key_bone
             B = tf.apply(Mrel[kb], rig.key_pos + kr[:, None, None] * rig.d_key_pos)
             T = tf.rotate(Mrel[kb, :3, :3], rig.key_tan + kr[:, None, None] * rig.d_key_tan)
-            F = tf.rotate(J.force_matrices(Mrel), rig.rest_force + sr[:, None, None] * rig.d_force)
-            return self._solve(B, T, F, D)
+            Fm = J.force_matrices(Mrel)
+            F = tf.rotate(Fm, rig.rest_force + sr[:, None, None] * rig.d_force)
+            if self._elbow is None:
+                return self._solve(B, T, F, D)
+            fade = 1.0 - np.clip(np.abs(pr[self._elbow.joint_patches]), 0.0, 1.0)
+            return self._elbow.evaluate(Mrel, B, T, F, Fm, D, fade, self.dtype)
         if not forces.get(rig.model).pose_shape:
             if self._static_key != (D, rig.revision):  # these curves stay from frame to frame
                 self._static_local = self._local(np.zeros(len(rv)), D)
@@ -153,11 +159,19 @@ class Evaluator:
         Mrel, rv = J.motion(pose)
         pr, _ = rig.ratios(rv)
         F_local = rig.rest_force + pr[L.slot_patch][:, None, None] * rig.d_force
-        if rig.formulation == "PLAIN":
-            R = J.force_matrices(Mrel)
-        else:
+        if rig.formulation == "JOINT_FRAME":
             R, _ = J.slot_frames(Mrel, rv)
-        return tf.rotate(R, F_local)
+        else:
+            R = J.force_matrices(Mrel)
+        F = tf.rotate(R, F_local)
+        if self._elbow is not None:  # the pressure of the last evaluated frame
+            E = self._elbow
+            p = np.zeros(len(L.slot_u))
+            rows = np.isin(L.slot_patch, E.joint_patches)
+            idx = np.searchsorted(E.joint_patches, L.slot_patch[rows])
+            p[rows] = E.pressure[idx] * rig.D_bind
+            F = F + p[:, None, None] * tf.rotate(R, E.normal)
+        return F
 
     def row_forces(self, pose) -> np.ndarray:
         """The force field at every output ring (rows, M, 3): forces(pose) interpolated

@@ -87,8 +87,52 @@ def root_first(rings: np.ndarray, root_head) -> tuple[np.ndarray, bool]:
     return rings, False
 
 
-def plan(rings: np.ndarray, heads: np.ndarray, tails: np.ndarray) -> Layout:
-    """Lay out patches for rings (K, M, 3) on a bone chain (heads/tails (nb, 3))."""
+def ring_radius(rings: np.ndarray) -> np.ndarray:
+    """Mean distance of each ring's points from its centroid (a local limb radius)."""
+    return np.linalg.norm(rings - rings.mean(axis=1, keepdims=True), axis=2).mean(axis=1)
+
+
+def _joint_keys(rings, s, c, heads, reach: float, mid_ring):
+    """Key rings `reach` local radii either side of each joint (the elbow layout), one per
+    side, attached to the bone on that side; a bone too short for two gets its middle ring."""
+    K, nb = len(rings), len(heads)
+    radius = ring_radius(rings)
+    sides = [[] for _ in range(nb)]  # per bone: its key rings, root to tip
+    for j in range(1, nb):
+        sj = _project_on_polyline(heads[j], c, s)
+        rj = float(np.interp(sj, s, radius))
+        at = int(np.argmin(np.abs(s - sj)))
+        lo = int(np.argmin(np.abs(s - (sj - reach * rj))))
+        hi = int(np.argmin(np.abs(s - (sj + reach * rj))))
+        lo = min(lo, at - 1) if s[at] >= sj else min(lo, at)
+        hi = max(hi, at + 1) if s[at] <= sj else max(hi, at)
+        sides[j - 1].append(max(lo, 0))
+        sides[j].append(min(hi, K - 1))
+    keys = [(0, 0)]
+    for b in range(nb):
+        rr = sorted(sides[b])
+        if len(rr) == 2 and rr[1] <= rr[0]:
+            rr = [mid_ring[b]]
+        keys += [(r, b) for r in rr]
+    keys.append((K - 1, nb - 1))
+    out = []
+    for r, b in keys:  # the ends may coincide with a joint's key ring
+        if out and out[-1][0] == r:
+            if b != out[-1][1]:
+                raise LayoutError("bones are too short for the rings near a joint; add rings")
+            continue
+        out.append((r, b))
+    return out
+
+
+def plan(rings: np.ndarray, heads: np.ndarray, tails: np.ndarray, keys: str = "MID",
+         reach: float = 1.5) -> Layout:
+    """Lay out patches for rings (K, M, 3) on a bone chain (heads/tails (nb, 3)).
+
+    keys="MID": a key ring near each bone's middle (each patch spans mid-bone to mid-bone).
+    keys="JOINT": key rings `reach` local radii before and after each joint, so a patch spans
+    just the joint and every other patch lies inside one bone.
+    """
     rings = check_rings(rings)
     heads = np.asarray(heads, float).reshape(-1, 3)
     tails = np.asarray(tails, float).reshape(-1, 3)
@@ -104,12 +148,15 @@ def plan(rings: np.ndarray, heads: np.ndarray, tails: np.ndarray) -> Layout:
     # key ring of each bone: the ring nearest the bone's middle along the limb
     mids = [_project_on_polyline((h + t) / 2, c, s) for h, t in zip(heads, tails)]
     mid_ring = [int(np.argmin(np.abs(s - m))) for m in mids]
-    keys = [(0, 0)] + [(r, j) for j, r in enumerate(mid_ring)] + [(K - 1, nb - 1)]
-    # drop the end entries when a bone's middle ring is the first/last ring
-    if keys[1][0] == 0:
-        keys.pop(0)
-    if keys[-2][0] == K - 1:
-        keys.pop()
+    if keys == "JOINT" and nb > 1:
+        keys = _joint_keys(rings, s, c, heads, float(reach), mid_ring)
+    else:
+        keys = [(0, 0)] + [(r, j) for j, r in enumerate(mid_ring)] + [(K - 1, nb - 1)]
+        # drop the end entries when a bone's middle ring is the first/last ring
+        if keys[1][0] == 0:
+            keys.pop(0)
+        if keys[-2][0] == K - 1:
+            keys.pop()
     rr = [k[0] for k in keys]
     if any(b <= a for a, b in zip(rr, rr[1:])):
         raise LayoutError(
@@ -123,10 +170,11 @@ def plan(rings: np.ndarray, heads: np.ndarray, tails: np.ndarray) -> Layout:
         raise LayoutError("a bone of the chain has no ring near its middle; add rings")
     n_p = len(parent)
     joint = np.where(child != parent, child, -1)
-    # patches inside one bone are driven by the nearest joint
+    # patches inside one bone are driven by the joint at the bone's head (the first bone's:
+    # the joint at its tail)
     for p in range(n_p):
         if joint[p] < 0 and nb > 1:
-            joint[p] = 1 if parent[p] == 0 else nb - 1
+            joint[p] = max(int(parent[p]), 1)
     jpt = np.zeros((n_p, 3))
     ju = np.full(n_p, 0.5)
     for p in range(n_p):

@@ -24,6 +24,7 @@ class Rig:
     D_bind: float               # flexural rigidity the force fields were computed with
     formulation: str = "JOINT_FRAME"
     blend_width: float = 1.0
+    joint_reach: float = 1.5    # ELBOW: key rings this many local radii either side of a joint
     profile_version: int = PROFILE  # blend profile version (see joints.profile())
     model: str = "LINEAR"       # an id of the force-model table (forces.py)
     limit: float = 0.0          # the model's Limit on theta / theta_s (0 = none)
@@ -48,7 +49,9 @@ class Rig:
             raise RigError("flexural rigidity must be positive")
         self.rest_rings = patches.check_rings(self.rest_rings)
         self.rest_pose = np.asarray(self.rest_pose, float).reshape(-1, 4, 4)
-        self.layout = L = patches.plan(self.rest_rings, self.heads, self.tails)
+        self.layout = L = patches.plan(self.rest_rings, self.heads, self.tails,
+                                       keys="JOINT" if self.formulation == "ELBOW" else "MID",
+                                       reach=self.joint_reach)
         self.joints = Joints(L, self.rest_pose, self.blend_width, self.profile_version)
         self.key_pos = self.rest_rings[L.key_rings]
         self.key_tan = patches.tangents(self.rest_rings, L.s, L.key_rings)
@@ -107,7 +110,7 @@ class Rig:
         kb = L.key_bone
         B_loc = tf.apply(Minv[kb], B_s)
         T_loc = tf.rotate(Minv[kb, :3, :3], T_s)
-        if self.formulation == "PLAIN":
+        if self.formulation in ("PLAIN", "ELBOW"):
             F_s = self.invert(rings[L.slot_ring], B_s, T_s)
             F_loc = tf.rotate(np.linalg.inv(J.force_matrices(Mrel)), F_s)
         else:
@@ -152,6 +155,7 @@ class Rig:
             "rest_rings": self.rest_rings, "heads": np.asarray(self.heads, float),
             "tails": np.asarray(self.tails, float), "rest_pose": self.rest_pose,
             "D_bind": np.array([self.D_bind]), "blend_width": np.array([self.blend_width]),
+            "joint_reach": np.array([self.joint_reach]),
             "profile": np.array([self.profile_version], dtype=np.int32),
             "limit": np.array([self.limit]),
             "formulation": np.array([FORMULATIONS.index(self.formulation)], dtype=np.int32),
@@ -172,6 +176,7 @@ class Rig:
             rest_pose=np.asarray(d["rest_pose"], float).reshape(nb, 4, 4),
             D_bind=float(d["D_bind"][0]), formulation=FORMULATIONS[int(d["formulation"][0])],
             blend_width=float(d["blend_width"][0]),
+            joint_reach=float(d["joint_reach"][0]) if "joint_reach" in d else 1.5,
             profile_version=int(d["profile"][0]) if "profile" in d else 0)
         rig.rest_force = np.asarray(d["rest_force"], float).reshape(rig.rest_force.shape)
         rig.key_tan = np.asarray(d["key_tan"], float).reshape(rig.key_tan.shape)

@@ -7,7 +7,8 @@ from odeskin.core import Rig, Evaluator, RigError, transforms as tf
 from tests.kit import limbs
 from odeskin.core import LayoutError
 
-FORMS = ("JOINT_FRAME", "PLAIN")
+FORMS = ("JOINT_FRAME", "PLAIN", "ELBOW")
+LINEAR_FORMS = ("JOINT_FRAME", "PLAIN")  # whose curves are affine in the pose shape's ratio and 1/D
 
 
 def limb(n_bones=2, n_rings=17, n_points=24):
@@ -309,7 +310,7 @@ def full_sculpt_model():
     forces.remove(model.id)
 
 
-@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("form", LINEAR_FORMS)
 @pytest.mark.parametrize("model, limit", [("INTERPOLATION", 0.0), ("EXTRAPOLATION", 0.0),
                                           ("EXTRAPOLATION", 2.5)])
 def test_the_sculpt_is_applied_by_theta_over_theta_s(form, model, limit, full_sculpt_model):
@@ -471,7 +472,7 @@ def test_storage_round_trip_keeps_formulation_and_profile():
         assert np.array_equal(Evaluator(rig, 2).evaluate(p), Evaluator(back, 2).evaluate(p))
 
 
-@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("form", LINEAR_FORMS)
 def test_a_pose_shapes_sculpt_scales_with_one_over_D(form):
     """Away from the key rings the curves are affine in 1/D, sculpt differences included:
     S(D) = S_inf + K / D for the interpolation model as for the linear one."""

@@ -1,0 +1,433 @@
+"""A physical reference for the joint: a quasi-static, compressible neo-Hookean solid of a limb
+around rigid bone cores, with frictionless contact on the inner side of the bend.
+
+numpy and scipy only (a bench and test dependency, never imported by the add-on).
+
+The solid is meshed from the limb's skin rings, so every skin vertex is a surface node:
+each cross-section is an O-grid, concentric squares of (2n+1)^2 index nodes mapped onto
+concentric scaled copies of the ring (ring point q of M = 8n is the outer square's node q),
+stacked ring by ring along the limb; every index-space hexahedron is cut into the six Kuhn
+tetrahedra (conforming across neighbours), linear (P1) elements.
+
+Energy per unit rest volume (mu, lambda from the Young's modulus and Poisson ratio; the
+modulus does not matter when the bones drive the motion):
+    W(F) = mu/2 (tr F^T F - 3) - mu ln J + lambda/2 (ln J)^2
+Nodes of the bone cores (the inner part of the cross-section, stopping short of each joint)
+move rigidly with their bone.  Contact: every node keeps to its own side of the plane that
+bisects the bent joint (the rest plane through the joint maps onto it for a symmetric limb),
+by the penalty kappa/2 max(0, crossing)^2.  Solved by load stepping over the bend and
+projected Newton (each element's Hessian clamped to positive semi-definite) with a
+backtracking line search on the energy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+
+# ------------------------------------------------------------------ mesh
+def _square_perimeter(n: int):
+    """Index nodes (i, j) of the (2n+1)^2 grid: their square level m and the fraction of the
+    way round their square (counter-clockwise from (m, 0))."""
+    ii, jj = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1), indexing="ij")
+    i, j = ii.ravel(), jj.ravel()
+    m = np.maximum(np.abs(i), np.abs(j))
+    p = np.zeros(len(i), float)
+    right_up = (i == m) & (j >= 0)
+    top = (j == m) & ~right_up
+    left = (i == -m) & ~top & ~right_up
+    bottom = (j == -m) & ~left & ~top & ~right_up
+    right_down = ~(right_up | top | left | bottom)
+    p[right_up] = j[right_up]
+    p[top] = m[top] + (m[top] - i[top])
+    p[left] = 3 * m[left] + (m[left] - j[left])
+    p[bottom] = 5 * m[bottom] + (i[bottom] + m[bottom])
+    p[right_down] = 7 * m[right_down] + (j[right_down] + m[right_down])
+    t = np.where(m > 0, p / np.maximum(8 * m, 1), 0.0)
+    return i, j, m, t
+
+
+@dataclass
+class LimbMesh:
+    X: np.ndarray          # (nodes, 3) rest positions
+    tets: np.ndarray       # (elements, 4)
+    surface: np.ndarray    # (rows, M) node of each skin vertex
+    level: np.ndarray      # (nodes,) cross-section level m / n in [0, 1]
+    row: np.ndarray        # (nodes,) ring (row) of each node
+    n: int
+
+
+def limb_mesh(rings: np.ndarray, smooth: int = 10) -> LimbMesh:
+    """The O-grid tetrahedral mesh inside skin rings (rows, M, 3), M a multiple of 8."""
+    rings = np.asarray(rings, float)
+    K, M, _ = rings.shape
+    if M % 8:
+        raise ValueError(f"the O-grid needs a multiple of 8 points per ring, got {M}")
+    n = M // 8
+    i, j, m, t = _square_perimeter(n)
+    ncs = len(i)
+    c = rings.mean(axis=1)                                   # (K, 3)
+    q = t * M                                                # fractional ring index
+    q0 = np.floor(q).astype(int) % M
+    f = q - np.floor(q)
+    edge = (1 - f)[None, :, None] * rings[:, q0] + f[None, :, None] * rings[:, (q0 + 1) % M]
+    X = c[:, None] + (m / n)[None, :, None] * (edge - c[:, None])   # (K, ncs, 3)
+    # Laplacian smoothing of the inner nodes of each cross-section (the outer ring is the skin)
+    grid_id = ((i + n) * (2 * n + 1) + (j + n))
+    nbr = []
+    for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        ok = (np.abs(i + di) <= n) & (np.abs(j + dj) <= n)
+        nbr.append(np.where(ok, (i + di + n) * (2 * n + 1) + (j + dj + n), grid_id))
+    nbr = np.stack(nbr, axis=1)
+    inner = m < n
+    for _ in range(smooth):
+        X[:, inner] = X[:, nbr[inner]].mean(axis=2)
+    # Kuhn tetrahedra of every index hexahedron (k, i, j)
+    side = 2 * n + 1
+    kk, ai, aj = np.meshgrid(np.arange(K - 1), np.arange(2 * n), np.arange(2 * n), indexing="ij")
+    base = np.stack([kk.ravel(), ai.ravel(), aj.ravel()], axis=1)
+
+    def node(o):
+        v = base + o
+        return v[:, 0] * ncs + v[:, 1] * side + v[:, 2]
+
+    e = np.eye(3, dtype=int)
+    tets, parity = [], []
+    for perm, sgn in (((0, 1, 2), 1), ((0, 2, 1), -1), ((1, 0, 2), -1),
+                      ((1, 2, 0), 1), ((2, 0, 1), 1), ((2, 1, 0), -1)):
+        a = np.zeros(3, int)
+        b = e[perm[0]]
+        cc = b + e[perm[1]]
+        tets.append(np.stack([node(a), node(b), node(cc), node(np.ones(3, int))], axis=1))
+        parity.append(np.full(len(base), sgn))
+    tets = np.concatenate(tets)
+    parity = np.concatenate(parity)
+    Xf = X.reshape(-1, 3)
+    vol = _signed_volumes(Xf, tets)
+    orient = np.sign(np.median(vol * parity))
+    flip = parity * orient < 0
+    tets[flip] = tets[flip][:, [0, 2, 1, 3]]
+    vol = _signed_volumes(Xf, tets)
+    if np.any(vol <= 0):
+        raise ValueError(f"{int(np.sum(vol <= 0))} inverted tetrahedra in the limb mesh")
+    outer = np.flatnonzero(m == n)
+    order = np.argsort(np.round(t[outer] * M).astype(int))
+    surface = np.arange(K)[:, None] * ncs + outer[order][None, :]
+    return LimbMesh(X=Xf, tets=tets, surface=surface,
+                    level=np.tile(m / n, K), row=np.repeat(np.arange(K), ncs), n=n)
+
+
+def _signed_volumes(X, tets):
+    d = X[tets[:, 1:]] - X[tets[:, [0]]]
+    return np.einsum("ei,ei->e", d[:, 0], np.cross(d[:, 1], d[:, 2])) / 6.0
+
+
+# ------------------------------------------------------------------ material
+def lame(poisson: float, young: float = 1.0):
+    mu = young / (2 * (1 + poisson))
+    lam = young * poisson / ((1 + poisson) * (1 - 2 * poisson))
+    return mu, lam
+
+
+@dataclass
+class Contact:
+    """Nodes that must keep to one side of a plane: sigma (x - point) . normal <= 0."""
+    nodes: np.ndarray
+    sigma: np.ndarray
+    point: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    kappa: float = 0.0
+    eps: float = 1e-4
+
+
+class Solid:
+    """P1 tetrahedra of compressible neo-Hookean material: energy, forces, projected Hessian."""
+
+    def __init__(self, X, tets, poisson=0.45, young=1.0):
+        self.X = np.asarray(X, float)
+        self.tets = np.asarray(tets, np.int64)
+        self.mu, self.lam = lame(poisson, young)
+        Dm = np.swapaxes(self.X[self.tets[:, 1:]] - self.X[self.tets[:, [0]]], 1, 2)  # columns
+        self.vol = np.linalg.det(Dm) / 6.0
+        if np.any(self.vol <= 0):
+            raise ValueError("inverted rest tetrahedra")
+        Bm = np.linalg.inv(Dm)                               # (E, 3, 3): rows a=1..3, cols j
+        G = np.empty((len(self.tets), 4, 3))
+        G[:, 1:] = Bm
+        G[:, 0] = -Bm.sum(axis=1)
+        self.G = G                                           # F_ij = sum_a x_ai G_aj
+        n = len(self.X)
+        dof = (3 * self.tets[:, :, None] + np.arange(3)).reshape(-1, 12)
+        rows = np.repeat(dof, 12, axis=1).ravel()
+        cols = np.tile(dof, (1, 12)).ravel()
+        self._dof = dof
+        # the Hessian's sparsity pattern, once: each element entry's slot in the CSR data
+        key = rows * (3 * n) + cols
+        uniq, self._slot = np.unique(key, return_inverse=True)
+        self._indices = (uniq % (3 * n)).astype(np.int32)
+        self._indptr = np.searchsorted(uniq // (3 * n), np.arange(3 * n + 1)).astype(np.int32)
+        self.n_dof = 3 * n
+        # B (E, 9, 12): dF_ij / dx_(b,k) = delta_ik G_bj
+        B = np.zeros((len(self.tets), 3, 3, 4, 3))
+        for k in range(3):
+            B[:, k, :, :, k] = np.swapaxes(G, 1, 2)
+        self.B = B.reshape(-1, 9, 12)
+        self.h = float(np.cbrt(np.median(self.vol) * 6.0))  # a typical edge length
+
+    def deformation(self, x):
+        return np.einsum("eai,eaj->eij", x[self.tets], self.G)
+
+    def energy(self, x) -> float:
+        F = self.deformation(x)
+        J = np.linalg.det(F)
+        if np.any(J <= 0) or not np.all(np.isfinite(J)):
+            return np.inf
+        lnJ = np.log(J)
+        W = 0.5 * self.mu * (np.einsum("eij,eij->e", F, F) - 3) - self.mu * lnJ + 0.5 * self.lam * lnJ ** 2
+        return float(W @ self.vol)
+
+    def gradient_hessian(self, x, hessian=True, project=False):
+        mu, lam = self.mu, self.lam
+        F = self.deformation(x)
+        J = np.linalg.det(F)
+        Fi = np.linalg.inv(F)
+        FiT = np.swapaxes(Fi, 1, 2)
+        lnJ = np.log(J)
+        P = mu * (F - FiT) + (lam * lnJ)[:, None, None] * FiT
+        fe = self.vol[:, None, None] * np.einsum("eij,eaj->eai", P, self.G)  # (E, 4, 3)
+        g = np.bincount(self._dof.ravel(), weights=fe.ravel(), minlength=self.n_dof)
+        if not hessian:
+            return g, None
+        # dP_ij/dF_kl = mu d_ik d_jl + (mu - lam lnJ) Fi_li Fi_jk + lam Fi_ji Fi_lk
+        A = (mu * np.eye(9)[None]
+             + (mu - lam * lnJ)[:, None, None] * np.einsum("eli,ejk->eijkl", Fi, Fi).reshape(-1, 9, 9)
+             + lam * np.einsum("eji,elk->eijkl", Fi, Fi).reshape(-1, 9, 9))
+        if project:  # clamp each element's tangent to positive semi-definite
+            A = 0.5 * (A + np.swapaxes(A, 1, 2))
+            w, V = np.linalg.eigh(A)
+            if np.any(w < 0):
+                A = (V * np.maximum(w, 0)[:, None, :]) @ np.swapaxes(V, 1, 2)
+        Ke = self.vol[:, None, None] * (np.swapaxes(self.B, 1, 2) @ A @ self.B)
+        data = np.bincount(self._slot, weights=Ke.ravel(), minlength=len(self._indices))
+        H = sp.csr_matrix((data, self._indices, self._indptr), shape=(self.n_dof, self.n_dof))
+        return g, H
+
+
+def _contact_terms(x, c: Contact | None, hessian=True):
+    """kappa/2 s(d)^2 with s a smooth max(d, 0) (width eps): convex and C-infinity, so Newton
+    does not chatter as nodes come into contact."""
+    if c is None or c.kappa <= 0 or len(c.nodes) == 0:
+        return 0.0, None, None
+    d = c.sigma * ((x[c.nodes] - c.point) @ c.normal)
+    q = np.sqrt(d * d + c.eps * c.eps)
+    sm = 0.5 * (d + q)
+    s1 = 0.5 * (1 + d / q)
+    s2 = 0.5 * c.eps * c.eps / q ** 3
+    E = 0.5 * c.kappa * float(sm @ sm)
+    gn = (c.kappa * sm * s1 * c.sigma)[:, None] * c.normal[None, :]
+    H = None
+    if hessian:
+        k2 = c.kappa * (s1 * s1 + sm * s2)
+        act = k2 > 1e-12 * c.kappa
+        nn = np.outer(c.normal, c.normal).ravel()
+        dof = 3 * c.nodes[act][:, None] + np.arange(3)
+        rows = np.repeat(dof, 3, axis=1).ravel()
+        cols = np.tile(dof, (1, 3)).ravel()
+        H = (rows, cols, (k2[act][:, None] * nn[None, :]).ravel())
+    return E, gn, H
+
+
+def _spd_solve(A, b):
+    return spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(b)
+
+
+@dataclass
+class SolveReport:
+    iterations: int
+    residual: float        # final |free force| / (mu h^2): a dimensionless force
+    relative: float        # final |free force| / first |free force| of the step
+    penetration: float     # largest crossing of the contact plane left, metres
+
+
+def solve(solid: Solid, x0, fixed: np.ndarray, x_fixed, contact: Contact | None = None,
+          tol=1e-8, max_iter=40) -> tuple[np.ndarray, SolveReport]:
+    """Equilibrium with the nodes `fixed` (bool, nodes) at x_fixed, from the guess x0."""
+    x = np.array(x0, float)
+    x[fixed] = x_fixed
+    free = np.repeat(~fixed, 3)
+    scale = solid.mu * solid.h ** 2
+
+    def total(xx):
+        return solid.energy(xx) + _contact_terms(xx, contact, False)[0]
+
+    E = total(x)
+    if not np.isfinite(E):
+        raise FloatingPointError("the initial guess inverts an element")
+    r0 = None
+    it = 0
+    for it in range(1, max_iter + 1):
+        g, H = solid.gradient_hessian(x)
+        Ec, gc, Hc = _contact_terms(x, contact)
+        if gc is not None:
+            g = g.copy()
+            np.add.at(g.reshape(-1, 3), contact.nodes, gc)
+        if Hc is not None:
+            H = H + sp.csr_matrix((Hc[2], (Hc[0], Hc[1])), shape=H.shape)
+        gf = g[free]
+        r = float(np.linalg.norm(gf))
+        r0 = r if r0 is None else r0
+        if r <= tol * scale * np.sqrt(len(gf)):
+            break
+        dx = np.zeros_like(g)
+        dx[free] = _spd_solve(H[free][:, free], -gf)
+        slope = float(g @ dx)
+        if not np.isfinite(slope) or slope >= 0:  # indefinite: the projected tangent instead
+            Hp = solid.gradient_hessian(x, project=True)[1]
+            if Hc is not None:
+                Hp = Hp + sp.csr_matrix((Hc[2], (Hc[0], Hc[1])), shape=H.shape)
+            dx[free] = _spd_solve(Hp[free][:, free], -gf)
+            slope = float(g @ dx)
+        dxr = dx.reshape(-1, 3)
+        a = 1.0
+        while True:
+            xn = x + a * dxr
+            En = total(xn)
+            if np.isfinite(En) and En <= E + 1e-4 * a * slope + 1e-14 * abs(E):
+                break
+            a *= 0.5
+            if a < 1e-8:
+                break
+        x, E = xn, En
+    pen = 0.0
+    if contact is not None and len(contact.nodes):
+        pen = float(np.max(contact.sigma * ((x[contact.nodes] - contact.point) @ contact.normal), initial=0.0))
+    g, _ = solid.gradient_hessian(x, hessian=False)
+    _, gc, _ = _contact_terms(x, contact, False)
+    if gc is not None:
+        np.add.at(g.reshape(-1, 3), contact.nodes, gc)
+    r = float(np.linalg.norm(g[free]))
+    return x, SolveReport(iterations=it, residual=r / (scale * np.sqrt(max(free.sum(), 1))),
+                          relative=r / max(r0, 1e-300), penetration=max(pen, 0.0))
+
+
+# ------------------------------------------------------------------ a limb on its bones
+def apply(T, X):
+    return X @ T[:3, :3].T + T[:3, 3]
+
+
+def smoothstep(t):
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
+
+@dataclass
+class LimbModel:
+    """The limb's solid with bone cores and the joint that bends."""
+    mesh: LimbMesh
+    solid: Solid
+    core_bone: np.ndarray   # (nodes,) bone whose core holds the node, -1 for free tissue
+    child_side: np.ndarray  # (nodes,) node lies beyond the bending joint (rest)
+    blend: np.ndarray       # (nodes,) predictor weight of the child side
+    joint: np.ndarray       # rest joint point
+    contact_nodes: np.ndarray
+    contact_sigma: np.ndarray
+    kappa: float
+
+
+def limb_model(rings, heads, tails, joint_bone: int, poisson=0.45, core_fraction=0.27,
+               core_gap=1.0) -> LimbModel:
+    """Cores: the inner `core_fraction` of every cross-section, in rows more than `core_gap`
+    local radii (along the limb) from every joint; each core rides on its nearest bone.
+    The joint that bends is the head of bone `joint_bone`."""
+    mesh = limb_mesh(rings)
+    solid = Solid(mesh.X, mesh.tets, poisson)
+    rings = np.asarray(rings, float)
+    heads = np.asarray(heads, float)
+    tails = np.asarray(tails, float)
+    c = rings.mean(axis=1)
+    radius = np.linalg.norm(rings - c[:, None], axis=2).mean(axis=1)
+    seg = np.linalg.norm(np.diff(c, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+
+    def s_of(p):  # limb parameter of the ring centre nearest a point
+        return float(s[int(np.argmin(np.linalg.norm(c - p, axis=1)))])
+
+    joints = [s_of(h) for h in heads[1:]]
+    # row -> bone: nearest bone segment to the ring centre
+    d = np.empty((len(c), len(heads)))
+    for b, (h, t) in enumerate(zip(heads, tails)):
+        ab = t - h
+        tt = np.clip((c - h) @ ab / (ab @ ab), 0, 1)
+        d[:, b] = np.linalg.norm(h + tt[:, None] * ab - c, axis=1)
+    row_bone = np.argmin(d, axis=1)
+    r_joint = {k: float(np.interp(sj, s, radius)) for k, sj in enumerate(joints)}
+    core_row = np.ones(len(c), bool)
+    for k, sj in enumerate(joints):
+        core_row &= np.abs(s - sj) >= core_gap * r_joint[k]
+    level_core = max(1, int(round(core_fraction * mesh.n))) / mesh.n
+    node_row = mesh.row
+    in_core = core_row[node_row] & (mesh.level <= level_core + 1e-9)
+    core_bone = np.where(in_core, row_bone[node_row], -1)
+    sj = joints[joint_bone - 1]
+    rj = r_joint[joint_bone - 1]
+    node_s = s[node_row]
+    child_side = node_s > sj + 1e-9
+    blend = smoothstep((node_s - sj) / (2 * rj) + 0.5)
+    joint = heads[joint_bone]
+    # contact: every non-core node within two radii of the joint, not in the joint's own ring
+    near = (np.abs(node_s - sj) < 2.0 * rj) & (np.abs(node_s - sj) > 1e-9) & (core_bone < 0)
+    nodes = np.flatnonzero(near)
+    sigma = np.where(child_side[nodes], -1.0, 1.0)
+    kappa = 1e3 * solid.mu * solid.h
+    return LimbModel(mesh=mesh, solid=solid, core_bone=core_bone, child_side=child_side,
+                     blend=blend, joint=joint, contact_nodes=nodes, contact_sigma=sigma, kappa=kappa)
+
+
+def bisector(Mrel, joint, parent_dir, child_dir, joint_bone):
+    """The posed joint and the normal of the plane bisecting the bend (rest normal: the
+    limb's direction at the joint)."""
+    Ja = apply(Mrel[joint_bone - 1], joint)
+    a = Mrel[joint_bone - 1][:3, :3] @ parent_dir
+    b = Mrel[joint_bone][:3, :3] @ child_dir
+    nrm = a + b
+    return Ja, nrm / np.linalg.norm(nrm)
+
+
+def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, child_dir,
+                contact=True, step_deg=5.0, tol=1e-8, log=None):
+    """Equilibria at the bend angles `angles` (degrees, increasing), reached by load steps of
+    at most `step_deg`; pose_at(deg) gives the bone matrices rest -> pose, Mrel (nb, 4, 4).
+    Returns the positions at each angle and the report of its last step."""
+    mesh, solid = model.mesh, model.solid
+    fixed = model.core_bone >= 0
+    cb = np.maximum(model.core_bone, 0)
+    x = mesh.X.copy()
+    done = 0.0
+    out, reports = [], []
+    for target in angles:
+        n = max(1, int(np.ceil((target - done) / step_deg - 1e-9)))
+        for k in range(1, n + 1):
+            a0 = done + (target - done) * (k - 1) / n
+            a1 = done + (target - done) * k / n
+            Mp, Mt = np.asarray(pose_at(a0), float), np.asarray(pose_at(a1), float)
+            # predictor: each free node moved by the blend of the two sides' increments
+            inc_a = Mt[joint_bone - 1] @ np.linalg.inv(Mp[joint_bone - 1])
+            inc_b = Mt[joint_bone] @ np.linalg.inv(Mp[joint_bone])
+            w = model.blend[:, None]
+            guess = (1 - w) * apply(inc_a, x) + w * apply(inc_b, x)
+            xf = np.einsum("nij,nj->ni", Mt[cb, :3, :3], mesh.X) + Mt[cb, :3, 3]
+            cont = None
+            if contact:
+                Jp, nrm = bisector(Mt, model.joint, parent_dir, child_dir, joint_bone)
+                cont = Contact(model.contact_nodes, model.contact_sigma, Jp, nrm, model.kappa,
+                               eps=0.005 * solid.h)
+            x, rep = solve(solid, guess, fixed, xf[fixed], cont, tol=tol)
+            if log:
+                log(f"    {a1:6.1f} deg: {rep.iterations} Newton iterations, residual {rep.residual:.1e}")
+        done = target
+        out.append(x.copy())
+        reports.append(rep)
+    return out, reports
