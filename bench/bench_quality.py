@@ -93,7 +93,7 @@ def two_bone_limb():
     arm, names = make_armature(list(LENGTHS))
     rings, heads, tails, mats = rest_rings()
     curve = make_curve(rings)
-    return dict(label="two-bone limb", arm=arm, names=names, curve=curve, bone=1, sign=1.0)
+    return dict(name="limb", label="two-bone limb", arm=arm, names=names, curve=curve, bone=1, sign=1.0)
 
 
 SAMPLE_JOINTS = {  # sample: (rest curves, bone whose joint bends, flexion sign)
@@ -119,7 +119,7 @@ def sample_limb(name):
             o.odeskin.live = False
             o.hide_render = True
     bpy.context.scene.frame_set(1)
-    return dict(label=f"{name} ({bone} joint)", arm=arm, names=names, curve=curve,
+    return dict(name=name, label=f"{name} ({bone} joint)", arm=arm, names=names, curve=curve,
                 bone=names.index(bone), sign=sign)
 
 
@@ -139,28 +139,133 @@ def armature_twins(rest, ev, Mp, flip, arm, names, W):
     return objs
 
 
+DEFAULT = "odeskin elbow (default)"
+
+
+def bone_motion(arm, names):
+    """World-space rest -> pose matrices of the chain's bones (nb, 4, 4)."""
+    dg = bpy.context.evaluated_depsgraph_get()
+    a = arm.evaluated_get(dg)
+    mw = np.array(a.matrix_world)
+    return np.stack([mw @ np.array(a.pose.bones[n].matrix) @ np.linalg.inv(mw @ np.array(a.data.bones[n].matrix_local))
+                     for n in names])
+
+
+def vertex_weights(ob, names):
+    W = np.zeros((len(ob.data.vertices), len(names)))
+    idx = {vg.index: names.index(vg.name) for vg in ob.vertex_groups if vg.name in names}
+    for v in ob.data.vertices:
+        for g in v.groups:
+            if g.group in idx:
+                W[v.index, idx[g.group]] = g.weight
+    s = W.sum(axis=1, keepdims=True)
+    return W / np.where(s > 0, s, 1.0)
+
+
+class CentersOfRotation:
+    """Le and Hodgins 2016: each vertex turns by its blended quaternion about a centre p*
+    (the area-weighted mean of the triangles whose weights are similar to its own, kernel
+    sigma 0.1), and p* moves by linear blending: v' = R_q (v - p*) + LBS(p*)."""
+
+    def __init__(self, rest, tris, W, sigma=0.1):
+        self.rest, self.W = rest, W
+        tw = W[tris].mean(axis=1)
+        a, b, c = rest[tris[:, 0]], rest[tris[:, 1]], rest[tris[:, 2]]
+        area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        cen = (a + b + c) / 3
+        nb = W.shape[1]
+        num = np.zeros_like(rest)
+        den = np.zeros(len(rest))
+        for i0 in range(0, len(rest), 512):
+            w = W[i0:i0 + 512]
+            sim = np.zeros((len(w), len(tris)))
+            for j in range(nb):
+                for k in range(nb):
+                    if j != k:
+                        sim += (w[:, j, None] * w[:, k, None] * tw[None, :, j] * tw[None, :, k]
+                                * np.exp(-((w[:, j, None] * tw[None, :, k] - w[:, k, None] * tw[None, :, j]) ** 2)
+                                         / sigma ** 2))
+            sw = sim * area[None, :]
+            num[i0:i0 + 512] = sw @ cen
+            den[i0:i0 + 512] = sw.sum(axis=1)
+        ok = den > 1e-12
+        self.centre = np.where(ok[:, None], num / np.where(ok, den, 1.0)[:, None], rest)
+
+    def deform(self, Mrel):
+        from odeskin.core import transforms as tf
+        W = self.W
+        q = np.stack([_quat(m[:3, :3]) for m in Mrel])
+        q = q * np.where(q @ q[0] < 0, -1.0, 1.0)[:, None]
+        qb = W @ q
+        qb /= np.linalg.norm(qb, axis=1, keepdims=True)
+        R = np.stack([_quat_matrix(x) for x in qb])
+        ph = np.concatenate([self.centre, np.ones((len(self.centre), 1))], axis=1)
+        lbs = np.einsum("vj,jik,vk->vi", W, Mrel[:, :3, :], ph)
+        del tf
+        return np.einsum("vij,vj->vi", R, self.rest - self.centre) + lbs
+
+
+def _quat(R):
+    w = np.sqrt(max(0.0, 1 + np.trace(R))) / 2
+    if w > 1e-6:
+        return np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])
+    i = int(np.argmax(np.diag(R)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    x = np.sqrt(max(0.0, 1 + R[i, i] - R[j, j] - R[k, k])) / 2
+    q = np.zeros(4)
+    q[0] = (R[k, j] - R[j, k]) / (4 * x)
+    q[1 + i], q[1 + j], q[1 + k] = x, (R[j, i] + R[i, j]) / (4 * x), (R[k, i] + R[i, k]) / (4 * x)
+    return q
+
+
+def _quat_matrix(q):
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+COR = "Centers of Rotation, automatic weights"
+FEM_ANGLES = (30, 60, 90, 120)
+
+
+def fem_reference(name):
+    path = ROOT / "bench" / "results" / "fem" / f"{name}.npz"
+    if not path.exists():
+        return None
+    d = np.load(path)
+    return {int(a): s for a, s in zip(d["angles"], d["surface"])}
+
+
 def quality(limb):
     from odeskin import live
+    from bench_physics import surface_rms
     arm, names, curve = limb["arm"], limb["names"], limb["curve"]
     bone, sign = limb["bone"], limb["sign"]
     Mp = len(curve.data.splines[0].points)
     objs = {}
-    for label, form in (("odeskin joint frame (default)", "JOINT_FRAME"), ("odeskin plain (paper)", "PLAIN")):
+    for label, form in ((DEFAULT, "ELBOW"), ("odeskin joint frame", "JOINT_FRAME"),
+                        ("odeskin plain (paper)", "PLAIN")):
         res = bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(names), curve=curve.name,
                                    skin=f"q_{form}", subdivisions=SUB, model="LINEAR", formulation=form)
         assert res == {"FINISHED"}, res
         objs[label] = bpy.data.objects[f"q_{form}"]
         objs[label].hide_render = False
-    ev = live.evaluator(objs["odeskin joint frame (default)"])
+    ev = live.evaluator(objs[DEFAULT])
     rig = ev.rig
     set_pose(arm, names, bone=bone)
-    rest = grid(objs["odeskin joint frame (default)"], Mp)
+    rest = grid(objs[DEFAULT], Mp)
     flip = skin_grid.outward_flip(rig.rest_rings)
     W = falloff_weights(rig, ev)
     objs.update(armature_twins(rest, ev, Mp, flip, arm, names, W))
     set_pose(arm, names, bone=bone)
     ref = {k: grid(o, Mp) for k, o in objs.items()}
     tris = triangles(ev.n_rows, Mp)
+    cor = CentersOfRotation(rest.reshape(-1, 3), tris,
+                            vertex_weights(objs["Armature LBS, automatic weights"], names))
+    ref[COR] = rest
+    fem_ref = fem_reference(limb.get("name", ""))
+    labels = list(objs) + [COR]
     joint = np.array(arm.matrix_world) @ np.array(list(arm.data.bones[names[bone]].head_local) + [1.0])
     blen = arm.data.bones[names[bone]].length
     jr = np.nonzero(np.linalg.norm(rest.mean(axis=1) - joint[:3], axis=1) <= 0.25 * blen)[0]
@@ -168,22 +273,41 @@ def quality(limb):
     area0 = metrics.ring_areas(rest)
     radius = np.linalg.norm(rest - rest.mean(axis=1, keepdims=True), axis=2).mean(axis=1)
     poses = [(f"{b} deg bend", b, 0) for b in BENDS] + [("90 deg twist", 0, 90)]
-    table = {k: {} for k in objs}
+    table = {k: {} for k in labels}
+    physics = {k: {} for k in labels}
     for name, b, tw in poses:
         set_pose(arm, names, b, tw, bone=bone, sign=sign)
-        for k, o in objs.items():
-            g = grid(o, Mp)
+        grids = {k: grid(o, Mp) for k, o in objs.items()}
+        grids[COR] = cor.deform(bone_motion(arm, names)).reshape(rest.shape)
+        for k, g in grids.items():
             table[k][name] = (metrics.closed_volume(g) / vol0,
                               float(np.min(metrics.ring_areas(g)[jr] / area0[jr])),
                               intersecting_pairs(g.reshape(-1, 3), tris),
                               axis_deviation(g, arm, names))
+            if fem_ref is not None and tw == 0 and b in fem_ref:
+                physics[k][b] = surface_rms(g, fem_ref[b])
         print(f"  measured {limb['label']}: {name}", flush=True)
     rest_dev = {k: float(np.abs(ref[k][::SUB] - rig.rest_rings).max()) for k in objs}
+    still = cor.deform(np.stack([np.eye(4)] * len(names))).reshape(rest.shape)
+    rest_dev[COR] = float(np.abs(still[::SUB] - rig.rest_rings).max())
     set_pose(arm, names, bone=bone)
     info = (f"{rig.rest_rings.shape[0]} rings x {Mp} points, {ev.n_rows} x {Mp} skin vertices, "
             f"skin radius {radius.min() * 1000:.0f}-{radius.max() * 1000:.0f} mm, "
             f"limb length {sum(arm.data.bones[n].length for n in names):.2f} m")
+    limb["physics"] = physics
     return objs, table, poses, rest_dev, arm, names, info
+
+
+def physics_table(physics):
+    """RMS surface distance to the FEM reference, mm, per deformer and bend."""
+    cols = [a for a in FEM_ANGLES if any(a in v for v in physics.values())]
+    if not cols:
+        return "(no FEM reference cached: run bench/bench_physics.py)"
+    best = {a: min(v[a] for k, v in physics.items() if not k.startswith("odeskin") and a in v) for a in cols}
+    rows = [[k] + [f"{v[a] * 1000:.1f}" for a in cols] for k, v in physics.items()]
+    rows.append(["best of the others / 2 (the goal)"] + [f"{best[a] * 500:.1f}" for a in cols])
+    return ("#### RMS surface distance to the physical (FEM) reference, mm\n\n"
+            + markdown(["deformer"] + [f"{a} deg bend" for a in cols], rows))
 
 
 SCULPTED = {  # sample: (rest curves, sculpted curves, model, frame of the sculpted pose)
@@ -537,14 +661,18 @@ def main(argv=None):
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    objs, table, poses, rest_dev, arm, names, info = quality(two_bone_limb())
+    limb = two_bone_limb()
+    objs, table, poses, rest_dev, arm, names, info = quality(limb)
     pic = side_by_side(objs, arm, names, out)
     print("\n### Joint quality, two-bone limb (" + info + ")\n")
+    print(physics_table(limb["physics"]) + "\n")
     print(quality_tables(table, poses, rest_dev))
     sample_tables = {}
     for sample in SAMPLE_JOINTS:
-        _, s_table, s_poses, s_dev, _, _, s_info = quality(sample_limb(sample))
+        s_limb = sample_limb(sample)
+        _, s_table, s_poses, s_dev, _, _, s_info = quality(s_limb)
         print(f"\n### Joint quality, {sample} sample, {SAMPLE_JOINTS[sample][1]} joint ({s_info})\n")
+        print(physics_table(s_limb["physics"]) + "\n")
         print(quality_tables(s_table, s_poses, s_dev))
         sample_tables[sample] = s_table
     sculpted = {name: sculpted_deviation(name) for name in SCULPTED}

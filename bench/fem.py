@@ -254,10 +254,15 @@ class SolveReport:
 
 def solve(solid: Solid, x0, fixed: np.ndarray, x_fixed, contact: Contact | None = None,
           tol=1e-8, max_iter=40) -> tuple[np.ndarray, SolveReport]:
-    """Equilibrium with the nodes `fixed` (bool, nodes) at x_fixed, from the guess x0."""
+    """Equilibrium from the guess x0 with the nodes `fixed` (bool, nodes) at x_fixed, or with
+    single coordinates held (fixed bool (nodes, 3), x_fixed full positions)."""
     x = np.array(x0, float)
-    x[fixed] = x_fixed
-    free = np.repeat(~fixed, 3)
+    if np.ndim(fixed) == 2:
+        x[fixed] = np.asarray(x_fixed)[fixed]
+        free = ~np.asarray(fixed).ravel()
+    else:
+        x[fixed] = x_fixed
+        free = np.repeat(~fixed, 3)
     scale = solid.mu * solid.h ** 2
 
     def total(xx):

@@ -133,7 +133,7 @@ class Elbow:
             j = self.row_joint[rows]
             sig = self.side[rows][:, None]
             d = sig * np.einsum("rmi,ri->rm", X[rows] - J[j][:, None, :], n[j])
-            over = d - rest["plane"][rows] * scale[j][:, None]
+            over = d - rest["plane"][rows] * scale[j][:, None]  # the allowance: see _rest_data
             over = np.where(over > 0, over, 0.0)
             X[rows] -= (sig * over)[..., None] * n[j][:, None, :]
         rows = np.flatnonzero(self.row_in_joint)
@@ -159,8 +159,12 @@ class Elbow:
             plane = np.zeros(X.shape[:2])
             rows = np.flatnonzero(self.side != 0)
             j = self.row_joint[rows]
+            # each side keeps a small gap from the plane (a tenth of the ring spacing at the
+            # joint), so the two sides of a crease touch without crossing; a vertex nearer
+            # the plane at rest (or across it) keeps its rest distance
+            gap = 0.1 * np.diff(self.ev.sampling.row_s).min() * float(self.rig.layout.s[-1])
             plane[rows] = np.maximum(
-                self.side[rows][:, None] * np.einsum("rmi,ri->rm", X[rows] - J[j][:, None, :], n[j]), 0.0)
+                self.side[rows][:, None] * np.einsum("rmi,ri->rm", X[rows] - J[j][:, None, :], n[j]), -gap)
             bones = self._bones(eye)
             clearance = np.empty((len(self.joint_patches), 2))
             for i in range(len(self.joint_patches)):

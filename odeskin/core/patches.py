@@ -102,8 +102,10 @@ def _joint_keys(rings, s, c, heads, reach: float, mid_ring):
         sj = _project_on_polyline(heads[j], c, s)
         rj = float(np.interp(sj, s, radius))
         at = int(np.argmin(np.abs(s - sj)))
-        lo = int(np.argmin(np.abs(s - (sj - reach * rj))))
-        hi = int(np.argmin(np.abs(s - (sj + reach * rj))))
+        # the rings nearest the joint that are still within reach: beyond them, rigid
+        inside = np.abs(s - sj) <= reach * rj + 1e-12
+        lo = int(np.argmax(inside)) if inside.any() else at
+        hi = int(len(s) - 1 - np.argmax(inside[::-1])) if inside.any() else at
         lo = min(lo, at - 1) if s[at] >= sj else min(lo, at)
         hi = max(hi, at + 1) if s[at] <= sj else max(hi, at)
         sides[j - 1].append(max(lo, 0))

@@ -30,9 +30,10 @@ def test_a_model_added_to_the_table_binds_and_scrubs(scene, half_model):
     scenes.key_rotation(arm, names[1], 1, 0.0)
     scenes.key_rotation(arm, names[1], 20, 1.4)
     scene.frame_start, scene.frame_end = 1, 20
-    # the final pose shape: the linear skin at frame 20 with a bulge, as a shape key
+    # the final pose shape: the linear skin at frame 20 with a bulge, as a shape key (in the
+    # formulation Automatic gives a model with a pose shape, so the two can be compared)
     assert bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name,
-                                skin="Linear") == {"FINISHED"}
+                                formulation="JOINT_FRAME", skin="Linear") == {"FINISHED"}
     scene.frame_set(20)
     linear = scenes.skin_vertices(bpy.data.objects["Linear"]).reshape(-1, 24, 3)[::4]
     c = linear.mean(axis=1, keepdims=True)

@@ -1,0 +1,101 @@
+"""The default joint on the bench limb (two 1 m bones, radius 150-195 mm) bent in real Blender:
+the skin beyond the joint rides rigidly on its bone, the bones stay inside the skin, no faces
+cross, the volume stays."""
+import math
+
+import bpy
+import numpy as np
+import pytest
+from mathutils.bvhtree import BVHTree
+
+from odeskin.core import grid as skin_grid
+from tests.blender import scenes
+from tests.kit import limbs, metrics
+
+K, M, SUB = 33, 32, 2
+
+
+@pytest.fixture
+def bent_limb(scene):
+    arm, curve, names = scenes.make_limb(n_rings=K, n_points=M)
+    skin = scenes.bind(arm, curve, names, subdivisions=SUB)  # the panel's defaults otherwise
+    assert skin.odeskin.status.startswith("Bound"), skin.odeskin.status
+    rest = scenes.skin_vertices(skin).reshape(-1, M, 3)
+
+    def bend(deg):
+        pb = arm.pose.bones[names[1]]
+        pb.rotation_mode = "XYZ"
+        pb.rotation_euler = (math.radians(deg), 0.0, 0.0)
+        bpy.context.view_layer.update()
+        bpy.context.view_layer.update()
+        v = scenes.skin_vertices(skin).reshape(-1, M, 3)
+        mw = np.array(arm.matrix_world)
+        segs = [(mw @ np.array(list(arm.pose.bones[n].head) + [1.0]))[:3] for n in names]
+        segs = [(h, (mw @ np.array(list(arm.pose.bones[n].tail) + [1.0]))[:3]) for h, n in zip(segs, names)]
+        rel = mw @ np.array(arm.pose.bones[names[1]].matrix) @ np.linalg.inv(
+            mw @ np.array(arm.data.bones[names[1]].matrix_local))
+        return v, segs, rel
+
+    return rest, bend
+
+
+def _tris(n_rows):
+    loops, _, _ = skin_grid.topology(n_rows, M, False, False)
+    q = loops.reshape(-1, 4)
+    return np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+
+
+def _crossing_pairs(v, tris):
+    tree = BVHTree.FromPolygons([tuple(p) for p in v], tris.tolist(), all_triangles=True)
+    return sum(1 for i, j in tree.overlap(tree) if i < j and not (set(tris[i]) & set(tris[j])))
+
+
+def _bone_clearance(v, tris, segs):
+    tree = BVHTree.FromPolygons([tuple(p) for p in v], tris.tolist(), all_triangles=True)
+    best = np.inf
+    for h, t in segs:
+        for s in np.linspace(0.0, 1.0, 101):
+            best = min(best, tree.find_nearest(tuple(h + s * (t - h)))[3])
+    return best
+
+
+@pytest.mark.parametrize("deg", [90, 120])
+def test_skin_beyond_the_joint_rides_rigidly_on_its_bone(bent_limb, deg):
+    rest, bend = bent_limb
+    v, _, rel = bend(deg)
+    z = rest.mean(axis=1)[:, 2]
+    radius = np.linalg.norm(rest - rest.mean(axis=1, keepdims=True), axis=2).mean(axis=1)
+    far = np.abs(z - 1.0) > 1.5 * 0.15  # 1.5 local radii (150 mm at the joint)
+    rigid = np.where((z > 1.0)[:, None, None], rest @ rel[:3, :3].T + rel[:3, 3], rest)
+    off = np.linalg.norm(v - rigid, axis=2).max(axis=1)
+    assert np.all(off[far] <= 0.01 * radius[far]), off[far].max()
+    assert off[~far].max() > 0.01  # the joint itself does bend
+
+
+@pytest.mark.xfail(strict=True, reason="target not met yet: the contact leaves 1 / 93 crossing "
+                                       "triangle pairs at 90 / 120 degrees (the FEM reference: 0)")
+@pytest.mark.parametrize("deg", [90, 120])
+def test_no_faces_cross_at_the_bent_joint(bent_limb, deg):
+    rest, bend = bent_limb
+    v, _, _ = bend(deg)
+    assert _crossing_pairs(v.reshape(-1, 3), _tris(len(rest))) == 0
+
+
+@pytest.mark.parametrize("deg", [30, 60, 90, 120])
+def test_volume_stays_within_two_percent(bent_limb, deg):
+    rest, bend = bent_limb
+    v, _, _ = bend(deg)
+    assert abs(metrics.closed_volume(v) / metrics.closed_volume(rest) - 1) <= 0.02
+
+
+@pytest.mark.xfail(strict=False, reason="target not met at every angle yet: 68 mm of the 75 mm asked "
+                                        "at 30 degrees (the FEM reference keeps 23 mm at 120)")
+@pytest.mark.parametrize("deg", [30, 60, 90, 120])
+def test_bones_stay_inside(bent_limb, deg):
+    """At least half the rest clearance between each bone and the skin's surface."""
+    rest, bend = bent_limb
+    tris = _tris(len(rest))
+    _, segs0, _ = bend(0)
+    clear0 = _bone_clearance(rest.reshape(-1, 3), tris, segs0)
+    v, segs, _ = bend(deg)
+    assert _bone_clearance(v.reshape(-1, 3), tris, segs) >= 0.5 * clear0 - 1e-4
