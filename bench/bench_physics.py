@@ -221,6 +221,7 @@ def main(argv=None):
               markdown(["case", "nodes", "time, s", "largest residual (force / mu h^2)",
                         "deepest contact crossing, mm"], table), ""]
     (out / "physics.md").write_text("\n".join(lines))
+    print("\n".join(lines))
     log(f"wrote {out / 'physics.md'} and {out / 'fem'}/")
 
 

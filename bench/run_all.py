@@ -1,9 +1,9 @@
 """Run every benchmark and save their tables under bench/results/ (bench/results/blender-4.5/
 with ODESKIN_BLENDER=4.5).
 
-    python bench/run_all.py [accuracy|core|speed|quality|scale|mutation ...]
+    python bench/run_all.py [accuracy|core|speed|quality|scale|mutation|physics ...]
 
-Without names, all but mutation (which takes some minutes) run.
+Without names, all but mutation and physics (which take some minutes) run.
 """
 import os
 import subprocess
@@ -12,8 +12,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ALL = {"accuracy": "bench_accuracy.py", "core": "bench_core.py", "speed": "bench_speed.py", "quality": "bench_quality.py",
-       "scale": "bench_scale.py", "mutation": "bench_mutation.py"}
-DEFAULT = ("accuracy", "core", "speed", "quality", "scale")  # mutation takes long: ask for it
+       "scale": "bench_scale.py", "mutation": "bench_mutation.py", "physics": "bench_physics.py"}
+# mutation and physics (the FEM reference, cached in results/fem/ for quality) take long: ask
+DEFAULT = ("accuracy", "core", "speed", "quality", "scale")
 
 
 def main(argv):

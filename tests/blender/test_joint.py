@@ -18,7 +18,7 @@ K, M, SUB = 33, 32, 2
 @pytest.fixture
 def bent_limb(scene):
     arm, curve, names = scenes.make_limb(n_rings=K, n_points=M)
-    skin = scenes.bind(arm, curve, names, subdivisions=SUB)  # the panel's defaults otherwise
+    skin = scenes.bind(arm, curve, names, subdivisions=SUB, formulation="ELBOW")
     assert skin.odeskin.status.startswith("Bound"), skin.odeskin.status
     rest = scenes.skin_vertices(skin).reshape(-1, M, 3)
 

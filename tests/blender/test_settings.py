@@ -25,7 +25,7 @@ def _core(arm, curve, names, D, subdivisions=4):
     heads = np.stack([np.array(bones[n].head_local) for n in names])
     tails = np.stack([np.array(bones[n].tail_local) for n in names])
     rings = scenes.curve_points(curve).reshape(13, 12, 4)[..., :3]
-    return Evaluator(Rig(rings, heads, tails, mats, D_bind=D, formulation="ELBOW"), subdivisions)  # Automatic, linear
+    return Evaluator(Rig(rings, heads, tails, mats, D_bind=D), subdivisions)
 
 
 def _pose(arm, names):
