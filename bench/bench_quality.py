@@ -631,7 +631,7 @@ def side_by_side(objs, arm, names, out, bend=120):
     r.stamp_foreground = (0.1, 0.1, 0.1, 1)
     r.stamp_background = (1, 1, 1, 0)
     panels = []
-    keep = ["odeskin joint frame (default)", "odeskin plain (paper)", "Armature LBS, automatic weights",
+    keep = [DEFAULT, "odeskin joint frame", "Armature LBS, automatic weights",
             "Armature DQS, automatic weights"]
     for k in keep:
         for kk, o in objs.items():
