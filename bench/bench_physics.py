@@ -126,7 +126,6 @@ def sample_case(name):
 
 def run_case(case, angles=ANGLES, contact=True):
     model = fem.limb_model(case["rings"], case["heads"], case["tails"], case["bone"], case["poisson"])
-    d = fem._unit if hasattr(fem, "_unit") else None
     h, t = case["heads"], case["tails"]
     da = (t[case["bone"] - 1] - h[case["bone"] - 1])
     db = (t[case["bone"]] - h[case["bone"]])

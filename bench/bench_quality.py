@@ -192,7 +192,6 @@ class CentersOfRotation:
         self.centre = np.where(ok[:, None], num / np.where(ok, den, 1.0)[:, None], rest)
 
     def deform(self, Mrel):
-        from odeskin.core import transforms as tf
         W = self.W
         q = np.stack([_quat(m[:3, :3]) for m in Mrel])
         q = q * np.where(q @ q[0] < 0, -1.0, 1.0)[:, None]
@@ -201,7 +200,6 @@ class CentersOfRotation:
         R = np.stack([_quat_matrix(x) for x in qb])
         ph = np.concatenate([self.centre, np.ones((len(self.centre), 1))], axis=1)
         lbs = np.einsum("vj,jik,vk->vi", W, Mrel[:, :3, :], ph)
-        del tf
         return np.einsum("vij,vj->vi", R, self.rest - self.centre) + lbs
 
 
