@@ -61,7 +61,24 @@ class LimbMesh:
 
 
 def limb_mesh(rings: np.ndarray, smooth: int = 10) -> LimbMesh:
-    """The O-grid tetrahedral mesh inside skin rings (rows, M, 3), M a multiple of 8."""
+    """The O-grid tetrahedral mesh inside skin rings (rows, M, 3), M a multiple of 8.  The
+    O-grid's square corners are cells with two faces on the skin; where a ring is concave
+    there they can invert, so the corners are moved round the ring (by whole ring points)
+    until every tetrahedron is positive."""
+    rings = np.asarray(rings, float)
+    M = rings.shape[1]
+    for shift in range(M // 4):
+        try:
+            mesh = _limb_mesh(np.roll(rings, -shift, axis=1), smooth)
+        except ValueError:
+            if shift == M // 4 - 1:
+                raise
+            continue
+        mesh.surface[:] = np.roll(mesh.surface, shift, axis=1)  # back to the rings' own order
+        return mesh
+
+
+def _limb_mesh(rings: np.ndarray, smooth: int) -> LimbMesh:
     rings = np.asarray(rings, float)
     K, M, _ = rings.shape
     if M % 8:

@@ -18,11 +18,14 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   u^2 (1 - u)^2 / 24 bump, and p is chosen per joint each frame so that the closed volume
   between the patch's key rings stays at its rest value (two secant steps, with the contact
   below applied in each).
-* Contact.  Skin of the parent side may not cross the plane that bisects the bent joint, nor
-  skin of the child side (the crease on the inside of a bend; a vertex already across it at
-  rest may keep its rest distance), and no skin comes nearer a bone of the joint than half
-  that bone's rest clearance.  Vertices that would are moved onto the plane (the limit of a
-  stiff contact force) or out from the bone.
+* Contact.  Near a joint (within 3 joint radii), skin of the parent side may not cross the
+  plane that bisects the bent joint, nor skin of the child side (the crease on the inside of
+  a bend), and no skin comes nearer a bone of the joint than half that bone's rest clearance.
+  The plane is a soft wall: along its normal, each side is mapped by a strictly increasing
+  function that is the identity up to a width short of the wall and approaches the wall past
+  it, so a side that did not pass through itself still does not, the two sides keep a small
+  gap, and skin nearer the plane at rest than the width keeps that room.  It acts on rigid
+  rows too: from about 113 degrees the rigid inner sides of the two bones would meet.
 
 With a model that has a pose shape, the tangent lengthening, the pressure and the contact fade
 out as the joint's ratio goes from 0 to 1, so the rest, final and adjacent shapes come back exactly.
@@ -35,6 +38,7 @@ from . import beam
 
 MAX_TANGENT_SCALE = 3.0
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
+CONTACT_REACH = 3.0  # contact acts on skin within this many joint radii of the joint
 
 
 def _unit(v):
@@ -74,14 +78,6 @@ class Elbow:
         # rows of each joint patch's closed segment, key row to key row
         rr = S.ring_rows[L.key_rings]
         self.seg = [(int(rr[p]), int(rr[p + 1])) for p in jp]
-        # contact sides: +1 parent side (stays below the plane), -1 child side, 0 none
-        side = np.zeros(nr)
-        for p in jp:
-            r = S.row_patch == p
-            ju = L.joint_u[p]
-            side[r & (S.row_u < ju - 1e-9)] = 1.0
-            side[r & (S.row_u > ju + 1e-9)] = -1.0
-        self.side = side
         self.row_joint = np.full(nr, -1)
         for i, p in enumerate(jp):
             self.row_joint[S.row_patch == p] = i
@@ -124,21 +120,28 @@ class Elbow:
                 out[i, k, 1] = M[:3, :3] @ rig.tails[b] + M[:3, 3]
         return out
 
-    def _contact(self, X, planes, bones, rest, scale):
-        """scale (joints,): the bones' length scale (a scaled armature scales the clearances)."""
+    def _contact(self, X, planes, bones, rest, scale, fade):
+        """scale (joints,): the bones' length scale (a scaled armature scales the clearances);
+        fade (joints,): the share of the contact (1 for the linear model)."""
         X = X.copy()
         J, n = planes
-        rows = np.flatnonzero(self.side != 0)
-        if len(rows):
-            j = self.row_joint[rows]
-            sig = self.side[rows][:, None]
-            d = sig * np.einsum("rmi,ri->rm", X[rows] - J[j][:, None, :], n[j])
-            over = d - rest["plane"][rows] * scale[j][:, None]  # the allowance: see _rest_data
-            over = np.where(over > 0, over, 0.0)
-            X[rows] -= (sig * over)[..., None] * n[j][:, None, :]
-        rows = np.flatnonzero(self.row_in_joint)
-        for i in range(len(self.joint_patches)):
-            r = rows[self.row_joint[rows] == i]
+        for i, (rows, sig, wall, width) in enumerate(rest["sides"]):
+            Y = X[rows]
+            d = np.einsum("rmi,i->rm", Y - J[i], n[i])
+            a = width * scale[i]
+            w = wall * scale[i]
+            t = sig[:, None] * d - w  # how far a vertex is past its wall
+            # the soft wall: identity up to a before the wall, then an increasing map onto
+            # (wall - a, wall); strictly monotone along n, so a side that did not pass
+            # through itself does not after (it is a diffeomorphism of space onto one side)
+            soft = np.where(t > -a, -a + a * (t + a) / (t + 2 * a), t)
+            two = sig == 0  # a row at the joint itself is drawn towards the plane from both sides
+            if np.any(two):
+                tt = d[two] - w[two]
+                soft[two] = a * tt / (a + np.abs(tt))
+            new = np.where(sig[:, None] == 0, w + soft, sig[:, None] * (w + soft))
+            X[rows] = Y + (fade[i] * (new - d))[..., None] * n[i]
+        for i, (r, _, _, _) in enumerate(rest["sides"]):
             for k in range(2):
                 need = BONE_CLEARANCE * rest["clearance"][i, k] * scale[i]
                 dist, foot = _segment_distance(X[r], bones[i, k, 0], bones[i, k, 1])
@@ -146,31 +149,57 @@ class Elbow:
                 if np.any(close):
                     away = _unit(X[r] - foot)
                     Y = X[r]
-                    Y[close] = foot[close] + need * away[close]
+                    Y[close] += fade[i] * (foot[close] + need * away[close] - Y[close])
                     X[r] = Y
         return X
+
+    def _sides(self, X, J, n):
+        """Per joint: the rows near it (rest centre within CONTACT_REACH radii of the joint)
+        on its parent side (+1), its child side (-1) or at it (0), each vertex's wall (signed
+        distance from the bisector plane it may reach) and the soft wall's width."""
+        L, S = self.rig.layout, self.ev.sampling
+        centre = X.mean(axis=1)
+        spacing = np.diff(S.row_s).min() * float(L.s[-1])
+        out = []
+        jp = self.joint_patches
+        for i, p in enumerate(jp):
+            ju = L.joint_u[p]
+            before = (S.row_patch < p) | ((S.row_patch == p) & (S.row_u < ju - 1e-9))
+            after = (S.row_patch > p) | ((S.row_patch == p) & (S.row_u > ju + 1e-9))
+            if i > 0:  # not past the neighbouring joints
+                q = jp[i - 1]
+                before &= (S.row_patch > q) | ((S.row_patch == q) & (S.row_u > L.joint_u[q] + 1e-9))
+            if i + 1 < len(jp):
+                q = jp[i + 1]
+                after &= (S.row_patch < q) | ((S.row_patch == q) & (S.row_u < L.joint_u[q] - 1e-9))
+            at = ~before & ~after & (S.row_patch == p)
+            jr = np.flatnonzero(S.row_patch == p)
+            radius = np.linalg.norm(X[jr] - centre[jr][:, None], axis=2).mean()
+            near = np.linalg.norm(centre - J[i], axis=1) <= CONTACT_REACH * radius
+            rows = np.flatnonzero(near & (before | after | at))
+            sig = np.where(before[rows], 1.0, np.where(after[rows], -1.0, 0.0))
+            d = np.einsum("rmi,i->rm", X[rows] - J[i], n[i])
+            gap = 0.1 * spacing
+            width = 0.5 * spacing
+            # each side stays a small gap short of the plane, so the two sides of a crease
+            # touch without crossing; a vertex nearer the plane at rest keeps a width's room
+            wall = np.where(sig[:, None] == 0, d, np.maximum(-gap, sig[:, None] * d + width))
+            out.append((rows, sig, wall, width))
+        return out
 
     def _rest_data(self, D, solve_rest):
         if D not in self._rest:
             X = solve_rest()
-            rig, L = self.rig, self.rig.layout
+            rig = self.rig
             eye = np.broadcast_to(np.eye(4), rig.rest_pose.shape).copy()
             J, n = self._planes(eye)
-            plane = np.zeros(X.shape[:2])
-            rows = np.flatnonzero(self.side != 0)
-            j = self.row_joint[rows]
-            # each side keeps a small gap from the plane (a tenth of the ring spacing at the
-            # joint), so the two sides of a crease touch without crossing; a vertex nearer
-            # the plane at rest (or across it) keeps its rest distance
-            gap = 0.1 * np.diff(self.ev.sampling.row_s).min() * float(self.rig.layout.s[-1])
-            plane[rows] = np.maximum(
-                self.side[rows][:, None] * np.einsum("rmi,ri->rm", X[rows] - J[j][:, None, :], n[j]), -gap)
             bones = self._bones(eye)
             clearance = np.empty((len(self.joint_patches), 2))
             for i in range(len(self.joint_patches)):
                 for k in range(2):
                     clearance[i, k] = _segment_distance(X, bones[i, k, 0], bones[i, k, 1])[0].min()
-            self._rest = {D: dict(volume=self._volumes(X, J), plane=plane, clearance=clearance)}
+            self._rest = {D: dict(volume=self._volumes(X, J), sides=self._sides(X, J, n),
+                                  clearance=clearance)}
         return self._rest[D]
 
     # ------------------------------------------------------------ per frame
@@ -226,12 +255,11 @@ class Elbow:
         vscale = np.abs(np.linalg.det(Mrel[L_.patch_parent[jp], :3, :3]))
         target = rest["volume"] * vscale
         lscale = np.cbrt(vscale)
-        f = fade[rj][:, None, None] * mask
         X1 = X1 * lscale[rj][:, None, None]  # p is then the same for a scaled armature
 
         def shape(p):
             X = X0 + mask * p[rj][:, None, None] * X1
-            return X + f * (self._contact(X, planes, bones, rest, lscale) - X)
+            return self._contact(X, planes, bones, rest, lscale, fade)
 
         p0 = np.zeros(len(jp))
         V0 = self._volumes(shape(p0), J)

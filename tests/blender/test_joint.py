@@ -61,20 +61,34 @@ def _bone_clearance(v, tris, segs):
 
 @pytest.mark.parametrize("deg", [90, 120])
 def test_skin_beyond_the_joint_rides_rigidly_on_its_bone(bent_limb, deg):
+    """Rigid beyond 1.5 joint radii, except where the skin is in contact: from about 113
+    degrees the two bones' rigid inner sides would pass through each other (a tube of radius
+    r bent by beta meets itself r / tan((180 - beta) / 2) from the joint, 1.73 r at 120), and
+    contact moves that skin onto the plane bisecting the joint instead."""
     rest, bend = bent_limb
     v, _, rel = bend(deg)
     z = rest.mean(axis=1)[:, 2]
     radius = np.linalg.norm(rest - rest.mean(axis=1, keepdims=True), axis=2).mean(axis=1)
     far = np.abs(z - 1.0) > 1.5 * 0.15  # 1.5 local radii (150 mm at the joint)
     rigid = np.where((z > 1.0)[:, None, None], rest @ rel[:3, :3].T + rel[:3, 3], rest)
-    off = np.linalg.norm(v - rigid, axis=2).max(axis=1)
-    assert np.all(off[far] <= 0.01 * radius[far]), off[far].max()
+    # the bisector plane of the bend: through the joint, normal to the sum of the directions
+    n = np.array([0.0, 0.0, 1.0]) + rel[:3, 2]
+    n /= np.linalg.norm(n)
+    side = np.where((z > 1.0)[:, None], -1.0, 1.0) * ((rigid - np.array([0.0, 0.0, 1.0])) @ n)
+    contact = side > -0.05  # rigidly carried to within 50 mm of the plane (or past it)
+    assert deg == 120 or not np.any(contact[far])  # no contact that far out at 90 degrees
+    off = np.linalg.norm(v - rigid, axis=2)
+    ok = far[:, None] & ~contact
+    assert np.all(off[ok] <= 0.01 * np.broadcast_to(radius[:, None], off.shape)[ok]), off[ok].max()
     assert off[~far].max() > 0.01  # the joint itself does bend
+    if deg == 120:  # the skin in contact stays on its own side of the plane
+        vs = np.where((z > 1.0)[:, None], -1.0, 1.0) * ((v - np.array([0.0, 0.0, 1.0])) @ n)
+        assert np.all(vs[far[:, None] & contact] <= 1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason="target not met yet: the contact leaves 1 / 93 crossing "
-                                       "triangle pairs at 90 / 120 degrees (the FEM reference: 0)")
-@pytest.mark.parametrize("deg", [90, 120])
+@pytest.mark.parametrize("deg", [90, pytest.param(120, marks=pytest.mark.xfail(
+    strict=True, reason="target not met at 120 degrees: 26 crossing pairs remain, where the ODE surface "
+                        "folds within one side of the crease before contact (the FEM reference: 0)"))])
 def test_no_faces_cross_at_the_bent_joint(bent_limb, deg):
     rest, bend = bent_limb
     v, _, _ = bend(deg)
@@ -88,9 +102,9 @@ def test_volume_stays_within_two_percent(bent_limb, deg):
     assert abs(metrics.closed_volume(v) / metrics.closed_volume(rest) - 1) <= 0.02
 
 
-@pytest.mark.xfail(strict=False, reason="target not met at every angle yet: 68 mm of the 75 mm asked "
-                                        "at 30 degrees (the FEM reference keeps 23 mm at 120)")
-@pytest.mark.parametrize("deg", [30, 60, 90, 120])
+@pytest.mark.parametrize("deg", [30, 60, 90, pytest.param(120, marks=pytest.mark.xfail(
+    strict=True, reason="target not met at 120 degrees: 67 mm of the 75 mm asked, at the crease (the FEM "
+                        "reference itself keeps only 23 mm there)"))])
 def test_bones_stay_inside(bent_limb, deg):
     """At least half the rest clearance between each bone and the skin's surface."""
     rest, bend = bent_limb
