@@ -154,6 +154,23 @@ def surface_rms(A, B):
     return float(np.sqrt(np.mean(np.concatenate([da, db]) ** 2)))
 
 
+SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
+
+
+def solve_and_cache(case, out):
+    """Solve a case at ANGLES and cache its surfaces in out/fem/<name>.npz."""
+    log(f"{case['label']}")
+    m_, surf, reps, dt = run_case(case)
+    res = [r.residual for r in reps]
+    pen = [r.penetration for r in reps]
+    np.savez_compressed(out / "fem" / f"{case['name']}.npz", angles=np.array(ANGLES), surface=surf,
+                        rest=case["rings"], residual=np.array(res), poisson=case["poisson"])
+    log(f"  {len(m_.mesh.X)} nodes, {len(m_.mesh.tets)} tetrahedra, {dt:.0f} s; residual "
+        + " ".join(f"{r:.1e}" for r in res) + f"; deepest contact crossing {1000 * max(pen):.2f} mm")
+    case["time"] = dt
+    return m_, surf, res, pen
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
@@ -166,6 +183,10 @@ def main(argv=None):
              "Made by `python bench/bench_physics.py`: compressible neo-Hookean solid (Poisson 0.45) "
              "around rigid bone cores, frictionless contact across the plane bisecting the joint.", ""]
 
+    if args.samples_only:  # the sample joints' caches only; physics.md is left as it is
+        for n in SAMPLES:
+            solve_and_cache(sample_case(n), out)
+        return
     log("checks")
     err, rep = patch_test()
     log(f"  patch test: interior off the affine field by {err:.1e} m (residual {rep.residual:.1e})")
@@ -192,21 +213,14 @@ def main(argv=None):
     rows.append(["refinement at 90 deg: distance to the 32-point mesh, 16 / 24 points, mm",
                  f"{1000 * d1:.2f} / {1000 * d2:.2f}"])
 
-    cases = [lambda: limb]
+    cases = [] if args.samples_only else [lambda: limb]
     if not args.quick:  # each sample read just before its solve (a blend replaces the last)
-        cases += [lambda n=n: sample_case(n) for n in ("fingers", "horse_front_leg", "horse_rear_leg")]
+        cases += [lambda n=n: sample_case(n) for n in SAMPLES]
     table = []
     for make in cases:
         case = make()
-        log(f"{case['label']}")
-        m_, surf, reps, dt = run_case(case)
-        res = [r.residual for r in reps]
-        pen = [r.penetration for r in reps]
-        np.savez_compressed(out / "fem" / f"{case['name']}.npz", angles=np.array(ANGLES), surface=surf,
-                            rest=case["rings"], residual=np.array(res), poisson=case["poisson"])
-        log(f"  {len(m_.mesh.X)} nodes, {len(m_.mesh.tets)} tetrahedra, {dt:.0f} s; residual "
-            + " ".join(f"{r:.1e}" for r in res) + f"; deepest contact crossing {1000 * max(pen):.2f} mm")
-        row = [case["label"], f"{len(m_.mesh.X)}", f"{dt:.0f}", f"{max(res):.1e}", f"{1000 * max(pen):.2f}"]
+        m_, surf, res, pen = solve_and_cache(case, out)
+        row = [case["label"], f"{len(m_.mesh.X)}", f"{case['time']:.0f}", f"{max(res):.1e}", f"{1000 * max(pen):.2f}"]
         if case is limb:
             c3 = dict(case, poisson=0.3)
             _, surf3, _, _ = run_case(c3)

@@ -293,6 +293,7 @@ def quality(limb):
             f"skin radius {radius.min() * 1000:.0f}-{radius.max() * 1000:.0f} mm, "
             f"limb length {sum(arm.data.bones[n].length for n in names):.2f} m")
     limb["physics"] = physics
+    limb.update(cor=cor, flip=flip, n_rows=ev.n_rows, fem=fem_ref)
     return objs, table, poses, rest_dev, arm, names, info
 
 
@@ -600,10 +601,41 @@ def plots(table, poses, results, out):
     return files
 
 
-def side_by_side(objs, arm, names, out, bend=120):
-    """A picture of the bent limbs, one deformer per panel."""
+def _stick(name, points, radius, color):
+    """A poly curve with a round bevel through points (n, 3): bones and outlines in renders."""
+    cu = bpy.data.curves.new(name, "CURVE")
+    cu.dimensions = "3D"
+    cu.bevel_depth = radius
+    cu.bevel_resolution = 2
+    sp = cu.splines.new("POLY")
+    sp.points.add(len(points) - 1)
+    sp.points.foreach_set("co", np.hstack([points, np.ones((len(points), 1))]).reshape(-1))
+    ob = bpy.data.objects.new(name, cu)
+    ob.color = color
+    bpy.context.scene.collection.objects.link(ob)
+    return ob
+
+
+def bend_section(g):
+    """Where the skin grid (rows, M, 3) crosses the bend plane x = 0: the outline of the bent
+    limb seen from the side, one polyline per side (front and back of the bend)."""
+    sides = ([], [])
+    for ring in g:
+        x = ring[:, 0]
+        nxt = np.roll(np.arange(len(ring)), -1)
+        cut = np.flatnonzero((x > 0) != (x[nxt] > 0))
+        pts = [ring[i] + (x[i] / (x[i] - x[nxt[i]])) * (ring[nxt[i]] - ring[i]) for i in cut]
+        if len(pts) == 2:
+            a, b = sorted(pts, key=lambda p: p[1])
+            sides[0].append(a)
+            sides[1].append(b)
+    return [np.array(s_) for s_ in sides if len(s_) > 1]
+
+
+def side_by_side(objs, arm, names, out, limb, bends=(90, 120)):
+    """Pictures of the bent limb, one deformer per panel, seen from the side through the skin
+    (x-ray) with the bones drawn as sticks and the FEM reference's outline in black."""
     scene = bpy.context.scene
-    set_pose(arm, names, bend)
     cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
     scene.collection.objects.link(cam)
     cam.data.type = "ORTHO"
@@ -614,9 +646,11 @@ def side_by_side(objs, arm, names, out, bend=120):
     r = scene.render
     r.engine = "BLENDER_WORKBENCH"
     r.resolution_x, r.resolution_y = 300, 340
-    scene.display.shading.light = "STUDIO"
-    scene.display.shading.color_type = "SINGLE"
-    scene.display.shading.single_color = (0.8, 0.62, 0.52)
+    sh = scene.display.shading
+    sh.light = "STUDIO"
+    sh.color_type = "OBJECT"
+    sh.show_xray = True
+    sh.xray_alpha = 0.55
     world = bpy.data.worlds.new("W")
     world.color = (0.93, 0.93, 0.92)
     scene.world = world
@@ -628,29 +662,63 @@ def side_by_side(objs, arm, names, out, bend=120):
     r.stamp_font_size = 13
     r.stamp_foreground = (0.1, 0.1, 0.1, 1)
     r.stamp_background = (1, 1, 1, 0)
-    panels = []
+    skin_color = (0.8, 0.62, 0.52, 1.0)
+    Mp = M
+    extra = {COR: grid_mesh("cor_panel", grid(objs[DEFAULT], Mp), limb["n_rows"], Mp, limb["flip"])}
+    fem_ob = None
+    if limb.get("fem"):
+        fem_ob = grid_mesh("fem_panel", limb["fem"][bends[0]], limb["n_rows"], Mp, limb["flip"])
+        extra["FEM reference (neo-Hookean solid)"] = fem_ob
+    panels_all = dict(objs, **extra)
     keep = [DEFAULT, "odeskin joint frame", "Armature LBS, automatic weights",
-            "Armature DQS, automatic weights"]
-    for k in keep:
-        for kk, o in objs.items():
-            o.hide_render = kk != k
-        r.stamp_note_text = k.replace("Armature ", "").replace(", automatic weights", " (auto weights)")
-        path = out / f"panel_{len(panels)}.png"
-        r.filepath = str(path)
-        bpy.ops.render.render(write_still=True)
-        img = bpy.data.images.load(str(path))
-        px = np.array(img.pixels[:], dtype=np.float32).reshape(img.size[1], img.size[0], 4)
-        bpy.data.images.remove(img)
-        path.unlink()
-        panels.append(px)
-    sheet = np.concatenate(panels, axis=1)
-    img = bpy.data.images.new("bends", sheet.shape[1], sheet.shape[0], alpha=True)
-    img.pixels.foreach_set(sheet.reshape(-1))
-    img.filepath_raw = str(out / f"bend_{bend}.png")
-    img.file_format = "PNG"
-    img.save()
+            "Armature DQS, automatic weights", COR] + (["FEM reference (neo-Hookean solid)"] if fem_ob else [])
+    for o in panels_all.values():
+        o.color = skin_color
+    files = []
+    for bend in bends:
+        set_pose(arm, names, bend)
+        cor = limb["cor"].deform(bone_motion(arm, names))
+        extra[COR].data.attributes["position"].data.foreach_set("vector", cor.astype(np.float32).reshape(-1))
+        extra[COR].data.update()
+        if fem_ob is not None:
+            fem_ob.data.attributes["position"].data.foreach_set(
+                "vector", limb["fem"][bend].astype(np.float32).reshape(-1))
+            fem_ob.data.update()
+        dg = bpy.context.evaluated_depsgraph_get()
+        a = arm.evaluated_get(dg)
+        mw = np.array(a.matrix_world)
+        sticks = [_stick(f"bone_{n}", np.array([mw[:3, :3] @ np.array(a.pose.bones[n].head) + mw[:3, 3],
+                                               mw[:3, :3] @ np.array(a.pose.bones[n].tail) + mw[:3, 3]]),
+                         0.025, (0.12, 0.2, 0.55, 1.0)) for n in names]
+        outline = [_stick(f"fem_outline_{i}", pts, 0.006, (0.0, 0.0, 0.0, 1.0))
+                   for i, pts in enumerate(bend_section(limb["fem"][bend]))] if limb.get("fem") else []
+        panels = []
+        for k in keep:
+            for kk, o in panels_all.items():
+                o.hide_render = kk != k
+            r.stamp_note_text = (k.replace("Armature ", "").replace(", automatic weights", " (auto weights)")
+                                 .replace("Centers of Rotation", "CoR").replace(" (neo-Hookean solid)", ""))
+            path = out / f"panel_{len(panels)}.png"
+            r.filepath = str(path)
+            bpy.ops.render.render(write_still=True)
+            img = bpy.data.images.load(str(path))
+            px = np.array(img.pixels[:], dtype=np.float32).reshape(img.size[1], img.size[0], 4)
+            bpy.data.images.remove(img)
+            path.unlink()
+            panels.append(px)
+        for o in sticks + outline:
+            bpy.data.objects.remove(o)
+        sheet = np.concatenate(panels, axis=1)
+        img = bpy.data.images.new(f"bends{bend}", sheet.shape[1], sheet.shape[0], alpha=True)
+        img.pixels.foreach_set(sheet.reshape(-1))
+        img.filepath_raw = str(out / f"bend_{bend}.png")
+        img.file_format = "PNG"
+        img.save()
+        files.append(out / f"bend_{bend}.png")
+    for o in extra.values():
+        bpy.data.objects.remove(o)
     set_pose(arm, names)
-    return out / f"bend_{bend}.png"
+    return files
 
 
 def main(argv=None):
@@ -661,7 +729,7 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     limb = two_bone_limb()
     objs, table, poses, rest_dev, arm, names, info = quality(limb)
-    pic = side_by_side(objs, arm, names, out)
+    pics = side_by_side(objs, arm, names, out, limb)
     print("\n### Joint quality, two-bone limb (" + info + ")\n")
     print(physics_table(limb["physics"]) + "\n")
     print(quality_tables(table, poses, rest_dev))
@@ -679,7 +747,7 @@ def main(argv=None):
     results = held_out()
     print("\n### Held-out poses\n")
     print(held_out_tables(results))
-    files = plots(table, poses, results, out) + [pic]
+    files = plots(table, poses, results, out) + pics
     print("\nwrote " + ", ".join(str(f) for f in files))
 
 

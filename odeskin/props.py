@@ -78,7 +78,7 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
                                        "root to tip, all with the same point count (never modified)")
     model: EnumProperty(items=model_items, name="Force Model", default=forces.LINEAR.code,
                         description="How the sculpting-force field changes from the rest pose")
-    formulation: EnumProperty(items=FORMULATION_ITEMS, name="Formulation", default="JOINT_FRAME",
+    formulation: EnumProperty(items=FORMULATION_ITEMS, name="Formulation", default="AUTO",
                               description="How the ODE curves of a patch are carried across its joint "
                                           "(used at bind)")
     pose_shape_curve: PointerProperty(

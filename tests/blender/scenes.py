@@ -4,6 +4,8 @@ import numpy as np
 
 from tests.kit import limbs
 
+AUTO_LINEAR = "ELBOW"  # the formulation the default (Automatic) binds the linear model with
+
 
 def make_limb(name="Limb", lengths=(1.0, 1.0), n_rings=17, n_points=24, radius=0.15, bulge=0.3,
               location=(0.0, 0.0, 0.0), spline_type="POLY"):

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import scenes
+from scenes import AUTO_LINEAR
 from conftest import MODULE
 from odeskin.core import Evaluator, Rig, flexural_rigidity
 
@@ -25,7 +26,7 @@ def _core(arm, curve, names, D, subdivisions=4):
     heads = np.stack([np.array(bones[n].head_local) for n in names])
     tails = np.stack([np.array(bones[n].tail_local) for n in names])
     rings = scenes.curve_points(curve).reshape(13, 12, 4)[..., :3]
-    return Evaluator(Rig(rings, heads, tails, mats, D_bind=D), subdivisions)
+    return Evaluator(Rig(rings, heads, tails, mats, D_bind=D, formulation=AUTO_LINEAR), subdivisions)
 
 
 def _pose(arm, names):

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import scenes
+from scenes import AUTO_LINEAR
 from conftest import run_fresh
 from odeskin.core import Evaluator, Rig, flexural_rigidity
 
@@ -27,7 +28,7 @@ def _core_reference(arm, curve, names, K, M, subdivisions=4):
     heads = np.stack([mw @ np.array(list(bones[n].head_local) + [1]) for n in names])[:, :3]
     tails = np.stack([mw @ np.array(list(bones[n].tail_local) + [1]) for n in names])[:, :3]
     D = flexural_rigidity(1000.0, 0.1, 0.3)
-    return Evaluator(Rig(_rings(curve, K, M), heads, tails, mats, D_bind=D),
+    return Evaluator(Rig(_rings(curve, K, M), heads, tails, mats, D_bind=D, formulation=AUTO_LINEAR),
                      subdivisions)
 
 
