@@ -14,10 +14,21 @@ def section(text, start, end=None):
     return text[s:e].strip()
 
 
+def sample_physics(q):
+    """The samples' distance-to-FEM tables, each under its joint's name."""
+    out = []
+    for part in q.split("### Joint quality, ")[2:]:
+        title = part.split(" (", 1)[0]
+        out.append(f"#### {title}: RMS surface distance to the FEM reference, mm\n\n"
+                   + section(part, "| deformer", "#### Volume change"))
+    return "\n\n".join(out)
+
+
 def tables():
     q = (RESULTS / "quality.md").read_text()
     return {
-        "joints": section(q, "#### Volume change", "### Joint quality, fingers"),
+        "joints": section(q, "#### RMS surface distance", "### Joint quality, fingers"),
+        "sample_joints": sample_physics(q),
         "sculpted": section(q, "#### Largest deviation from the rest rings at rest and from the sculpted",
                             "### Held-out poses"),
         "held_out": section(q, "#### Interpolation: RMS", "wrote "),
