@@ -1,9 +1,9 @@
 """The elbow formulation: a joint that bends like a limb round its bones.
 
 The layout puts key rings 1.5 local radii either side of each joint (patches.plan with
-keys="JOINT"), so the skin beyond them rides rigidly on its bone: every patch inside a
-bone is the rest patch moved by that bone (its key rings, tangents and force all move
-with it, and the ODE is covariant).  The patch across a joint is solved in world space
+keys="JOINT"), so the skin beyond them rides rigidly on its bone (but for the contact below,
+on the inside of a strong bend): every patch inside a bone is the rest patch moved by that
+bone (its key rings, tangents and force all move with it, and the ODE is covariant).  The patch across a joint is solved in world space
 like the paper's plain formulation (rigid key rings and tangents, forces transformed by
 eq. 1) with three additions, each a force or a boundary condition of the same ODE:
 
