@@ -3,8 +3,8 @@
 The layout puts key rings 1.5 local radii either side of each joint (patches.plan with
 keys="JOINT"), so the skin beyond them rides rigidly on its bone (but for the contact below,
 on the inside of a strong bend): every patch inside a bone is the rest patch moved by that
-bone (its key rings, tangents and force all move with it, and the ODE is covariant).  The patch across a joint is solved in world space
-like the paper's plain formulation (rigid key rings and tangents, forces transformed by
+bone (its key rings, tangents and force all move with it, and the ODE is covariant).  The
+patch across a joint is solved in world space like the paper's plain formulation (rigid key rings and tangents, forces transformed by
 eq. 1) with three additions, each a force or a boundary condition of the same ODE:
 
 * Key tangents lengthened round the bend.  A Hermite curve whose end tangents keep their
@@ -160,18 +160,22 @@ class Elbow:
         L, S = self.rig.layout, self.ev.sampling
         centre = X.mean(axis=1)
         spacing = np.diff(S.row_s).min() * float(L.s[-1])
-        out = []
+        gap, width = 0.1 * spacing, 0.5 * spacing
         jp = self.joint_patches
-        for i, p in enumerate(jp):
+
+        def split(p):  # rows before and after the joint of patch p
             ju = L.joint_u[p]
-            before = (S.row_patch < p) | ((S.row_patch == p) & (S.row_u < ju - 1e-9))
-            after = (S.row_patch > p) | ((S.row_patch == p) & (S.row_u > ju + 1e-9))
+            return ((S.row_patch < p) | ((S.row_patch == p) & (S.row_u < ju - 1e-9)),
+                    (S.row_patch > p) | ((S.row_patch == p) & (S.row_u > ju + 1e-9)))
+
+        halves = [split(p) for p in jp]
+        out = []
+        for i, p in enumerate(jp):
+            before, after = halves[i]
             if i > 0:  # not past the neighbouring joints
-                q = jp[i - 1]
-                before &= (S.row_patch > q) | ((S.row_patch == q) & (S.row_u > L.joint_u[q] + 1e-9))
+                before = before & halves[i - 1][1]
             if i + 1 < len(jp):
-                q = jp[i + 1]
-                after &= (S.row_patch < q) | ((S.row_patch == q) & (S.row_u < L.joint_u[q] - 1e-9))
+                after = after & halves[i + 1][0]
             at = ~before & ~after & (S.row_patch == p)
             jr = np.flatnonzero(S.row_patch == p)
             radius = np.linalg.norm(X[jr] - centre[jr][:, None], axis=2).mean()
@@ -179,8 +183,6 @@ class Elbow:
             rows = np.flatnonzero(near & (before | after | at))
             sig = np.where(before[rows], 1.0, np.where(after[rows], -1.0, 0.0))
             d = np.einsum("rmi,i->rm", X[rows] - J[i], n[i])
-            gap = 0.1 * spacing
-            width = 0.5 * spacing
             # each side stays a small gap short of the plane, so the two sides of a crease
             # touch without crossing; a vertex nearer the plane at rest keeps a width's room
             wall = np.where(sig[:, None] == 0, d, np.maximum(-gap, sig[:, None] * d + width))
