@@ -16,8 +16,8 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
 * Pressure.  A uniform force p along each curve vertex's outward normal (the rest ring's
   radial direction, transformed like every other force): the ODE's answer to it is the beam's
   u^2 (1 - u)^2 / 24 bump, and p is chosen per joint each frame so that the closed volume
-  between the patch's key rings stays at its rest value (two secant steps, with the contact
-  below applied in each).
+  between the patch's key rings stays at its rest value (two secant steps, with the joint's
+  plane step below applied in each, on at most SECANT_ROWS rows of the patch).
 * Contact.  Near a joint (within 3 joint radii), skin of the parent side may not cross the
   plane that bisects the bent joint, nor skin of the child side (the crease on the inside of
   a bend), and no skin comes nearer a bone of the joint than half that bone's rest clearance.
@@ -25,20 +25,26 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   function that is the identity up to a width short of the wall and approaches the wall past
   it, so a side that did not pass through itself still does not, the two sides keep a small
   gap, and skin nearer the plane at rest than the width keeps that room.  It acts on rigid
-  rows too: from about 113 degrees the rigid inner sides of the two bones would meet.
+  rows too: from about 113 degrees the rigid inner sides of the two bones would meet.  The
+  bones' keep-out follows the plane step, once the pressure is known.
 
 With a model that has a pose shape, the tangent lengthening, the pressure and the contact fade
 out as the joint's ratio goes from 0 to 1, so the rest, final and adjacent shapes come back exactly.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from . import beam
+from . import beam, forces
 
 MAX_TANGENT_SCALE = 3.0
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
 CONTACT_REACH = 3.0  # contact acts on skin within this many joint radii of the joint
+SECANT_ROWS = 48  # a joint's pressure is found on at most this many rows of its patch
+
+_P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
 
 
 def _unit(v):
@@ -53,8 +59,51 @@ def _segment_distance(P, h, t):
     return np.linalg.norm(P - foot, axis=-1), foot
 
 
+def _cm(X):
+    """(rows, M, 3) -> coordinate-major (3, rows, M + 1), the first point repeated at the end
+    so that every ring's edges are slices."""
+    out = np.empty((3, X.shape[0], X.shape[1] + 1))
+    out[:, :, :-1] = X.transpose(2, 0, 1)
+    out[:, :, -1] = out[:, :, 0]
+    return out
+
+
+def _volume(Y, origin):
+    """Closed volume of tube segments Y (..., 3, rows, M + 1) (wrapped rings) with their two
+    end rings capped by fans from their centroids."""
+    Y = Y - origin[:, None, None]
+    a, a2, b, b2 = Y[..., :-1, :-1], Y[..., :-1, 1:], Y[..., 1:, :-1], Y[..., 1:, 1:]
+    U = a2 - b  # each quad (a, a2, b2, b) as the triangles (a, a2, b2), (a, b2, b)
+    side = (np.einsum("...irm,...irm,...irm->...", a, U[..., _P1, :, :], b2[..., _P2, :, :])
+            - np.einsum("...irm,...irm,...irm->...", a, U[..., _P2, :, :], b2[..., _P1, :, :]))
+    R = Y[..., [0, -1], :]  # (..., 3, 2, M + 1)
+    S = (np.einsum("...ikm,...ikm->...ik", R[..., _P1, :, :-1], R[..., _P2, :, 1:])
+         - np.einsum("...ikm,...ikm->...ik", R[..., _P2, :, :-1], R[..., _P1, :, 1:]))
+    caps = np.einsum("...ik,...ik->...k", R[..., :-1].mean(axis=-1), S)
+    return (side + caps[..., 1] - caps[..., 0]) / 6.0
+
+
+@dataclass
+class _Side:
+    """One joint's contact rows (indices into the active rows) and their constants."""
+    rows: object          # slice or index array into the active rows
+    sig: np.ndarray       # (R, 1): +1 parent side, -1 child side, +1 at the joint (two-sided)
+    two: np.ndarray       # (R,) bool: rows at the joint, drawn towards the plane from both sides
+    wall: np.ndarray      # (R, M + 1): the signed distance from the plane each vertex may reach
+    width: float          # the soft wall's width
+    clearance: np.ndarray  # (2,): rest clearance of the skin from the parent and child bone
+    other: tuple = ()     # per bone of the joint: the rows it does not carry rigidly
+
+
 class Elbow:
-    """Per-evaluator constants of the elbow formulation and its per-frame solve."""
+    """Per-evaluator constants of the elbow formulation and its per-frame solve.
+
+    Only the active rows (the joints' patches and the contact rows) are solved, pressed and
+    pushed each frame, in a coordinate-major work array; every other row is its rest row
+    moved by its bone.  For a model without a pose shape the joints' patches are affine in
+    their two bones' motions and the tangent scale, so their solve is one small product
+    with a basis built once; with a pose shape the patches are solved as in PLAIN.
+    """
 
     def __init__(self, ev):
         rig = ev.rig
@@ -67,101 +116,140 @@ class Elbow:
         Hd2 = np.zeros((nr, 2 * P))  # one tangent per patch end (lengthened in joint patches)
         Hd2[rows, 2 * S.row_patch] = H[:, 1] * lengths
         Hd2[rows, 2 * S.row_patch + 1] = H[:, 3] * lengths
+        self.Hd2 = Hd2
         self.W = np.hstack([ev.Hm, Hd2, ev.Ag])
         self.joint_patches = jp = np.flatnonzero(L.patch_parent != L.patch_child)
-        self.row_in_joint = np.isin(S.row_patch, jp)
         rest_slots = rig.rest_rings[L.slot_ring]
         self.normal = _unit(rest_slots - rest_slots.mean(axis=1, keepdims=True))
-        self.slot_in_joint = np.isin(L.slot_patch, jp).astype(float)
         d = _unit(np.asarray(rig.tails, float) - np.asarray(rig.heads, float))
         self.dir_a, self.dir_b = d[L.patch_parent[jp]], d[L.patch_child[jp]]
-        # rows of each joint patch's closed segment, key row to key row
         rr = S.ring_rows[L.key_rings]
-        self.seg = [(int(rr[p]), int(rr[p + 1])) for p in jp]
-        self.row_joint = np.full(nr, -1)
-        for i, p in enumerate(jp):
-            self.row_joint[S.row_patch == p] = i
-        self._rest = {}  # per rigidity: rest volumes, rest plane offsets, bone clearances
+        self.seg = [(int(rr[p]), int(rr[p + 1])) for p in jp]  # key row to key row
+        self.jslots = np.concatenate([np.arange(len(L.slot_u))[L.patch_slots[p]] for p in jp]) \
+            if len(jp) else np.zeros(0, int)
+        self.jrows = np.flatnonzero(np.isin(S.row_patch, jp))
+        self.Ag_j = ev.Ag[np.ix_(self.jrows, self.jslots)]
+        self.w_slot = rig.joints.weights(L.slot_patch, L.slot_u)
+        self._data = None  # (key, per-rigidity constants)
         self.pressure = np.zeros(len(jp))  # the last frame's pressure per joint (p / D)
+        self.general = False  # force the general (pose-shape) path, for checking the fast one
+        b = np.stack([L.patch_parent[jp], L.patch_child[jp]], axis=1)  # each joint's two bones
+        self._jbones = b
+        self._ends = np.stack([np.asarray(rig.heads, float)[b], np.asarray(rig.tails, float)[b]], axis=2)
+        self._dirs = np.stack([self.dir_a, self.dir_b], axis=1)
+        self._joint = L.joint_point[jp]
+        self._normal_j = self.normal[self.jslots]
 
     # ------------------------------------------------------------ geometry
-    def _volumes(self, X, origin):
-        """Closed volume of each joint patch's segment (side surface and its two key rings)."""
-        out = np.empty(len(self.seg))
-        for i, (r0, r1) in enumerate(self.seg):
-            Y = X[r0:r1 + 1] - origin[i]
-            a, b = Y[:-1], Y[1:]
-            a2, b2 = np.roll(a, -1, axis=1), np.roll(b, -1, axis=1)
-            side = (np.einsum("rmi,rmi->", a, np.cross(a2, b2)) + np.einsum("rmi,rmi->", a, np.cross(b2, b)))
-            caps = 0.0
-            for row, sgn in ((Y[0], -1.0), (Y[-1], 1.0)):
-                c = row.mean(axis=0)
-                caps += sgn * np.einsum("i,mi->", c, np.cross(row, np.roll(row, -1, axis=0)))
-            out[i] = (side + caps) / 6.0
-        return out
+    def _state(self, Mrel, fade):
+        """Per joint, for bone motions Mrel: the tangent scale, the bisector plane (a point J
+        and the unit normal n), the posed bones (joints, 2, 2, 3), and the volume scale of the
+        parent bone (1 unless the armature is scaled)."""
+        Mb = Mrel[self._jbones]  # (joints, 2, 4, 4)
+        R, t = Mb[..., :3, :3], Mb[..., :3, 3]
+        bones = np.matmul(self._ends, np.swapaxes(R, -1, -2)) + t[:, :, None, :]
+        dirs = np.matmul(R, self._dirs[..., None])[..., 0]  # the posed bone directions
+        n = dirs[:, 0] + dirs[:, 1]
+        n /= np.maximum(np.sqrt((n * n).sum(axis=1, keepdims=True)), 1e-300)
+        J = np.matmul(R[:, 0], self._joint[..., None])[..., 0] + t[:, 0]
+        # the joint's bend beta: the child's direction against the parent's, in the parent's frame
+        cosb = (self.dir_b * np.linalg.solve(R[:, 0], dirs[:, 1:2].transpose(0, 2, 1))[..., 0]).sum(axis=1)
+        half = np.sqrt(np.clip(0.5 * (1.0 + cosb), 1e-18, 1.0))  # cos(beta / 2)
+        sc = 1.0 + fade * (np.minimum(1.0 / half, MAX_TANGENT_SCALE) - 1.0)
+        vscale = np.abs(np.linalg.det(R[:, 0]))
+        return sc, J, n, bones, vscale
 
-    def _planes(self, Mrel):
-        L = self.rig.layout
-        jp = self.joint_patches
-        Ra, Rb = Mrel[L.patch_parent[jp], :3, :3], Mrel[L.patch_child[jp], :3, :3]
-        Jh = np.concatenate([L.joint_point[jp], np.ones((len(jp), 1))], axis=1)
-        J = np.einsum("pij,pj->pi", Mrel[L.patch_parent[jp], :3, :], Jh)
-        n = _unit(np.einsum("pij,pj->pi", Ra, self.dir_a) + np.einsum("pij,pj->pi", Rb, self.dir_b))
-        return J, n
+    @staticmethod
+    def _soft(s, dist, scale, fade):
+        """The plane step's displacement along the plane's normal for signed distances dist
+        (R, M + 1) of side s's vertices from the plane."""
+        a = s.width * scale
+        t = s.sig * dist - s.wall * scale  # how far a vertex is past its wall
+        # the soft wall: the identity up to a before the wall, then -a^2 / (t + 2a), an
+        # increasing map onto (wall - a, wall); strictly monotone along n, so a side that
+        # did not pass through itself does not after
+        tt = np.maximum(t, -a)
+        g = -a * a / (tt + 2 * a) - tt  # the soft wall minus the identity
+        if s.two is not None:  # rows at the joint: a * t / (a + |t|), towards the plane
+            t2 = t[s.two]
+            g[s.two] = a * t2 / (a + np.abs(t2)) - t2
+        g *= s.sig * fade
+        return g
 
-    def _bones(self, Mrel):
-        """Posed heads and tails of each joint's two bones: (joints, 2, 2, 3)."""
-        rig, L, jp = self.rig, self.rig.layout, self.joint_patches
-        out = np.empty((len(jp), 2, 2, 3))
-        for i, p in enumerate(jp):
-            for k, b in enumerate((L.patch_parent[p], L.patch_child[p])):
-                M = Mrel[b]
-                out[i, k, 0] = M[:3, :3] @ rig.heads[b] + M[:3, 3]
-                out[i, k, 1] = M[:3, :3] @ rig.tails[b] + M[:3, 3]
-        return out
+    def _press(self, X, f):
+        """The plane step of the contact on X (3, rows, M + 1), in place; records the rows of
+        each side it moved in f["hit"]."""
+        J, n = f["J"], f["n"]
+        f["hit"] = []
+        for i, s in enumerate(f["sides"]):
+            Y = X[:, s.rows]
+            dist = (n[i] @ Y.reshape(3, -1)).reshape(Y.shape[1:]) - n[i] @ J[i]
+            g = self._soft(s, dist, f["scale"][i], f["fade"][i])
+            hit = np.flatnonzero(np.abs(g).max(axis=1) > 1e-12 * s.width * f["scale"][i])
+            f["hit"].append(hit)
+            if 2 * len(hit) > len(g):
+                Y += n[i][:, None, None] * g
+            elif len(hit):
+                Y[:, hit] = Y[:, hit] + n[i][:, None, None] * g[hit]
+            if not isinstance(s.rows, slice):
+                X[:, s.rows] = Y
 
-    def _contact(self, X, planes, bones, rest, scale, fade):
-        """scale (joints,): the bones' length scale (a scaled armature scales the clearances);
-        fade (joints,): the share of the contact (1 for the linear model)."""
-        X = X.copy()
-        J, n = planes
-        for i, (rows, sig, wall, width) in enumerate(rest["sides"]):
-            Y = X[rows]
-            d = np.einsum("rmi,i->rm", Y - J[i], n[i])
-            a = width * scale[i]
-            w = wall * scale[i]
-            t = sig[:, None] * d - w  # how far a vertex is past its wall
-            # the soft wall: identity up to a before the wall, then an increasing map onto
-            # (wall - a, wall); strictly monotone along n, so a side that did not pass
-            # through itself does not after (it is a diffeomorphism of space onto one side)
-            soft = np.where(t > -a, -a + a * (t + a) / (t + 2 * a), t)
-            two = sig == 0  # a row at the joint itself is drawn towards the plane from both sides
-            if np.any(two):
-                tt = d[two] - w[two]
-                soft[two] = a * tt / (a + np.abs(tt))
-            new = np.where(sig[:, None] == 0, w + soft, sig[:, None] * (w + soft))
-            X[rows] = Y + (fade[i] * (new - d))[..., None] * n[i]
-        for i, (r, _, _, _) in enumerate(rest["sides"]):
+    def _keep_out(self, X, f):
+        """No skin nearer a bone of a joint than BONE_CLEARANCE of its rest clearance.
+
+        A row its bone carries rigidly, and the plane step did not move, keeps its rest
+        clearance and is not tested; nor is a row whose centre is further from the bone
+        than the row's radius plus that distance."""
+        bones = f["bones"]
+        for i, s in enumerate(f["sides"]):
+            Y = X[:, s.rows]
+            moved = False
             for k in range(2):
-                need = BONE_CLEARANCE * rest["clearance"][i, k] * scale[i]
-                dist, foot = _segment_distance(X[r], bones[i, k, 0], bones[i, k, 1])
-                close = dist < need
-                if np.any(close):
-                    away = _unit(X[r] - foot)
-                    Y = X[r]
-                    Y[close] += fade[i] * (foot[close] + need * away[close] - Y[close])
-                    X[r] = Y
-        return X
+                cand = np.union1d(s.other[k], f["hit"][i]) if len(f["hit"][i]) else s.other[k]
+                if len(cand) == 0:
+                    continue
+                need = BONE_CLEARANCE * s.clearance[k] * f["scale"][i]
+                h, ab = bones[i, k, 0], bones[i, k, 1] - bones[i, k, 0]
+                ab2 = max(float(ab @ ab), 1e-300)
+                Z = Y[:, cand]
+                c = Z[:, :, :-1].mean(axis=2)  # (3, R)
+                e = Z - c[:, :, None]
+                rho = np.sqrt(np.einsum("irm,irm->rm", e, e).max(axis=1))
+                qc = c - h[:, None]
+                ec = qc - ab[:, None] * np.clip((ab @ qc) / ab2, 0.0, 1.0)
+                near = np.flatnonzero(np.sqrt((ec * ec).sum(axis=0)) - rho < need)
+                if len(near) == 0:
+                    continue
+                rows = cand[near]
+                Z = Y[:, rows]
+                q = Z - h[:, None, None]
+                u = np.clip((ab @ q.reshape(3, -1)) / ab2, 0.0, 1.0)
+                e = q - ab[:, None, None] * u.reshape(Z.shape[1:])  # from the nearest point
+                dd = np.einsum("irm,irm->rm", e, e)
+                if dd.min() < need * need:
+                    g = np.maximum(need / np.sqrt(np.maximum(dd, 1e-300)) - 1.0, 0.0)
+                    Y[:, rows] = Z + e * (f["fade"][i] * g)
+                    moved = True
+            if moved and not isinstance(s.rows, slice):
+                X[:, s.rows] = Y
 
-    def _sides(self, X, J, n):
-        """Per joint: the rows near it (rest centre within CONTACT_REACH radii of the joint)
-        on its parent side (+1), its child side (-1) or at it (0), each vertex's wall (signed
-        distance from the bisector plane it may reach) and the soft wall's width."""
-        L, S = self.rig.layout, self.ev.sampling
-        centre = X.mean(axis=1)
+    # ------------------------------------------------------------ constants
+    def _constants(self, D, fast):
+        key = (D, fast, self.rig.model, self.rig.revision)
+        if self._data is not None and self._data[0] == key:
+            return self._data[1]
+        rig, L, S, ev = self.rig, self.rig.layout, self.ev.sampling, self.ev
+        nr, M = len(S.row_u), rig.rest_rings.shape[1]
+        jp = self.joint_patches
+        Tr = np.empty((2 * L.n_patches,) + rig.key_tan.shape[1:])
+        Tr[0::2], Tr[1::2] = rig.key_tan[:-1], rig.key_tan[1:]
+        st = np.concatenate([rig.key_pos, Tr, rig.rest_force / D], axis=0)
+        Xr = (self.W @ st.reshape(len(st), 3 * M)).reshape(nr, M, 3)  # the rest skin at D
+        eye = np.broadcast_to(np.eye(4), rig.rest_pose.shape).copy()
+        _, J, n, bones, _ = self._state(eye, np.ones(len(jp)))
+        centre = Xr.mean(axis=1)
         spacing = np.diff(S.row_s).min() * float(L.s[-1])
         gap, width = 0.1 * spacing, 0.5 * spacing
-        jp = self.joint_patches
 
         def split(p):  # rows before and after the joint of patch p
             ju = L.joint_u[p]
@@ -169,7 +257,7 @@ class Elbow:
                     (S.row_patch > p) | ((S.row_patch == p) & (S.row_u > ju + 1e-9)))
 
         halves = [split(p) for p in jp]
-        out = []
+        sides = []  # (global rows, sig, wall) per joint
         for i, p in enumerate(jp):
             before, after = halves[i]
             if i > 0:  # not past the neighbouring joints
@@ -178,98 +266,221 @@ class Elbow:
                 after = after & halves[i + 1][0]
             at = ~before & ~after & (S.row_patch == p)
             jr = np.flatnonzero(S.row_patch == p)
-            radius = np.linalg.norm(X[jr] - centre[jr][:, None], axis=2).mean()
+            radius = np.linalg.norm(Xr[jr] - centre[jr][:, None], axis=2).mean()
             near = np.linalg.norm(centre - J[i], axis=1) <= CONTACT_REACH * radius
             rows = np.flatnonzero(near & (before | after | at))
             sig = np.where(before[rows], 1.0, np.where(after[rows], -1.0, 0.0))
-            d = np.einsum("rmi,i->rm", X[rows] - J[i], n[i])
+            dd = np.einsum("rmi,i->rm", Xr[rows] - J[i], n[i])
             # each side stays a small gap short of the plane, so the two sides of a crease
             # touch without crossing; a vertex nearer the plane at rest keeps a width's room
-            wall = np.where(sig[:, None] == 0, d, np.maximum(-gap, sig[:, None] * d + width))
-            out.append((rows, sig, wall, width))
+            wall = np.where(sig[:, None] == 0, dd, np.maximum(-gap, sig[:, None] * dd + width))
+            sides.append((rows, sig, wall))
+        active = np.zeros(nr, bool)
+        active[self.jrows] = True
+        for (r0, r1) in self.seg:
+            active[r0:r1 + 1] = True
+        for rows, _, _ in sides:
+            active[rows] = True
+        A = np.flatnonzero(active)
+        local = np.full(nr, -1)
+        local[A] = np.arange(len(A))
+
+        def as_index(g):  # global rows -> a slice of the active rows where contiguous
+            li = local[g]
+            if len(li) and np.all(np.diff(li) == 1):
+                return slice(int(li[0]), int(li[-1]) + 1)
+            return li
+
+        XrA = _cm(Xr[A])
+        out_sides = []
+        for i, (rows, sig, wall) in enumerate(sides):
+            clearance = np.array([_segment_distance(Xr, bones[i, k, 0], bones[i, k, 1])[0].min()
+                                  for k in range(2)])
+            two = sig == 0
+            wall_w = np.concatenate([wall, wall[:, :1]], axis=1)
+            out_sides.append(_Side(as_index(rows), np.where(two, 1.0, sig)[:, None],
+                                   two if np.any(two) else None, wall_w, width, clearance))
+        segs = [as_index(np.arange(r0, r1 + 1)) for (r0, r1) in self.seg]
+        # each joint's pressure is found on at most SECANT_ROWS rows of its segment (both key
+        # rows kept), with its own plane step on them
+        subs, seg_sides = [], []
+        for i, (r0, r1) in enumerate(self.seg):
+            n_rows = r1 - r0 + 1
+            sub = np.unique(np.round(np.linspace(0, n_rows - 1, min(n_rows, SECANT_ROWS))).astype(int))
+            subs.append(slice(0, n_rows) if len(sub) == n_rows else sub)
+            rows = sides[i][0]
+            pos = np.searchsorted(rows, r0 + sub)
+            inside = (pos < len(rows)) & (rows[np.minimum(pos, len(rows) - 1)] == r0 + sub)
+            k, li = pos[inside], np.flatnonzero(inside)
+            s = out_sides[i]
+            two = s.two[k] if s.two is not None else None
+            sl = slice(int(li[0]), int(li[-1]) + 1) if len(li) and np.all(np.diff(li) == 1) else li
+            seg_sides.append(_Side(sl, s.sig[k], two if two is not None and np.any(two) else None,
+                                   s.wall[k], s.width, s.clearance))
+        volume = np.array([_volume(XrA[:, sl][:, subs[i]], J[i]) for i, sl in enumerate(segs)])
+        rowj = np.full(nr, -1)
+        for i, p in enumerate(jp):
+            rowj[S.row_patch == p] = i
+        jpos = np.cumsum([0] + [r1 - r0 for (r0, r1) in self.seg])  # joint rows per joint
+        d = dict(A=slice(int(A[0]), int(A[-1]) + 1) if np.all(np.diff(A) == 1) else A,
+                 sides=out_sides, segs=segs, subs=subs, seg_sides=seg_sides, volume=volume,
+                 n_act=len(A), jspan=list(zip(jpos[:-1], jpos[1:])))
+        # the rigid rows: each run of rows that one transform carries, into the output or the
+        # active rows; and for a model without a pose shape the joint patches' bases
+        kind = np.where(rowj >= 0, -1 - rowj, L.patch_parent[S.row_patch])  # bone, or -1 - joint
+        for i, (rows, _, _) in enumerate(sides):
+            out_sides[i].other = tuple(np.flatnonzero(kind[rows] != b) for b in self._jbones[i])
+        runs = []
+        r = 0
+        while r < nr:
+            e = r
+            while e + 1 < nr and kind[e + 1] == kind[r] and active[e + 1] == active[r]:
+                e += 1
+            runs.append((r, e + 1, int(kind[r]), bool(active[r])))
+            r = e + 1
+        d["rigid"] = []
+        d["joint"] = []
+        for r0, r1, k, act in runs:
+            if k >= 0:
+                if act:
+                    l0 = int(local[r0])
+                    H = np.concatenate([XrA[:, l0:l0 + r1 - r0], np.ones((1, r1 - r0, M + 1))])
+                    d["rigid"].append((k, True, slice(l0, l0 + r1 - r0), H.reshape(4, -1)))
+                else:
+                    H = np.concatenate([Xr[r0:r1], np.ones((r1 - r0, M, 1))], axis=2)
+                    d["rigid"].append((k, False, slice(r0, r1), H.reshape(-1, 4).astype(ev.dtype)))
+            elif fast:
+                d["joint"].append(self._joint_basis(-1 - k, r0, r1, D, int(local[r0]), M))
+        self._data = (key, d)
+        return d
+
+    def _joint_basis(self, i, r0, r1, D, l0, M):
+        """Rows r0:r1 of joint i's patch as sum over its bones b of
+        R_b (G_b + s G'_b) + t_b h_b (s the tangent scale): the bones and a basis
+        (7 per bone, (rows) * (M + 1)) coordinate-major with wrapped rings."""
+        rig, L = self.rig, self.rig.layout
+        p = self.joint_patches[i]
+        a, b = L.patch_parent[p], L.patch_child[p]
+        kb = L.key_bone
+        Hm, Ag, Hd2 = self.ev.Hm[r0:r1], self.ev.Ag[r0:r1], self.Hd2[r0:r1]
+        sa, sb = L.patch_parent[L.slot_patch], L.patch_child[L.slot_patch]
+        bones = sorted({int(kb[p]), int(kb[p + 1]), int(a), int(b)})
+        blocks = []
+        for bone in bones:
+            keys = (kb == bone).astype(float)
+            ends = np.zeros(2 * L.n_patches)
+            ends[0::2], ends[1::2] = keys[:-1], keys[1:]
+            c = (1.0 - self.w_slot) * (sa == bone) + self.w_slot * (sb == bone)
+            G = (Hm @ (keys[:, None, None] * rig.key_pos).reshape(len(keys), -1)
+                 + Ag @ (c[:, None, None] * rig.rest_force).reshape(len(c), -1) / D)
+            Gt = Hd2[:, 0::2] @ (ends[0::2, None, None] * rig.key_tan[:-1]).reshape(L.n_patches, -1) \
+                + Hd2[:, 1::2] @ (ends[1::2, None, None] * rig.key_tan[1:]).reshape(L.n_patches, -1)
+            h = Hm @ keys
+            n = r1 - r0
+            blk = np.empty((7, n, M + 1))
+            blk[0:3] = _cm(G.reshape(n, M, 3))
+            blk[3:6] = _cm(Gt.reshape(n, M, 3))
+            blk[6] = h[:, None]
+            blocks.append(blk.reshape(7, -1))
+        return (i, np.array(bones), slice(l0, l0 + r1 - r0), np.concatenate(blocks))
+
+    def _response(self, Fm, D, d, lscale):
+        """The ODE's answer to a unit pressure along the posed normals, per joint on its
+        segment rows (3, rows, M + 1), times lscale; Fm (joint slots, 3, 3) the slots' force
+        transforms."""
+        N = np.matmul(self._normal_j, np.swapaxes(Fm, -1, -2))
+        N /= np.maximum(np.sqrt((N * N).sum(axis=2, keepdims=True)), 1e-300)
+        Y = (self.Ag_j @ N.reshape(len(N), -1)).reshape(len(self.jrows), -1, 3)
+        out = []
+        for i, (j0, j1) in enumerate(d["jspan"]):
+            X1 = np.zeros((3, j1 - j0 + 1, Y.shape[1] + 1))
+            X1[:, :-1, :-1] = Y[j0:j1].transpose(2, 0, 1)
+            X1[:, :-1, -1] = X1[:, :-1, 0]
+            X1 *= lscale[i] / D
+            out.append(X1)
         return out
 
-    def _rest_data(self, D, solve_rest):
-        if D not in self._rest:
-            X = solve_rest()
-            rig = self.rig
-            eye = np.broadcast_to(np.eye(4), rig.rest_pose.shape).copy()
-            J, n = self._planes(eye)
-            bones = self._bones(eye)
-            clearance = np.empty((len(self.joint_patches), 2))
-            for i in range(len(self.joint_patches)):
-                for k in range(2):
-                    clearance[i, k] = _segment_distance(X, bones[i, k, 0], bones[i, k, 1])[0].min()
-            self._rest = {D: dict(volume=self._volumes(X, J), sides=self._sides(X, J, n),
-                                  clearance=clearance)}
-        return self._rest[D]
-
     # ------------------------------------------------------------ per frame
-    def tangent_scale(self, Mrel, fade):
-        L, jp = self.rig.layout, self.joint_patches
-        Ra, Rb = Mrel[L.patch_parent[jp], :3, :3], Mrel[L.patch_child[jp], :3, :3]
-        Q = np.linalg.solve(Ra, Rb)  # the joint's rotation (a scaled armature scales both)
-        cosb = np.clip(np.einsum("pi,pij,pj->p", self.dir_b, Q, self.dir_b), -1.0, 1.0)
-        s = np.minimum(1.0 / np.maximum(np.cos(0.5 * np.arccos(cosb)), 1e-9), MAX_TANGENT_SCALE)
-        return 1.0 + fade * (s - 1.0)
-
     def evaluate(self, Mrel, B, T, F, Fm, D, fade, dtype):
         """Skin rows (rows, M, 3): B, T key rings and tangents (posed), F the posed forces,
         Fm the per-slot force transforms, fade (joints,) the share of the lengthening and
         pressure (1 for the linear model)."""
         L = self.rig.layout
-        P = L.n_patches
-        T2 = np.empty((2 * P,) + T.shape[1:])
-        T2[0::2], T2[1::2] = T[:-1], T[1:]
         jp = self.joint_patches
-        sc = self.tangent_scale(Mrel, fade)
-        T2[2 * jp] *= sc[:, None, None]
-        T2[2 * jp + 1] *= sc[:, None, None]
         M = B.shape[1]
-        W = self.W
-
-        def solve(Fs):
-            st = np.concatenate([B, T2, Fs / D], axis=0)
-            return (W @ st.reshape(len(st), 3 * M)).reshape(-1, M, 3)
-
-        X0 = solve(F)
-        if len(jp) == 0:
-            return X0.astype(dtype, copy=False)
-
-        def solve_rest():
-            rig = self.rig
-            Br = rig.key_pos
-            Tr = np.empty_like(T2)
-            Tr[0::2], Tr[1::2] = rig.key_tan[:-1], rig.key_tan[1:]
-            st = np.concatenate([Br, Tr, rig.rest_force / D], axis=0)
-            return (W @ st.reshape(len(st), 3 * M)).reshape(-1, M, 3)
-
-        rest = self._rest_data(D, solve_rest)
-        # a pressure acts along the normal: the transformed rest normal, kept unit length
-        N = _unit(np.einsum("sij,smj->smi", Fm, self.normal)) * self.slot_in_joint[:, None, None]
-        X1 = (self.ev.Ag @ N.reshape(len(N), -1) / D).reshape(X0.shape)  # the ODE's answer to p = 1
-        rj = np.maximum(self.row_joint, 0)
-        mask = self.row_in_joint[:, None, None]
-        planes, bones = self._planes(Mrel), self._bones(Mrel)
-        J = planes[0]
-
-        L_ = self.rig.layout
-        vscale = np.abs(np.linalg.det(Mrel[L_.patch_parent[jp], :3, :3]))
-        target = rest["volume"] * vscale
+        nr = len(self.ev.sampling.row_u)
+        if len(jp):
+            sc, J, n, bones, vscale = self._state(Mrel, fade)
+        fast = not self.general and not self.rig.force_model.pose_shape
+        if len(jp) == 0 or not fast:
+            P = L.n_patches
+            T2 = np.empty((2 * P,) + T.shape[1:])
+            T2[0::2], T2[1::2] = T[:-1], T[1:]
+            if len(jp):
+                T2[2 * jp] *= sc[:, None, None]
+                T2[2 * jp + 1] *= sc[:, None, None]
+            st = np.concatenate([B, T2, F / D], axis=0)
+            X0 = (self.W @ st.reshape(len(st), 3 * M)).reshape(nr, M, 3)
+            if len(jp) == 0:
+                return X0.astype(dtype, copy=False)
+        d = self._constants(D, fast)
+        A = d["A"]
+        out = np.empty((nr, M, 3), dtype=dtype)
+        if fast:
+            XA = np.empty((3, d["n_act"], M + 1))
+            for k, act, sl, H in d["rigid"]:
+                Mk = Mrel[k, :3, :]
+                if act:
+                    np.matmul(Mk, H, out=XA[:, sl].reshape(3, -1))
+                else:
+                    np.matmul(H, Mk.T.astype(dtype), out=out[sl].reshape(-1, 3))
+            for i, bs, sl, G in d["joint"]:
+                Mb = Mrel[bs, :3, :]  # (bones, 3, 4)
+                C = np.empty((3, len(bs), 7))
+                C[:, :, 0:3] = Mb[:, :, :3].transpose(1, 0, 2)
+                C[:, :, 3:6] = C[:, :, 0:3] * sc[i]
+                C[:, :, 6] = Mb[:, :, 3].T
+                np.matmul(C.reshape(3, -1), G, out=XA[:, sl].reshape(3, -1))
+        else:
+            out[:] = X0
+            XA = _cm(X0[A])
         lscale = np.cbrt(vscale)
-        X1 = X1 * lscale[rj][:, None, None]  # p is then the same for a scaled armature
+        X1s = self._response(Fm[self.jslots], D, d, lscale)  # p is then the same for a scaled armature
+        f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade)
+        target = d["volume"] * vscale
+        p = np.zeros(len(jp))
+        for i, sl in enumerate(d["segs"]):
+            # joint i's pressure: the volume between its key rings with its own plane step
+            # kept at rest, by two secant steps seeded with the chord of the free response
+            sub = d["subs"][i]
+            X0, X1 = XA[:, sl][:, sub], X1s[i][:, sub]
+            s = d["seg_sides"][i]
+            Jn = n[i] @ J[i]
+            d0 = (n[i] @ X0[:, s.rows].reshape(3, -1)).reshape(-1, M + 1) - Jn
+            d1 = (n[i] @ X1[:, s.rows].reshape(3, -1)).reshape(d0.shape)
 
-        def shape(p):
-            X = X0 + mask * p[rj][:, None, None] * X1
-            return self._contact(X, planes, bones, rest, lscale, fade)
+            def volume(q):
+                X = X0 + q * X1
+                g = self._soft(s, d0 + q * d1, lscale[i], fade[i])
+                if isinstance(s.rows, slice):
+                    X[:, s.rows] += n[i][:, None, None] * g
+                else:
+                    X[:, s.rows] = X[:, s.rows] + n[i][:, None, None] * g
+                return _volume(X, J[i])
 
-        p0 = np.zeros(len(jp))
-        V0 = self._volumes(shape(p0), J)
-        dV = self._volumes(X0 + mask * X1, J) - self._volumes(X0, J)  # volume per unit p, no contact
-        p1 = np.where(np.abs(dV) > 1e-300, (target - V0) / np.where(dV == 0, 1.0, dV), 0.0)
-        V1 = self._volumes(shape(p1), J)
-        slope = np.where(np.abs(V1 - V0) > 1e-14 * np.abs(target), (V1 - V0) / np.where(p1 == 0, 1.0, p1), dV)
-        p2 = p1 + np.where(np.abs(slope) > 1e-300, (target - V1) / np.where(slope == 0, 1.0, slope), 0.0)
-        p2 = p2 * fade  # none at a pose shape
-        self.pressure = p2 * lscale / D
-        return shape(p2).astype(dtype, copy=False)
+            V0 = volume(0.0)
+            Z = np.empty((2,) + X0.shape)
+            Z[0] = X0
+            np.add(X0, X1, out=Z[1])
+            Vf = _volume(Z, J[i])
+            dV = Vf[1] - Vf[0]  # volume per unit p, no contact
+            p1 = (target[i] - V0) / dV if abs(dV) > 1e-300 else 0.0
+            V1 = volume(p1)
+            slope = (V1 - V0) / p1 if abs(V1 - V0) > 1e-14 * abs(target[i]) else dV
+            p[i] = (p1 + ((target[i] - V1) / slope if abs(slope) > 1e-300 else 0.0)) * fade[i]
+            XA[:, sl] += p[i] * X1s[i]
+        self.pressure = p * lscale / D
+        self._press(XA, f)
+        self._keep_out(XA, f)
+        out[A] = XA[:, :, :-1].transpose(1, 2, 0)
+        return out
