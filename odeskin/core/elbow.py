@@ -92,7 +92,7 @@ class _Side:
     wall: np.ndarray      # (R, M + 1): the signed distance from the plane each vertex may reach
     width: float          # the soft wall's width
     clearance: np.ndarray  # (2,): rest clearance of the skin from the parent and child bone
-    other: tuple = ()     # per bone of the joint: the rows it does not carry rigidly
+    other: tuple = ()     # per bone of the joint: (R,) bool, the rows it does not carry rigidly
 
 
 class Elbow:
@@ -139,6 +139,9 @@ class Elbow:
         self._dirs = np.stack([self.dir_a, self.dir_b], axis=1)
         self._joint = L.joint_point[jp]
         self._normal_j = self.normal[self.jslots]
+        sp = L.slot_patch[self.jslots]
+        self._slot_bones = (L.patch_parent[sp], L.patch_child[sp])
+        self._slot_w = self.w_slot[self.jslots][:, None, None]
 
     # ------------------------------------------------------------ geometry
     def _state(self, Mrel, fade):
@@ -185,8 +188,9 @@ class Elbow:
             Y = X[:, s.rows]
             dist = (n[i] @ Y.reshape(3, -1)).reshape(Y.shape[1:]) - n[i] @ J[i]
             g = self._soft(s, dist, f["scale"][i], f["fade"][i])
-            hit = np.flatnonzero(np.abs(g).max(axis=1) > 1e-12 * s.width * f["scale"][i])
-            f["hit"].append(hit)
+            moved = np.abs(g).max(axis=1) > 1e-12 * s.width * f["scale"][i]
+            f["hit"].append(moved)
+            hit = np.flatnonzero(moved)
             if 2 * len(hit) > len(g):
                 Y += n[i][:, None, None] * g
             elif len(hit):
@@ -205,7 +209,7 @@ class Elbow:
             Y = X[:, s.rows]
             moved = False
             for k in range(2):
-                cand = np.union1d(s.other[k], f["hit"][i]) if len(f["hit"][i]) else s.other[k]
+                cand = np.flatnonzero(s.other[k] | f["hit"][i])
                 if len(cand) == 0:
                     continue
                 need = BONE_CLEARANCE * s.clearance[k] * f["scale"][i]
@@ -329,7 +333,7 @@ class Elbow:
         # active rows; and for a model without a pose shape the joint patches' bases
         kind = np.where(rowj >= 0, -1 - rowj, L.patch_parent[S.row_patch])  # bone, or -1 - joint
         for i, (rows, _, _) in enumerate(sides):
-            out_sides[i].other = tuple(np.flatnonzero(kind[rows] != b) for b in self._jbones[i])
+            out_sides[i].other = tuple(kind[rows] != b for b in self._jbones[i])
         runs = []
         r = 0
         while r < nr:
@@ -401,18 +405,28 @@ class Elbow:
         return out
 
     # ------------------------------------------------------------ per frame
-    def evaluate(self, Mrel, B, T, F, Fm, D, fade, dtype):
-        """Skin rows (rows, M, 3): B, T key rings and tangents (posed), F the posed forces,
-        Fm the per-slot force transforms, fade (joints,) the share of the lengthening and
-        pressure (1 for the linear model)."""
+    def fast(self) -> bool:
+        """Whether the next frame takes the per-joint basis (a model without a pose shape)."""
+        return not self.general and not self.rig.force_model.pose_shape
+
+    def evaluate(self, Mrel, D, dtype, posed=None, fade=None):
+        """Skin rows (rows, M, 3) for bone motions Mrel.  posed: for the general path, the
+        posed key rings, tangents, forces and per-slot force transforms (B, T, F, Fm); fade
+        (joints,) the share of the lengthening, pressure and contact (1 for the linear model)."""
         L = self.rig.layout
         jp = self.joint_patches
-        M = B.shape[1]
+        M = self.rig.rest_rings.shape[1]
         nr = len(self.ev.sampling.row_u)
+        fade = np.ones(len(jp)) if fade is None else fade
         if len(jp):
             sc, J, n, bones, vscale = self._state(Mrel, fade)
-        fast = not self.general and not self.rig.force_model.pose_shape
-        if len(jp) == 0 or not fast:
+        fast = posed is None
+        if fast:
+            Ra, Rb = Mrel[self._slot_bones[0], :3, :3], Mrel[self._slot_bones[1], :3, :3]
+            Fm = Ra + self._slot_w * (Rb - Ra)  # eq. 1 at the joints' slots
+        else:
+            B, T, F, Fm = posed
+            Fm = Fm[self.jslots]
             P = L.n_patches
             T2 = np.empty((2 * P,) + T.shape[1:])
             T2[0::2], T2[1::2] = T[:-1], T[1:]
@@ -445,7 +459,7 @@ class Elbow:
             out[:] = X0
             XA = _cm(X0[A])
         lscale = np.cbrt(vscale)
-        X1s = self._response(Fm[self.jslots], D, d, lscale)  # p is then the same for a scaled armature
+        X1s = self._response(Fm, D, d, lscale)  # p is then the same for a scaled armature
         f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade)
         target = d["volume"] * vscale
         p = np.zeros(len(jp))
@@ -459,23 +473,23 @@ class Elbow:
             d0 = (n[i] @ X0[:, s.rows].reshape(3, -1)).reshape(-1, M + 1) - Jn
             d1 = (n[i] @ X1[:, s.rows].reshape(3, -1)).reshape(d0.shape)
 
-            def volume(q):
-                X = X0 + q * X1
+            def pressed(q, X):  # X = X0 + q X1 with joint i's plane step, in place
                 g = self._soft(s, d0 + q * d1, lscale[i], fade[i])
                 if isinstance(s.rows, slice):
                     X[:, s.rows] += n[i][:, None, None] * g
                 else:
                     X[:, s.rows] = X[:, s.rows] + n[i][:, None, None] * g
-                return _volume(X, J[i])
+                return X
 
-            V0 = volume(0.0)
-            Z = np.empty((2,) + X0.shape)
+            Z = np.empty((3,) + X0.shape)  # p = 0 with contact, and the free response at 0 and 1
             Z[0] = X0
-            np.add(X0, X1, out=Z[1])
-            Vf = _volume(Z, J[i])
-            dV = Vf[1] - Vf[0]  # volume per unit p, no contact
+            Z[1] = X0
+            np.add(X0, X1, out=Z[2])
+            pressed(0.0, Z[0])
+            V0, Va, Vb = _volume(Z, J[i])
+            dV = Vb - Va  # volume per unit p, no contact
             p1 = (target[i] - V0) / dV if abs(dV) > 1e-300 else 0.0
-            V1 = volume(p1)
+            V1 = _volume(pressed(p1, X0 + p1 * X1), J[i])
             slope = (V1 - V0) / p1 if abs(V1 - V0) > 1e-14 * abs(target[i]) else dV
             p[i] = (p1 + ((target[i] - V1) / slope if abs(slope) > 1e-300 else 0.0)) * fade[i]
             XA[:, sl] += p[i] * X1s[i]

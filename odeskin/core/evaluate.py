@@ -120,6 +120,9 @@ class Evaluator:
         J = rig.joints
         Mrel, rv = J.motion(pose)
         if rig.formulation in ("PLAIN", "ELBOW"):
+            E = self._elbow
+            if E is not None and E.fast():  # only the joints' patches are solved
+                return E.evaluate(Mrel, D, self.dtype)
             r = rig.joint_ratios(rv)
             pr, kr = rig.spread(r)
             sr = pr[L.slot_patch]
@@ -128,10 +131,10 @@ class Evaluator:
             T = tf.rotate(Mrel[kb, :3, :3], rig.key_tan + kr[:, None, None] * rig.d_key_tan)
             Fm = J.force_matrices(Mrel)
             F = tf.rotate(Fm, rig.rest_force + sr[:, None, None] * rig.d_force)
-            if self._elbow is None:
+            if E is None:
                 return self._solve(B, T, F, D)
-            fade = 1.0 - np.clip(np.abs(pr[self._elbow.joint_patches]), 0.0, 1.0)
-            return self._elbow.evaluate(Mrel, B, T, F, Fm, D, fade, self.dtype)
+            fade = 1.0 - np.clip(np.abs(pr[E.joint_patches]), 0.0, 1.0)
+            return E.evaluate(Mrel, D, self.dtype, (B, T, F, Fm), fade)
         if not forces.get(rig.model).pose_shape:
             if self._static_key != (D, rig.revision):  # these curves stay from frame to frame
                 self._static_local = self._local(np.zeros(len(rv)), D)
