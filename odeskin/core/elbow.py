@@ -407,7 +407,8 @@ class Elbow:
     # ------------------------------------------------------------ per frame
     def fast(self) -> bool:
         """Whether the next frame takes the per-joint basis (a model without a pose shape)."""
-        return not self.general and not self.rig.force_model.pose_shape
+        return (not self.general and len(self.joint_patches) > 0
+                and not self.rig.force_model.pose_shape)
 
     def evaluate(self, Mrel, D, dtype, posed=None, fade=None):
         """Skin rows (rows, M, 3) for bone motions Mrel.  posed: for the general path, the
