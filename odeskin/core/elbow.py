@@ -74,8 +74,11 @@ def _volume(Y, origin):
     Y = Y - origin[:, None, None]
     a, a2, b, b2 = Y[..., :-1, :-1], Y[..., :-1, 1:], Y[..., 1:, :-1], Y[..., 1:, 1:]
     U = a2 - b  # each quad (a, a2, b2, b) as the triangles (a, a2, b2), (a, b2, b)
-    side = (np.einsum("...irm,...irm,...irm->...", a, U[..., _P1, :, :], b2[..., _P2, :, :])
-            - np.einsum("...irm,...irm,...irm->...", a, U[..., _P2, :, :], b2[..., _P1, :, :]))
+    ux, uy, uz = U[..., 0, :, :], U[..., 1, :, :], U[..., 2, :, :]
+    vx, vy, vz = b2[..., 0, :, :], b2[..., 1, :, :], b2[..., 2, :, :]
+    side = (np.einsum("...rm,...rm->...", a[..., 0, :, :], uy * vz - uz * vy)
+            + np.einsum("...rm,...rm->...", a[..., 1, :, :], uz * vx - ux * vz)
+            + np.einsum("...rm,...rm->...", a[..., 2, :, :], ux * vy - uy * vx))
     R = Y[..., [0, -1], :]  # (..., 3, 2, M + 1)
     S = (np.einsum("...ikm,...ikm->...ik", R[..., _P1, :, :-1], R[..., _P2, :, 1:])
          - np.einsum("...ikm,...ikm->...ik", R[..., _P2, :, :-1], R[..., _P1, :, 1:]))
@@ -92,7 +95,8 @@ class _Side:
     wall: np.ndarray      # (R, M + 1): the signed distance from the plane each vertex may reach
     width: float          # the soft wall's width
     clearance: np.ndarray  # (2,): rest clearance of the skin from the parent and child bone
-    other: tuple = ()     # per bone of the joint: (R,) bool, the rows it does not carry rigidly
+    carrier: np.ndarray = None  # (R,): the bone carrying each row rigidly, -1 for none
+    groups: tuple = ()    # (bone, rows it carries, their rest centres (3, n), rest radii (n,))
 
 
 class Elbow:
@@ -198,33 +202,33 @@ class Elbow:
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
 
-    def _keep_out(self, X, f):
+    def _keep_out(self, X, Mrel, f):
         """No skin nearer a bone of a joint than BONE_CLEARANCE of its rest clearance.
 
-        A row its bone carries rigidly, and the plane step did not move, keeps its rest
-        clearance and is not tested; nor is a row whose centre is further from the bone
-        than the row's radius plus that distance."""
+        A row that one bone carries rigidly and the contact has not moved keeps its rest
+        shape: for the bone that carries it, its rest clearance, and for another bone a bound
+        from its centre and radius, so only rows that bound does not clear are tested."""
         bones = f["bones"]
         for i, s in enumerate(f["sides"]):
             Y = X[:, s.rows]
-            moved = False
+            free = f["hit"][i] | (s.carrier < 0)  # rows no longer a rigid copy of their rest
             for k in range(2):
-                cand = np.flatnonzero(s.other[k] | f["hit"][i])
-                if len(cand) == 0:
-                    continue
+                bone = self._jbones[i, k]
                 need = BONE_CLEARANCE * s.clearance[k] * f["scale"][i]
                 h, ab = bones[i, k, 0], bones[i, k, 1] - bones[i, k, 0]
                 ab2 = max(float(ab @ ab), 1e-300)
-                Z = Y[:, cand]
-                c = Z[:, :, :-1].mean(axis=2)  # (3, R)
-                e = Z - c[:, :, None]
-                rho = np.sqrt(np.einsum("irm,irm->rm", e, e).max(axis=1))
-                qc = c - h[:, None]
-                ec = qc - ab[:, None] * np.clip((ab @ qc) / ab2, 0.0, 1.0)
-                near = np.flatnonzero(np.sqrt((ec * ec).sum(axis=0)) - rho < need)
-                if len(near) == 0:
+                test = free.copy()
+                for b, rows, c0, rho in s.groups:
+                    if b == bone:
+                        continue
+                    R = Mrel[b, :3, :3]
+                    stretch = np.sqrt(np.abs(R.T @ R).sum(axis=1).max())  # >= R's largest stretch
+                    qc = R @ c0 + (Mrel[b, :3, 3] - h)[:, None]
+                    ec = qc - ab[:, None] * np.clip((ab @ qc) / ab2, 0.0, 1.0)
+                    test[rows] |= np.sqrt((ec * ec).sum(axis=0)) - stretch * rho < need
+                rows = np.flatnonzero(test)
+                if len(rows) == 0:
                     continue
-                rows = cand[near]
                 Z = Y[:, rows]
                 q = Z - h[:, None, None]
                 u = np.clip((ab @ q.reshape(3, -1)) / ab2, 0.0, 1.0)
@@ -233,9 +237,9 @@ class Elbow:
                 if dd.min() < need * need:
                     g = np.maximum(need / np.sqrt(np.maximum(dd, 1e-300)) - 1.0, 0.0)
                     Y[:, rows] = Z + e * (f["fade"][i] * g)
-                    moved = True
-            if moved and not isinstance(s.rows, slice):
-                X[:, s.rows] = Y
+                    free = free | test  # moved: tested in full for the other bone
+                    if not isinstance(s.rows, slice):
+                        X[:, s.rows] = Y
 
     # ------------------------------------------------------------ constants
     def _constants(self, D, fast):
@@ -333,7 +337,15 @@ class Elbow:
         # active rows; and for a model without a pose shape the joint patches' bases
         kind = np.where(rowj >= 0, -1 - rowj, L.patch_parent[S.row_patch])  # bone, or -1 - joint
         for i, (rows, _, _) in enumerate(sides):
-            out_sides[i].other = tuple(kind[rows] != b for b in self._jbones[i])
+            s = out_sides[i]
+            s.carrier = np.where(kind[rows] >= 0, kind[rows], -1)
+            groups = []
+            for b in np.unique(s.carrier[s.carrier >= 0]):
+                mine = np.flatnonzero(s.carrier == b)
+                c0 = Xr[rows[mine]].mean(axis=1)
+                rho = np.linalg.norm(Xr[rows[mine]] - c0[:, None], axis=2).max(axis=1)
+                groups.append((int(b), mine, c0.T.copy(), rho))
+            s.groups = tuple(groups)
         runs = []
         r = 0
         while r < nr:
@@ -496,6 +508,6 @@ class Elbow:
             XA[:, sl] += p[i] * X1s[i]
         self.pressure = p * lscale / D
         self._press(XA, f)
-        self._keep_out(XA, f)
+        self._keep_out(XA, Mrel, f)
         out[A] = XA[:, :, :-1].transpose(1, 2, 0)
         return out
