@@ -42,6 +42,11 @@ from . import beam, forces
 MAX_TANGENT_SCALE = 3.0
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
 CONTACT_REACH = 3.0  # contact acts on skin within this many joint radii of the joint
+# A vertex pushed off one bone of a joint onto the other could be pushed again (rounds), a
+# little further each time (margin); at 120 degrees on the bench limb that keeps every vertex
+# clear but folds the crease twice as often, so the default is one push per bone.
+KEEP_OUT_ROUNDS = 1
+KEEP_OUT_MARGIN = 0.0
 SECANT_ROWS = 48  # a joint's pressure is found on at most this many rows of its patch
 
 _P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
@@ -212,34 +217,61 @@ class Elbow:
         for i, s in enumerate(f["sides"]):
             Y = X[:, s.rows]
             free = f["hit"][i] | (s.carrier < 0)  # rows no longer a rigid copy of their rest
-            for k in range(2):
-                bone = self._jbones[i, k]
-                need = BONE_CLEARANCE * s.clearance[k] * f["scale"][i]
-                h, ab = bones[i, k, 0], bones[i, k, 1] - bones[i, k, 0]
-                ab2 = max(float(ab @ ab), 1e-300)
-                test = free.copy()
-                for b, rows, c0, rho in s.groups:
-                    if b == bone:
-                        continue
-                    R = Mrel[b, :3, :3]
-                    stretch = np.sqrt(np.abs(R.T @ R).sum(axis=1).max())  # >= R's largest stretch
-                    qc = R @ c0 + (Mrel[b, :3, 3] - h)[:, None]
-                    ec = qc - ab[:, None] * np.clip((ab @ qc) / ab2, 0.0, 1.0)
-                    test[rows] |= np.sqrt((ec * ec).sum(axis=0)) - stretch * rho < need
-                rows = np.flatnonzero(test)
-                if len(rows) == 0:
-                    continue
-                Z = Y[:, rows]
-                q = Z - h[:, None, None]
-                u = np.clip((ab @ q.reshape(3, -1)) / ab2, 0.0, 1.0)
-                e = q - ab[:, None, None] * u.reshape(Z.shape[1:])  # from the nearest point
-                dd = np.einsum("irm,irm->rm", e, e)
-                if dd.min() < need * need:
-                    g = np.maximum(need / np.sqrt(np.maximum(dd, 1e-300)) - 1.0, 0.0)
-                    Y[:, rows] = Z + e * (f["fade"][i] * g)
-                    free = free | test  # moved: tested in full for the other bone
-                    if not isinstance(s.rows, slice):
-                        X[:, s.rows] = Y
+            first = True
+            for _ in range(KEEP_OUT_ROUNDS):  # a vertex pushed off one bone onto the other
+                moved = np.zeros(len(free), bool)
+                for k in range(2):
+                    rows = self._near(s, i, k, Mrel, bones, f, free) if first else np.flatnonzero(last)
+                    if len(rows) and self._push(Y, rows, s, i, k, bones, f):
+                        moved[rows] = True
+                        free = free | moved  # tested in full for the other bone from now on
+                first, last = False, moved
+                if not moved.any():
+                    break
+            if not isinstance(s.rows, slice):
+                X[:, s.rows] = Y
+
+    def _near(self, s, i, k, Mrel, bones, f, free):
+        """Side s's rows that may come nearer bone k of joint i than its keep-out distance:
+        those that are not a rigid copy of their rest and the rigid rows of another bone
+        whose centre and radius do not clear it."""
+        need = BONE_CLEARANCE * s.clearance[k] * f["scale"][i]
+        h, ab = bones[i, k, 0], bones[i, k, 1] - bones[i, k, 0]
+        ab2 = max(float(ab @ ab), 1e-300)
+        test = free.copy()
+        for b, rows, c0, rho in s.groups:
+            if b == self._jbones[i, k]:
+                continue  # it carries these rows: they keep their rest clearance
+            R = Mrel[b, :3, :3]
+            stretch = np.sqrt(np.abs(R.T @ R).sum(axis=1).max())  # >= R's largest stretch
+            qc = R @ c0 + (Mrel[b, :3, 3] - h)[:, None]
+            ec = qc - ab[:, None] * np.clip((ab @ qc) / ab2, 0.0, 1.0)
+            test[rows] |= np.sqrt((ec * ec).sum(axis=0)) - stretch * rho < need
+        return np.flatnonzero(test)
+
+    @staticmethod
+    def _push(Y, rows, s, i, k, bones, f):
+        """Push the vertices of Y's rows nearer bone k of joint i than its keep-out distance
+        out to it, radially from the bone; whether any moved."""
+        need = BONE_CLEARANCE * s.clearance[k] * f["scale"][i]
+        h, ab = bones[i, k, 0], bones[i, k, 1] - bones[i, k, 0]
+        ab2 = max(float(ab @ ab), 1e-300)
+        # squared distances from the segment h + u ab, 0 <= u <= 1, as
+        # |q|^2 - 2 u (ab . q) + u^2 |ab|^2 with q = x - h, by two products
+        Z = Y[:, rows]
+        Zf = Z.reshape(3, -1)  # (a copy where Z is not contiguous)
+        w = ab @ Zf - ab @ h
+        u = np.clip(w / ab2, 0.0, 1.0)
+        dd = np.einsum("ij,ij->j", Zf, Zf) - 2.0 * (h @ Zf) + h @ h - u * (2.0 * w - u * ab2)
+        if dd.min() >= need * need:
+            return False
+        close = np.flatnonzero(dd < need * need)
+        e = Zf[:, close] - h[:, None] - ab[:, None] * u[close]  # from the nearest point
+        dist = np.sqrt((e * e).sum(axis=0))
+        out = need * (1.0 + KEEP_OUT_MARGIN)  # a little further, so alternate pushes settle
+        Zf[:, close] += e * (f["fade"][i] * np.maximum(out / np.maximum(dist, 1e-300) - 1.0, 0.0))
+        Y[:, rows] = Zf.reshape(Z.shape)
+        return True
 
     # ------------------------------------------------------------ constants
     def _constants(self, D, fast):

@@ -537,3 +537,31 @@ def test_elbow_per_joint_basis_matches_the_full_solve(bends, sub, scale, D):
         a, b = fast.evaluate(pose, D), full.evaluate(pose, D)
         assert np.abs(a - b).max() <= 1e-9 * rig.size * scale
         assert np.allclose(fast._elbow.pressure, full._elbow.pressure, rtol=1e-7, atol=1e-12)
+
+
+LIMIT = "one push per bone: a crease vertex pushed off one bone can end nearer the other"
+
+
+@pytest.mark.parametrize("degrees", [60, 90, pytest.param(120, marks=pytest.mark.xfail(strict=True, reason=LIMIT)),
+                                     pytest.param(150, marks=pytest.mark.xfail(strict=True, reason=LIMIT))])
+def test_elbow_skin_keeps_half_its_rest_clearance_from_the_joints_bones(degrees):
+    """The elbow's keep-out: no skin vertex comes nearer either bone of the joint than half
+    the skin's rest clearance from that bone (BONE_CLEARANCE)."""
+    from odeskin.core import elbow
+
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW")
+    ev = Evaluator(rig, 2)
+
+    def clearance(X, pose, b):
+        M = pose[b] @ np.linalg.inv(m[b])
+        a, z = tf.apply(M, np.array([h[b], t[b]]))
+        P = X.reshape(-1, 3)
+        u = np.clip((P - a) @ (z - a) / ((z - a) @ (z - a)), 0.0, 1.0)
+        return np.linalg.norm(P - (a + u[:, None] * (z - a)), axis=1).min()
+
+    rest = ev.evaluate(m)
+    pose = limbs.bend_pose(m, h, [0.0, np.radians(degrees)])
+    X = ev.evaluate(pose)
+    for b in (0, 1):
+        assert clearance(X, pose, b) >= elbow.BONE_CLEARANCE * clearance(rest, m, b) * (1 - 1e-9)
