@@ -542,7 +542,7 @@ def test_elbow_per_joint_basis_matches_the_full_solve(bends, sub, scale, D):
 LIMIT = "one push per bone: a crease vertex pushed off one bone can end nearer the other"
 
 
-@pytest.mark.parametrize("degrees", [60, 90, pytest.param(120, marks=pytest.mark.xfail(strict=True, reason=LIMIT)),
+@pytest.mark.parametrize("degrees", [60, 90, 115, pytest.param(120, marks=pytest.mark.xfail(strict=True, reason=LIMIT)),
                                      pytest.param(150, marks=pytest.mark.xfail(strict=True, reason=LIMIT))])
 def test_elbow_skin_keeps_half_its_rest_clearance_from_the_joints_bones(degrees):
     """The elbow's keep-out: no skin vertex comes nearer either bone of the joint than half
