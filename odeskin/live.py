@@ -2,6 +2,7 @@
 armature's evaluated pose, and the one position write."""
 from __future__ import annotations
 
+import gc
 import time
 from typing import NamedTuple
 
@@ -139,7 +140,13 @@ def _write(skin, mesh, live, pose, t0, t_read, rebuild_topology=False):
     s = skin.odeskin
     ev = live.ev
     t_solve = time.perf_counter()
-    pts = ev.evaluate(pose, stiffness(s))
+    collect = gc.isenabled()
+    gc.disable()  # a collection of Blender's many Python objects costs more than the solve
+    try:
+        pts = ev.evaluate(pose, stiffness(s))
+    finally:
+        if collect:
+            gc.enable()
     t_write = time.perf_counter()
     topology = _topology(s, ev)
     if rebuild_topology or s.topology != topology:

@@ -47,7 +47,7 @@ CONTACT_REACH = 3.0  # contact acts on skin within this many joint radii of the 
 # clear but folds the crease twice as often, so the default is one push per bone.
 KEEP_OUT_ROUNDS = 1
 KEEP_OUT_MARGIN = 0.0
-SECANT_ROWS = 48  # a joint's pressure is found on at most this many rows of its patch
+SECANT_ROWS = 24  # a joint's pressure is found on at most this many rows of its patch
 
 _P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
 
@@ -102,6 +102,13 @@ class _Side:
     clearance: np.ndarray  # (2,): rest clearance of the skin from the parent and child bone
     carrier: np.ndarray = None  # (R,): the bone carrying each row rigidly, -1 for none
     groups: tuple = ()    # (bone, rows it carries, their rest centres (3, n), rest radii (n,))
+    wall_min: np.ndarray = None  # (R,): each row's lowest wall
+
+    def subset(self, idx):
+        """The side's constants for its rows idx (for the plane step on part of it)."""
+        two = self.two[idx] if self.two is not None else None
+        return _Side(None, self.sig[idx], two if two is not None and two.any() else None,
+                     self.wall[idx], self.width, self.clearance)
 
 
 class Elbow:
@@ -190,20 +197,36 @@ class Elbow:
 
     def _press(self, X, f):
         """The plane step of the contact on X (3, rows, M + 1), in place; records the rows of
-        each side it moved in f["hit"]."""
-        J, n = f["J"], f["n"]
+        each side it moved in f["hit"].  A rigid row whose centre and radius keep it short of
+        the soft wall's onset is not touched."""
+        J, n, Mrel = f["J"], f["n"], f["Mrel"]
         f["hit"] = []
         for i, s in enumerate(f["sides"]):
             Y = X[:, s.rows]
-            dist = (n[i] @ Y.reshape(3, -1)).reshape(Y.shape[1:]) - n[i] @ J[i]
-            g = self._soft(s, dist, f["scale"][i], f["fade"][i])
-            moved = np.abs(g).max(axis=1) > 1e-12 * s.width * f["scale"][i]
+            a = s.width * f["scale"][i]
+            Jn = n[i] @ J[i]
+            test = s.carrier < 0
+            for b, rows, c0, rho in s.groups:
+                R = Mrel[b, :3, :3]
+                stretch = np.sqrt(np.abs(R.T @ R).sum(axis=1).max())  # >= R's largest stretch
+                dc = (n[i] @ R) @ c0 + (n[i] @ Mrel[b, :3, 3] - Jn)
+                test[rows] |= s.sig[rows, 0] * dc + stretch * rho - s.wall_min[rows] * f["scale"][i] > -a
+            moved = np.zeros(len(test), bool)
+            idx = np.flatnonzero(test)
+            if len(idx):
+                whole = 2 * len(idx) > len(test)
+                Z = Y if whole else Y[:, idx]
+                t = s if whole else s.subset(idx)
+                dist = (n[i] @ Z.reshape(3, -1)).reshape(Z.shape[1:]) - Jn
+                g = self._soft(t, dist, f["scale"][i], f["fade"][i])
+                hit = np.abs(g).max(axis=1) > 1e-12 * a
+                if whole:
+                    Y += n[i][:, None, None] * g
+                    moved = hit
+                else:
+                    Y[:, idx] = Z + n[i][:, None, None] * g
+                    moved[idx] = hit
             f["hit"].append(moved)
-            hit = np.flatnonzero(moved)
-            if 2 * len(hit) > len(g):
-                Y += n[i][:, None, None] * g
-            elif len(hit):
-                Y[:, hit] = Y[:, hit] + n[i][:, None, None] * g[hit]
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
 
@@ -378,6 +401,7 @@ class Elbow:
                 rho = np.linalg.norm(Xr[rows[mine]] - c0[:, None], axis=2).max(axis=1)
                 groups.append((int(b), mine, c0.T.copy(), rho))
             s.groups = tuple(groups)
+            s.wall_min = s.wall.min(axis=1)
         runs = []
         r = 0
         while r < nr:
@@ -505,7 +529,7 @@ class Elbow:
             XA = _cm(X0[A])
         lscale = np.cbrt(vscale)
         X1s = self._response(Fm, D, d, lscale)  # p is then the same for a scaled armature
-        f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade)
+        f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade, Mrel=Mrel)
         target = d["volume"] * vscale
         p = np.zeros(len(jp))
         for i, sl in enumerate(d["segs"]):
