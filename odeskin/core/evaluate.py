@@ -118,11 +118,11 @@ class Evaluator:
         if not np.isfinite(D) or D <= 0:
             raise RigError("flexural rigidity must be positive")
         J = rig.joints
+        E = self._elbow
+        if E is not None and E.fast():  # only the joints' patches are solved
+            return E.evaluate(J.motion(pose, rotations=False)[0], D, self.dtype)
         Mrel, rv = J.motion(pose)
         if rig.formulation in ("PLAIN", "ELBOW"):
-            E = self._elbow
-            if E is not None and E.fast():  # only the joints' patches are solved
-                return E.evaluate(Mrel, D, self.dtype)
             r = rig.joint_ratios(rv)
             pr, kr = rig.spread(r)
             sr = pr[L.slot_patch]

@@ -86,9 +86,10 @@ class Joints:
         self._skew_basis = E.reshape(L.n_patches, 3, 16)
 
     # ------------------------------------------------------------ motion
-    def motion(self, pose: np.ndarray):
+    def motion(self, pose: np.ndarray, rotations: bool = True):
         """Relative bone motions M_g M_r^-1 (nb, 4, 4) and joint rotation vectors (nb, 3):
-        each bone's rotation relative to its parent in the chain (row 0: zero).
+        each bone's rotation relative to its parent in the chain (row 0: zero); None for
+        the rotation vectors unless `rotations`.
 
         The per-frame entry: unscaled bones (the usual case) pass one orthonormality test,
         which NaN fails too; anything else gets the full checks.
@@ -108,7 +109,7 @@ class Joints:
             det = np.linalg.det(R)
             if np.any(np.abs(det) < 1e-12):
                 raise RigError(f"bone {int(np.argmin(np.abs(det)))} of the chain is scaled to zero")
-        return Mrel, self._rotvecs(R, Rt, rigid)
+        return Mrel, (self._rotvecs(R, Rt, rigid) if rotations else None)
 
     @staticmethod
     def _rotvecs(R, Rt, rigid: bool) -> np.ndarray:
