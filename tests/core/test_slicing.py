@@ -1,0 +1,131 @@
+"""Rings from a mesh: slicing a limb along its bone chain (odeskin.core.slicing)."""
+import numpy as np
+import pytest
+
+from odeskin.core import LayoutError, slicing
+from tests.kit import makehuman as mh
+
+R0, RADIUS, ARC = 1.0, 0.12, np.radians(80.0)  # a tube round a circular arc in the XZ plane
+
+
+def arc_tube(n_around=48, n_along=160, keep=None):
+    """A closed-ring tube of radius RADIUS round the arc x = R0 cos a, z = R0 sin a, 0 <= a <= ARC;
+    its triangles (only those whose vertices all pass `keep`)."""
+    a = np.linspace(0.0, ARC, n_along)
+    t = np.linspace(0.0, 2 * np.pi, n_around, endpoint=False)
+    A, Tt = np.meshgrid(a, t, indexing="ij")
+    rho = R0 + RADIUS * np.cos(Tt)
+    V = np.stack([rho * np.cos(A), RADIUS * np.sin(Tt), rho * np.sin(A)], axis=-1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(n_along - 1), np.arange(n_around), indexing="ij")
+    v00, v01 = i * n_around + j, i * n_around + (j + 1) % n_around
+    v10, v11 = v00 + n_around, v01 + n_around
+    T = np.concatenate([np.stack([v00, v01, v11], -1).reshape(-1, 3), np.stack([v00, v11, v10], -1).reshape(-1, 3)])
+    if keep is not None:
+        T = T[keep(V)[T].all(axis=1)]
+    return V, T
+
+
+def arc_bones(n=2):
+    a = np.linspace(0.0, ARC, n + 1)
+    pts = np.stack([R0 * np.cos(a), np.zeros_like(a), R0 * np.sin(a)], axis=1)
+    return pts[:-1], pts[1:]
+
+
+def tube_distance(P):
+    """Distance of points from the arc's centre circle (the tube's axis)."""
+    rho = np.hypot(P[..., 0], P[..., 2])
+    return np.hypot(rho - R0, P[..., 1])
+
+
+def test_rings_lie_on_the_tube_round_its_axis_evenly_and_without_twist():
+    V, T = arc_tube()
+    heads, tails = arc_bones(2)  # two straight bones: chords of the arc, off its centre line
+    res = slicing.rings_from_mesh(V, T, heads, tails, 20, 24)
+    R = res.rings
+    assert R.shape == (20, 24, 3)
+    # on the tube: the 48-gon's flats are 1 - cos(pi / 48) of the radius inside the circle, and
+    # its faces' chords along the arc sag towards the arc's centre by up to R (1 - cos(da / 2))
+    d = tube_distance(R)
+    sag = (R0 + RADIUS) * (1 - np.cos(0.5 * ARC / 159))
+    assert np.all(d <= RADIUS + sag) and np.all(d >= RADIUS * np.cos(np.pi / 48) - sag)
+    # square to the tube: each ring's points are all at one angle round the arc
+    ang = np.arctan2(R[..., 2], R[..., 0])
+    assert np.ptp(ang, axis=1).max() < np.radians(1.0)
+    # evenly by arc length round the ring
+    chords = np.linalg.norm(R - np.roll(R, -1, axis=1), axis=2)
+    assert chords.max() / chords.min() < 1.05
+    # the first points of neighbouring rings on the same side of the tube (no twist), and
+    # the rings run counter-clockwise about the direction from root to tip
+    start = R[:, 0] - R.mean(axis=1)
+    start /= np.linalg.norm(start, axis=1, keepdims=True)
+    assert np.all(np.einsum("ki,ki->k", start[:-1], start[1:]) > np.cos(np.radians(5.0)))
+    c = R.mean(axis=1)
+    axis = c[-1] - c[0]
+    turn = np.cross(R[:, 0] - c, R[:, 1] - c) @ axis
+    assert np.all(turn > 0)
+    # from near the root to near the tip
+    assert ang[0].mean() < np.radians(10.0) and ang[-1].mean() > ARC - np.radians(10.0)
+    assert "does not cut" in res.stopped or "runs out" in res.stopped  # the tube's open end
+
+
+def test_slicing_stops_where_the_limb_runs_out_of_the_sliced_part_and_says_where():
+    cut = np.radians(30.0)  # the part to slice starts 30 degrees along the arc
+    V, T = arc_tube(keep=lambda V: np.arctan2(V[:, 2], V[:, 0]) >= cut)
+    heads, tails = arc_bones(3)
+    res = slicing.rings_from_mesh(V, T, heads, tails, 12, 16)
+    ang = np.arctan2(res.rings[..., 2], res.rings[..., 0])
+    assert ang.min() >= cut
+    assert ang[0].mean() < cut + np.radians(4.0)  # the rings start just past it
+    assert "runs out" in res.stopped or "does not cut" in res.stopped
+    along = float(res.stopped.split(" of ")[0])
+    assert abs(along - R0 * cut) < 0.05  # said where (length along the chords, about the arc's)
+
+
+def test_a_mesh_the_chain_does_not_run_through_is_refused():
+    V, T = arc_tube()
+    with pytest.raises(LayoutError):
+        slicing.rings_from_mesh(V + np.array([5.0, 0.0, 0.0]), T, *arc_bones(2), 12, 16)
+    with pytest.raises(LayoutError):
+        slicing.rings_from_mesh(V, T[:0], *arc_bones(2), 12, 16)
+
+
+def _on_mesh(P, V, T, tol):
+    """For each point, whether it lies on one of the triangles (within tol)."""
+    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+    n = np.cross(b - a, c - a)
+    area2 = np.einsum("ij,ij->i", n, n)
+    ok = np.zeros(len(P), bool)
+    for k, p in enumerate(P):
+        h = np.einsum("ij,ij->i", p - a, n) / np.sqrt(area2)
+        near = np.flatnonzero(np.abs(h) < tol)
+        if len(near) == 0:
+            continue
+        q = p - a[near]
+        w1 = np.einsum("ij,ij->i", np.cross(q, c[near] - a[near]), n[near]) / area2[near]
+        w2 = np.einsum("ij,ij->i", np.cross(b[near] - a[near], q), n[near]) / area2[near]
+        ok[k] = np.any((w1 >= -1e-6) & (w2 >= -1e-6) & (w1 + w2 <= 1 + 1e-6))
+    return ok
+
+
+@pytest.mark.parametrize("chain", ["arm", "leg", "index finger"])
+def test_makehuman_limbs_slice_into_rings_on_the_body_up_to_where_they_join_it(chain):
+    body = mh.load()
+    names = {"arm": mh.ARM, "leg": mh.LEG, "index finger": mh.FINGERS[1]}[chain]
+    heads, tails = body.heads_tails(names)
+    T = body.triangles(body.chain_weight(names) >= 0.5)
+    res = slicing.rings_from_mesh(body.verts, T, heads, tails, 16, 24)
+    size = np.linalg.norm(tails[-1] - heads[0])
+    # every ring point is on the body's surface
+    assert _on_mesh(res.rings[::5].reshape(-1, 3), body.verts, T, 1e-7 * size).all()
+    # it stops at the shoulder / hip / knuckle, where the section leaves the limb's weights,
+    # a little way along the chain from its root
+    assert "runs out" in res.stopped
+    along = float(res.stopped.split(" of ")[0])
+    assert 0.0 < along < 0.25 * size
+    # the rings follow the chain: each ring's centre is near the bones
+    c = res.rings.mean(axis=1)
+    ab = tails - heads
+    u = np.clip(np.einsum("kbi,bi->kb", c[:, None] - heads, ab) / np.einsum("bi,bi->b", ab, ab), 0, 1)
+    dist = np.linalg.norm(c[:, None] - (heads + u[..., None] * ab), axis=2).min(axis=1)
+    radius = np.linalg.norm(res.rings - c[:, None], axis=2).mean(axis=1)
+    assert np.all(dist < 0.6 * radius)
