@@ -148,8 +148,10 @@ def read_rings(curve_obj, matrix_world=None, shape_key: str = "") -> np.ndarray:
 
 
 # ----------------------------------------------------------------- bones
-def bone_chain(arm_obj, root: str = "", names: str = "") -> list[str]:
-    """Bone names from root to tip: an explicit comma-separated list, or a root and its children."""
+def bone_chain(arm_obj, root: str = "", names: str = "", tip: str = "") -> list[str]:
+    """Bone names from root to tip: an explicit comma-separated list; or a root and a tip
+    bone, the tip's parents up to the root; or a root alone and its children followed (at a
+    fork, the connected child nearest the bone's tail)."""
     if arm_obj is None:
         raise InputError("no armature is set")
     if arm_obj.type != "ARMATURE":
@@ -168,6 +170,16 @@ def bone_chain(arm_obj, root: str = "", names: str = "") -> list[str]:
         root = roots[0].name
     if root not in bones:
         raise InputError(f"armature '{arm_obj.name}' has no bone '{root}'")
+    if tip:
+        if tip not in bones:
+            raise InputError(f"armature '{arm_obj.name}' has no bone '{tip}'")
+        chain, b = [], bones[tip]
+        while b is not None and b.name != root:
+            chain.append(b.name)
+            b = b.parent
+        if b is None:
+            raise InputError(f"tip bone '{tip}' is not below root bone '{root}' in the armature's hierarchy")
+        return [root] + chain[::-1]
     chain = [root]
     b = bones[root]
     while b.children:
@@ -175,6 +187,13 @@ def bone_chain(arm_obj, root: str = "", names: str = "") -> list[str]:
         b = min(b.children, key=lambda c: (not c.use_connect, np.linalg.norm(np.array(c.head_local) - tail)))
         chain.append(b.name)
     return chain
+
+
+def chain_text(chain, limit: int = 6) -> str:
+    """A bone chain for the panel and messages: 'a > b > c' (the middle elided if long)."""
+    if len(chain) > limit:
+        chain = list(chain[:limit // 2]) + ["..."] + list(chain[-(limit - limit // 2):])
+    return " > ".join(chain)
 
 
 def rest_bones(arm_obj, chain, matrix_world=None):

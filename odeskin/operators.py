@@ -4,7 +4,7 @@ from types import SimpleNamespace
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from . import bake, registry, skin as skin_mod
+from . import adapter, bake, registry, rings, skin as skin_mod
 from .core import forces
 from .errors import InputError
 from .props import FORMULATION_ITEMS, SETTINGS, model_items
@@ -30,6 +30,8 @@ class ODESKIN_OT_bind(bpy.types.Operator):
 
     armature: StringProperty(name="Armature", description="Armature object name (default: the panel's)")
     root_bone: StringProperty(name="Root Bone", description="First bone of the chain (default: the panel's)")
+    tip_bone: StringProperty(name="Tip Bone", description="Last bone of the chain (default: the panel's; "
+                                                          "empty: follow the root bone's children)")
     bones: StringProperty(name="Bone Chain", description="Comma-separated bone names, root to tip")
     curve: StringProperty(name="Rest Curves", description="Curve object name (default: the panel's)")
     model: EnumProperty(items=model_items, name="Force Model", description="Force model (default: the panel's)")
@@ -75,7 +77,7 @@ class ODESKIN_OT_bind(bpy.types.Operator):
                 if ob is None:
                     raise InputError(f"no object named '{getattr(self, name)}'")
                 setattr(p, name, ob)
-        for name in ("root_bone", "bones", "model", "formulation", "pose_shape_key",
+        for name in ("root_bone", "tip_bone", "bones", "model", "formulation", "pose_shape_key",
                      "pose_frame", "extrapolation_limit", "blend_width", "joint_reach",
                      "subdivisions"):
             if self.properties.is_property_set(name):
@@ -225,6 +227,71 @@ class ODESKIN_OT_add_pose_shape(_SkinOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild, ODESKIN_OT_bake,
+class ODESKIN_OT_rings_from_mesh(bpy.types.Operator):
+    """Slice a character mesh along a bone chain into a curve object of cross-section rings, ready to bind (the mesh is not changed)"""
+    bl_idname = "odeskin.rings_from_mesh"
+    bl_label = "Rings from Mesh"
+    bl_options = {"REGISTER", "UNDO"}
+
+    mesh: StringProperty(name="Mesh", description="Character mesh to slice (default: the selected mesh)")
+    armature: StringProperty(name="Armature", description="Armature object name (default: the panel's)")
+    root_bone: StringProperty(name="Root Bone", description="First bone of the chain (default: the panel's)")
+    tip_bone: StringProperty(name="Tip Bone", description="Last bone of the chain (default: the panel's)")
+    vertex_group: StringProperty(name="Vertex Group",
+                                 description="Slice only the faces in this vertex group (default: the faces "
+                                             "the chain's bones weight)")
+    threshold: FloatProperty(name="Weight Threshold", min=0.0, max=1.0, default=0.5,
+                             description="Least weight a face's vertices need to be sliced")
+    rings: IntProperty(name="Rings", min=4, max=512, default=24,
+                       description="Cross-section rings, spread evenly over the part that is one loop")
+    points: IntProperty(name="Points", min=3, max=1024, default=32,
+                        description="Points per ring, evenly by arc length")
+    name: StringProperty(name="Curve Name", description="Name of the new curve object (default: <mesh>.rings)")
+
+    @classmethod
+    def poll(cls, context):
+        if context.scene is None:
+            cls.poll_message_set("No scene")
+            return False
+        if context.mode not in {"OBJECT", "POSE"}:
+            cls.poll_message_set("Switch to Object or Pose Mode")
+            return False
+        return True
+
+    def execute(self, context):
+        tpl = context.scene.odeskin
+        mesh = bpy.data.objects.get(self.mesh) if self.mesh else None
+        if mesh is None and not self.mesh:
+            ob = context.active_object
+            mesh = ob if ob is not None and ob.type == "MESH" and not registry.is_skin(ob) else None
+            if mesh is None:
+                mesh = next((o for o in context.selected_objects
+                             if o.type == "MESH" and not registry.is_skin(o)), None)
+        arm = bpy.data.objects.get(self.armature) if self.armature else tpl.armature
+        root = self.root_bone or tpl.root_bone
+        tip = self.tip_bone if self.properties.is_property_set("tip_bone") else tpl.tip_bone
+        step, end = _progress(context)
+        try:
+            if self.mesh and mesh is None:
+                raise InputError(f"no object named '{self.mesh}'")
+            curve, chain, res = rings.rings_from_mesh(
+                context, mesh, arm, root, tip, self.vertex_group, self.threshold, self.rings,
+                self.points, self.name, progress=step)
+        except InputError as e:
+            self.report({"ERROR"}, f"odeskin: {e}")
+            tpl.status = f"Error: {e}"
+            return {"CANCELLED"}
+        finally:
+            end()
+        tpl.armature, tpl.curve = arm, curve
+        tpl.root_bone, tpl.tip_bone = chain[0], chain[-1]
+        where = f"; stopped at {res.stopped}" if res.stopped else ""
+        tpl.status = (f"'{curve.name}': {self.rings} rings x {self.points} points along "
+                      f"{adapter.chain_text(chain)}{where}")
+        self.report({"INFO"}, f"odeskin: {tpl.status}")
+        return {"FINISHED"}
+
+
+classes = (ODESKIN_OT_rings_from_mesh, ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild, ODESKIN_OT_bake,
            ODESKIN_OT_add_pose_shape)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -34,7 +34,7 @@ STIFFNESS_ITEMS = [
     ("DIRECT", "Rigidity", "Set the flexural rigidity D directly"),
 ]
 # settings copied from the scene template to a skin at bind time
-SETTINGS = ("armature", "root_bone", "bones", "curve", "model", "formulation", "pose_shape_curve",
+SETTINGS = ("armature", "root_bone", "tip_bone", "bones", "curve", "model", "formulation", "pose_shape_curve",
             "pose_shape_key", "pose_frame", "extrapolation_limit", "stiffness_mode",
             "youngs_modulus", "thickness", "poisson_ratio", "rigidity", "subdivisions",
             "blend_width", "joint_reach", "use_caps", "live", "single_pass", "show_forces")
@@ -69,7 +69,11 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
     armature: PointerProperty(type=bpy.types.Object, poll=_is_armature, name="Armature",
                               description="Armature whose bones drive the skin")
     root_bone: StringProperty(name="Root Bone",
-                              description="First bone of the limb; its children are followed to the tip")
+                              description="First bone of the limb; without a tip bone its children are "
+                                          "followed to the end of the hierarchy")
+    tip_bone: StringProperty(name="Tip Bone",
+                             description="Last bone of the limb (optional): the chain is the tip bone and "
+                                         "its parents up to the root bone")
     bones: StringProperty(name="Bone Chain",
                           description="Optional comma-separated bone names from root to tip "
                                       "(used instead of following the root bone's children)")

@@ -40,7 +40,7 @@ def bind(context, params, skin_name: str = "", progress=None):
         model = forces.get(params.model)
     except RigError as e:
         raise InputError(str(e)) from None
-    chain = adapter.bone_chain(arm, params.root_bone, params.bones)
+    chain = adapter.bone_chain(arm, params.root_bone, params.bones, getattr(params, "tip_bone", ""))
     _log(progress, 0.1, f"reading {len(chain)} bones and the rings of '{curve.name}'")
     dg = context.evaluated_depsgraph_get()
     heads, tails, mats = adapter.rest_bones(arm, chain, arm.evaluated_get(dg).matrix_world)
@@ -58,7 +58,7 @@ def bind(context, params, skin_name: str = "", progress=None):
                 shape = shape[::-1].copy()
             rig.set_pose_shape(shape, pose, model.id, params.extrapolation_limit)
     except (LayoutError, RigError) as e:
-        raise InputError(str(e)) from None
+        raise InputError(f"{e} (bone chain: {adapter.chain_text(chain)})") from None
     _log(progress, 0.8, "building the skin mesh")
     skin = _skin_object(context, curve, skin_name)
     s = skin.odeskin

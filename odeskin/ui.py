@@ -1,7 +1,8 @@
 """The animator's panel: View3D > Sidebar > ODE Skin."""
 import bpy
 
-from . import live, registry
+from . import adapter, live, registry
+from .errors import InputError
 from .core import forces
 
 
@@ -12,10 +13,21 @@ def _settings_ui(layout, s, bound):
     col.prop(s, "armature")
     if s.armature is not None and s.armature.type == "ARMATURE":
         col.prop_search(s, "root_bone", s.armature.data, "bones")
+        col.prop_search(s, "tip_bone", s.armature.data, "bones")
     else:
         col.prop(s, "root_bone")
+        col.prop(s, "tip_bone")
     col.prop(s, "bones")
-    col.prop(s, "curve")
+    if s.armature is not None:
+        try:
+            chain = adapter.bone_chain(s.armature, s.root_bone, s.bones, s.tip_bone)
+            col.label(text=f"Chain: {adapter.chain_text(chain)}", icon="BONE_DATA")
+        except InputError as e:
+            col.label(text=str(e), icon="ERROR")
+    row = col.row(align=True)
+    row.prop(s, "curve")
+    if not bound:
+        row.operator("odeskin.rings_from_mesh", text="", icon="MOD_MESHDEFORM")
     col.prop(s, "model")
     col.prop(s, "formulation")
     model = forces.find(s.model)
