@@ -4,7 +4,7 @@ from types import SimpleNamespace
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from . import adapter, bake, registry, rings, skin as skin_mod
+from . import adapter, bake, drive, registry, rings, skin as skin_mod
 from .core import forces
 from .errors import InputError
 from .props import FORMULATION_ITEMS, SETTINGS, model_items
@@ -292,6 +292,43 @@ class ODESKIN_OT_rings_from_mesh(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class ODESKIN_OT_drive_mesh(_SkinOperator, bpy.types.Operator):
+    """Make a character mesh follow the active skin: a Surface Deform after its Armature modifier, through a vertex group that fades to the mesh's own deformation towards the limb's root and tip"""
+    bl_idname = "odeskin.drive_mesh"
+    bl_label = "Drive Mesh"
+    bl_options = {"REGISTER", "UNDO"}
+
+    skin: StringProperty(**SKIN_NAME)
+    mesh: StringProperty(name="Mesh", description="Character mesh to drive (default: the selected mesh "
+                                                  "that is not a skin)")
+    fade_root: FloatProperty(name="Root Blend", min=0.0, max=10.0, default=1.5,
+                             description="Length, in limb radii from the first ring, over which the mesh "
+                                         "goes from its own deformation to the skin's")
+    fade_tip: FloatProperty(name="Tip Blend", min=0.0, max=10.0, default=1.0,
+                            description="Length, in limb radii before the last ring, over which the mesh "
+                                        "goes back to its own deformation")
+
+    def execute(self, context):
+        ob = self._skin(context)
+        if ob is None:
+            return {"CANCELLED"}
+        if self.mesh:
+            mesh = bpy.data.objects.get(self.mesh)
+            if mesh is None:
+                self.report({"ERROR"}, f"odeskin: no object named '{self.mesh}'")
+                return {"CANCELLED"}
+        else:
+            mesh = next((o for o in context.selected_objects
+                         if o.type == "MESH" and not registry.is_skin(o)), None)
+        mod = self._run(context, ob, lambda step: drive.drive_mesh(context, ob, mesh, self.fade_root,
+                                                                     self.fade_tip))
+        if mod is None:
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"odeskin: '{ob.name}' drives '{mesh.name}' (its modifier '{mod.name}'); "
+                              "the skin is hidden")
+        return {"FINISHED"}
+
+
 classes = (ODESKIN_OT_rings_from_mesh, ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild, ODESKIN_OT_bake,
-           ODESKIN_OT_add_pose_shape)
+           ODESKIN_OT_add_pose_shape, ODESKIN_OT_drive_mesh)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -156,7 +156,10 @@ def add_pose_shape(context, skin, model_id: str):
 
 
 def unbind(skin, keep_mesh: bool = False) -> None:
-    """Remove the rig from a skin; delete the generated object unless `keep_mesh`."""
+    """Remove the rig from a skin, and what it added to drive meshes; delete the generated
+    object unless `keep_mesh`."""
+    from . import drive
+    drive.release(skin)
     live.forget(skin.name)
     registry.forget_skins()
     if keep_mesh:

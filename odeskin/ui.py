@@ -107,6 +107,7 @@ class VIEW3D_PT_odeskin(bpy.types.Panel):
             row = layout.row(align=True)
             row.operator("odeskin.add_pose_shape", icon="SCULPTMODE_HLT")
             row.operator("odeskin.bake", icon="SHAPEKEY_DATA")
+            layout.operator("odeskin.drive_mesh", icon="MOD_MESHDEFORM")
         else:
             s = context.scene.odeskin
             layout.label(text="New skin")

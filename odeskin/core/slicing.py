@@ -300,3 +300,34 @@ def _transport(r, x0, t0, x1, t1):
     out = rL - (2 / c2) * (v2 @ rL) * v2 if c2 > 1e-300 else rL
     out = out - (out @ t1) * t1
     return out / np.linalg.norm(out)
+
+
+def limb_weights(P, rings, region=None, fade_root: float = 1.5, fade_tip: float = 1.0,
+                 reach: float = 1.3) -> np.ndarray:
+    """How much each point P (n, 3) of a character mesh follows a limb skin whose rest rings
+    are `rings` (K, M, 3), root to tip: 1 inside the limb, going smoothly to 0 within
+    fade_root radii of the first ring and fade_tip radii of the last (so the rest of the body
+    keeps its own deformation with no seam), and from reach to 2 x reach radii off the limb's
+    centre line; times `region` (n,), clipped to [0, 1], where given (the chain's weights)."""
+    P = np.asarray(P, float)
+    c = rings.mean(axis=1)
+    r = np.linalg.norm(rings - c[:, None], axis=2).mean(axis=1)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
+    a, ab = c[:-1], np.diff(c, axis=0)
+    t = np.clip(np.einsum("nki,ki->nk", P[:, None] - a, ab) / np.einsum("ki,ki->k", ab, ab), 0.0, 1.0)
+    d = np.linalg.norm(P[:, None] - (a + t[..., None] * ab), axis=2)
+    k = np.argmin(d, axis=1)
+    n = np.arange(len(P))
+    tk = t[n, k]
+    sp = s[k] + tk * (s[k + 1] - s[k])
+    rp = r[k] + tk * (r[k + 1] - r[k])
+
+    def smooth(x):
+        x = np.clip(x, 0.0, 1.0)
+        return x * x * (3.0 - 2.0 * x)
+
+    w = smooth((sp - s[0]) / (fade_root * r[0])) * smooth((s[-1] - sp) / (fade_tip * r[-1]))
+    w *= 1.0 - smooth((d[n, k] / rp - reach) / reach)
+    if region is not None:
+        w *= np.clip(np.asarray(region, float), 0.0, 1.0)
+    return w

@@ -114,3 +114,83 @@ def test_rings_from_a_mesh_without_weights_or_a_bad_chain_are_refused(human):
             bpy.ops.odeskin.rings_from_mesh(**kw, **args)
         assert msg in scene.odeskin.status  # the panel says it too
     assert len(bpy.data.objects) == n  # nothing made
+
+
+def _evaluated(ob):
+    dg = bpy.context.evaluated_depsgraph_get()
+    me = ob.evaluated_get(dg).to_mesh()
+    co = np.empty(len(me.vertices) * 3)
+    me.vertices.foreach_get("co", co)
+    ob.evaluated_get(dg).to_mesh_clear()
+    return co.reshape(-1, 3)
+
+
+@pytest.fixture
+def driven_arm(human):
+    ob, arm = human
+    scene = bpy.context.scene
+    assert bpy.ops.odeskin.rings_from_mesh(mesh=ob.name, armature=arm.name, root_bone="upperarm01.L",
+                                           tip_bone="lowerarm02.L", rings=24, points=32) == {"FINISHED"}
+    assert bpy.ops.odeskin.bind(subdivisions=3) == {"FINISHED"}
+    skin = bpy.data.objects["Human.rings.skin"]
+    assert bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh=ob.name) == {"FINISHED"}
+    return ob, arm, skin, scene
+
+
+def test_the_character_mesh_follows_the_skin_inside_the_limb_and_its_armature_elsewhere(driven_arm):
+    ob, arm, skin, scene = driven_arm
+    rest = _rest_coords(ob)
+    mod = ob.modifiers[f"ODE Skin {skin.name}"]
+    assert mod.type == "SURFACE_DEFORM" and mod.is_bound
+    assert [m.type for m in ob.modifiers] == ["ARMATURE", "SURFACE_DEFORM"]
+    assert skin.hide_get() and skin.hide_render
+    w = np.zeros(len(rest))
+    vg = ob.vertex_groups[mod.vertex_group]
+    for v in ob.data.vertices:
+        for g in v.groups:
+            if g.group == vg.index:
+                w[v.index] = g.weight
+    inside, outside = w > 0.999, w == 0.0
+    assert inside.sum() > 200 and outside.sum() > 10000
+    # at rest the mesh is as modelled
+    scene.frame_set(scene.frame_current)
+    assert np.abs(_evaluated(ob) - rest).max() < 1e-4
+    # bend the elbow: inside the limb the mesh lies on the skin, elsewhere it is its armature's
+    pb = arm.pose.bones["lowerarm01.L"]
+    pb.rotation_mode = "XYZ"
+    pb.rotation_euler = (np.radians(90.0), 0.0, 0.0)
+    bpy.context.view_layer.update()
+    scene.frame_set(scene.frame_current)
+    driven = _evaluated(ob)
+    mod.show_viewport = False
+    lbs = _evaluated(ob)
+    mod.show_viewport = True
+    assert np.abs(driven[outside] - lbs[outside]).max() < 1e-6
+    assert np.abs(driven[inside] - lbs[inside]).max() > 0.005  # the skin differs from linear blending
+    dg = bpy.context.evaluated_depsgraph_get()
+    tree = BVHTree.FromObject(skin, dg)
+    mwi = np.linalg.inv(np.array(ob.matrix_world)) @ np.array(skin.matrix_world)
+    inv = np.linalg.inv(mwi)
+    gap = [tree.find_nearest(tuple(inv[:3, :3] @ p + inv[:3, 3]))[3] for p in driven[inside][::5]]
+    assert np.percentile(gap, 95) < 0.004  # the limb's vertices ride on the skin (rings 4 cm round)
+    # no seam: where the mesh blends from the skin to its armature no edge stretches or
+    # shrinks much
+    e = np.array([tuple(ed.vertices) for ed in ob.data.edges])
+    L0 = np.linalg.norm(rest[e[:, 0]] - rest[e[:, 1]], axis=1)
+    ratio = np.linalg.norm(driven[e[:, 0]] - driven[e[:, 1]], axis=1) / L0
+    ratio_lbs = np.linalg.norm(lbs[e[:, 0]] - lbs[e[:, 1]], axis=1) / L0
+    fade = (w > 0) & (w < 1)
+    fe = fade[e[:, 0]] | fade[e[:, 1]]
+    # (measured: the blend zone's edges 0.90-1.03 of their rest length, the Armature
+    # modifier's there 0.88-1.15; the crease inside the elbow 0.09 at the least, LBS 0.16)
+    assert 0.8 < ratio[fe].min() and ratio[fe].max() < 1.25
+    assert ratio.min() > 0.05 and ratio.max() <= ratio_lbs.max()
+    # the mesh data itself is untouched, and Unbind removes what drives it
+    assert np.array_equal(_rest_coords(ob), rest) and len(ob.data.uv_layers) == 1
+    bpy.context.view_layer.objects.active = skin
+    assert bpy.ops.odeskin.unbind() == {"FINISHED"}
+    assert [m.type for m in ob.modifiers] == ["ARMATURE"] and mod_name_gone(ob)
+
+
+def mod_name_gone(ob):
+    return not any(g.name.startswith("ODE Skin ") for g in ob.vertex_groups)
