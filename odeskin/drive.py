@@ -71,6 +71,7 @@ def drive_mesh(context, skin, mesh_obj, fade_root: float = 1.5, fade_tip: float 
             bpy.ops.object.modifier_move_to_index(modifier=name, index=last_armature + 1)
     mod.target = skin
     mod.vertex_group = name
+    mod.use_sparse_bind = True  # bind data only for the vertices the skin moves
     _bind_at_rest(context, mesh_obj, mod, arm, skin)
     skin.hide_set(True)  # the mesh shows the skin now
     skin.hide_render = True

@@ -22,7 +22,7 @@ sys.path.insert(0, str(ROOT))
 
 import bpy  # noqa: E402
 
-SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
+SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg", "human")
 
 
 def enable_addon():

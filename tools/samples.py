@@ -5,6 +5,8 @@
   fingers.blend          four fingers (metacarpal + three phalanges), linear model (Fig. 1)
   horse_front_leg.blend  forearm, cannon, pastern, hoof; rest and final skins, interpolation (Fig. 2)
   horse_rear_leg.blend   thigh, gaskin, cannon, pastern; rest and adjacent skins, extrapolation (Fig. 3)
+  human.blend            the MakeHuman body (CC0) with its armature and weights: odeskin on the left
+                         arm, leg and the five fingers, driving the body's own mesh
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ sys.path.insert(0, str(ROOT))
 import bpy  # noqa: E402
 from mathutils import Vector  # noqa: E402
 
-SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
+SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg", "human")
 SKIN_COLOR = (0.80, 0.62, 0.52)
 COAT_COLOR = (0.45, 0.30, 0.20)
 
@@ -416,7 +418,110 @@ def _linear_keys(arm):
         pass
 
 
-BUILDERS = {"fingers": fingers, "horse_front_leg": horse_front_leg, "horse_rear_leg": horse_rear_leg}
+# ------------------------------------------------------------- the human
+def _key_rotation(arm, frame, name, axis_world, degrees):
+    """Key pose bone `name` at `frame` turned by `degrees` about a world-space axis (through
+    its head), as a quaternion in the bone's own space."""
+    from mathutils import Quaternion
+    bone = arm.data.bones[name]
+    R = (arm.matrix_world.to_3x3() @ bone.matrix_local.to_3x3()).normalized()
+    axis = (R.inverted() @ Vector(axis_world)).normalized()
+    pb = arm.pose.bones[name]
+    pb.rotation_mode = "QUATERNION"
+    pb.rotation_quaternion = Quaternion(axis, np.radians(degrees))
+    pb.keyframe_insert("rotation_quaternion", frame=frame)
+
+
+def _flex_axis(arm, parent, child, fallback):
+    """The world axis that bends `child` further from `parent`'s direction (their plane's
+    normal), or `fallback` crossed with the parent's direction where they are in line."""
+    bones = arm.data.bones
+    u = (bones[parent].tail_local - bones[parent].head_local).normalized()
+    f = (bones[child].tail_local - bones[child].head_local).normalized()
+    k = u.cross(f)
+    if k.length < 0.05:
+        k = u.cross(Vector(fallback))
+    return tuple(k.normalized())
+
+
+def human():
+    sys.path.insert(0, str(ROOT / "tools"))
+    import character
+    from tests.kit import makehuman as mh
+    scene = new_scene("Human")
+    body, arm = character.build(scene)
+    arm.show_in_front = True
+    chains = [("Arm", mh.ARM, 24, 32), ("Leg", mh.LEG, 28, 32)] + \
+        [(f"Finger{i + 1}", ch, 12, 16) for i, ch in enumerate(mh.FINGERS)]
+    skins = []
+    for label, chain, K, M in chains:
+        bpy.context.view_layer.objects.active = body
+        res = bpy.ops.odeskin.rings_from_mesh(mesh=body.name, armature=arm.name, root_bone=chain[0],
+                                              tip_bone=chain[-1], rings=K, points=M,
+                                              name=f"Human.{label}.rings")
+        assert res == {"FINISHED"}, res
+        curve = scene.odeskin.curve
+        curve.hide_set(True)
+        skin = bind(scene, arm, chain, curve, model="LINEAR", subdivisions=2, use_caps=False)
+        skins.append(skin)
+        assert bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh=body.name) == {"FINISHED"}
+    # the motion: elbow to 140 degrees, forearm twist, wrist, knee to 120 degrees, a fist
+    bones = arm.data.bones
+    for name in [n for ch in [mh.ARM, mh.LEG, ["wrist.L"]] + mh.FINGERS for n in ch]:
+        pb = arm.pose.bones[name]
+        pb.rotation_mode = "QUATERNION"
+        pb.keyframe_insert("rotation_quaternion", frame=1)
+    u = (bones["upperarm02.L"].tail_local - bones["upperarm02.L"].head_local).normalized()
+    f = (bones["lowerarm02.L"].tail_local - bones["lowerarm01.L"].head_local).normalized()
+    rest_elbow = np.degrees(u.angle(f))
+    _key_rotation(arm, 24, "lowerarm01.L", _flex_axis(arm, "upperarm02.L", "lowerarm01.L", (0, -1, 0)),
+                  140.0 - rest_elbow)
+    _key_rotation(arm, 24, "lowerarm02.L", tuple(f), 50.0)  # forearm twist
+    _key_rotation(arm, 24, "wrist.L", _flex_axis(arm, "upperarm02.L", "lowerarm01.L", (0, -1, 0)), 25.0)
+    thigh = (bones["upperleg02.L"].tail_local - bones["upperleg02.L"].head_local).normalized()
+    knee = tuple(thigh.cross(Vector((0.0, 1.0, 0.0))).normalized())  # the shin swings back (+Y)
+    _key_rotation(arm, 24, "lowerleg01.L", knee, -120.0)
+    across = bones["finger2-1.L"].head_local - bones["finger5-1.L"].head_local
+    for i, chain in enumerate(mh.FINGERS):
+        along = (bones[chain[-1]].tail_local - bones[chain[0]].head_local).normalized()
+        palm = across.cross(along).normalized()
+        if palm.x > 0:  # the left palm faces the body (-X)
+            palm = -palm
+        axis = tuple(along.cross(palm).normalized())
+        if i == 0:  # the thumb bends on in the plane its joints already bend in
+            axis = _flex_axis(arm, chain[0], chain[1], tuple(palm))
+        for name, deg in zip(chain, (60.0, 85.0, 55.0) if i else (10.0, 30.0, 25.0)):
+            _key_rotation(arm, 24, name, axis, deg)
+    scene.frame_start, scene.frame_end = 1, 30
+    # the views: the whole body, then the arm, the leg and the hand (camera markers)
+    setup_render(scene, (420, 420), (0.9, -2.6, 0.25), (0.1, 0.0, 0.0), 2.0)
+    whole = scene.camera
+    scene.frame_set(24)
+    posed = {n: arm.matrix_world @ arm.pose.bones[n].head
+             for n in ("upperarm01.L", "lowerarm01.L", "wrist.L", "lowerleg01.L")}
+    hand = arm.matrix_world @ arm.pose.bones["finger3-1.L"].head
+    arm_centre = (posed["upperarm01.L"] + posed["lowerarm01.L"] + posed["wrist.L"]) / 3
+    views = {"arm": (arm_centre, Vector((0.25, -1.0, 0.15)), 0.6),
+             "leg": (posed["lowerleg01.L"], Vector((1.0, 0.35, 0.0)), 1.0),
+             "hand": ((posed["wrist.L"] + hand) / 2, Vector((0.8, -1.0, 0.1)), 0.22)}
+    cams = {}
+    for name, (target, back, scale) in views.items():
+        cam = bpy.data.objects.new(f"Camera.{name}", bpy.data.cameras.new(f"Camera.{name}"))
+        scene.collection.objects.link(cam)
+        cam.data.type, cam.data.ortho_scale = "ORTHO", scale
+        cam.location = target + 2.0 * back.normalized()
+        cam.rotation_euler = (-back).to_track_quat("-Z", "Y").to_euler()
+        cams[name] = cam
+    for frame, cam in ((1, whole), (27, cams["leg"]), (28, cams["hand"]), (29, whole), (30, cams["arm"])):
+        scene.timeline_markers.new(f"view {frame}", frame=frame).camera = cam
+    label_frames(scene, [(1, "(a) rest"), (26, "(b) elbow 140, knee 120, fist"),
+                         (27, "(c) leg"), (28, "(d) hand"), (30, "(e) arm")])
+    scene.frame_set(1)
+    return scene
+
+
+BUILDERS = {"fingers": fingers, "horse_front_leg": horse_front_leg, "horse_rear_leg": horse_rear_leg,
+            "human": human}
 
 
 def build(name, out_dir):

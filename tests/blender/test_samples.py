@@ -9,7 +9,7 @@ import pytest
 import scenes
 from conftest import ENV, ROOT
 
-SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
+SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg", "human")
 
 
 def _open(name):
@@ -33,7 +33,7 @@ def test_sample_opens_bound_and_scrubs_every_frame(addon, name, capfd):
     skins = _skins(scene)
     assert skins, "no bound skin"
     expected_model = {"fingers": "LINEAR", "horse_front_leg": "INTERPOLATION",
-                      "horse_rear_leg": "EXTRAPOLATION"}[name]
+                      "horse_rear_leg": "EXTRAPOLATION", "human": "LINEAR"}[name]
     assert all(s.odeskin.model == expected_model for s in skins)
     if name == "fingers":
         assert len(skins) >= 2 and all(len(s.odeskin.bound_chain.split("\n")) == 4 for s in skins)
