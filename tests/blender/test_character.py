@@ -154,7 +154,8 @@ def test_the_character_mesh_follows_the_skin_inside_the_limb_and_its_armature_el
     assert inside.sum() > 200 and outside.sum() > 10000
     # at rest the mesh is as modelled
     scene.frame_set(scene.frame_current)
-    assert np.abs(_evaluated(ob) - rest).max() < 1e-4
+    height = np.ptp(rest[:, 2])
+    assert np.abs(_evaluated(ob) - rest).max() <= 1e-5 * height
     # bend the elbow: inside the limb the mesh lies on the skin, elsewhere it is its armature's
     pb = arm.pose.bones["lowerarm01.L"]
     pb.rotation_mode = "XYZ"
@@ -183,7 +184,7 @@ def test_the_character_mesh_follows_the_skin_inside_the_limb_and_its_armature_el
     fe = fade[e[:, 0]] | fade[e[:, 1]]
     # (measured: the blend zone's edges 0.90-1.03 of their rest length, the Armature
     # modifier's there 0.88-1.15; the crease inside the elbow 0.09 at the least, LBS 0.16)
-    assert 0.8 < ratio[fe].min() and ratio[fe].max() < 1.25
+    assert np.abs(ratio[fe] - 1).max() <= np.abs(ratio_lbs[fe] - 1).max() + 0.05
     assert ratio.min() > 0.05 and ratio.max() <= ratio_lbs.max()
     # the mesh data itself is untouched, and Unbind removes what drives it
     assert np.array_equal(_rest_coords(ob), rest) and len(ob.data.uv_layers) == 1
@@ -194,3 +195,113 @@ def test_the_character_mesh_follows_the_skin_inside_the_limb_and_its_armature_el
 
 def mod_name_gone(ob):
     return not any(g.name.startswith("ODE Skin ") for g in ob.vertex_groups)
+
+
+@pytest.mark.parametrize("chain", ["arm", "index finger"])
+def test_rings_from_the_mesh_are_closed_untwisted_and_keep_the_sections_area(human, chain):
+    from odeskin.core import slicing
+
+    ob, arm = human
+    names = {"arm": mh.ARM, "index finger": mh.FINGERS[1]}[chain]
+    M = 32
+    assert bpy.ops.odeskin.rings_from_mesh(mesh=ob.name, armature=arm.name, root_bone=names[0],
+                                           tip_bone=names[-1], rings=16, points=M) == {"FINISHED"}
+    curve = bpy.context.scene.odeskin.curve
+    assert all(sp.use_cyclic_u and len(sp.points) == M for sp in curve.data.splines)
+    R = _curve_rings(curve)
+    c = R.mean(axis=1)
+    t = np.gradient(c, axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    start = R[:, 0] - c
+    start -= np.einsum("ki,ki->k", start, t)[:, None] * t
+    start /= np.linalg.norm(start, axis=1, keepdims=True)
+    twist = np.degrees(np.arccos(np.clip(np.einsum("ki,ki->k", start[:-1], start[1:]), -1, 1)))
+    assert twist.max() <= 10.0, twist
+    # each ring's area against the mesh's own cross-section in the ring's plane
+    body = mh.load()
+    T = body.triangles(body.chain_weight(names) >= 0.5)
+    for ring in R:
+        centre = ring.mean(axis=0)
+        n = np.cross(ring[M // 4] - ring[0], ring[M // 2] - ring[0])
+        n /= np.linalg.norm(n)
+        sec = slicing.section(body.verts, T, centre, n, reach=np.ptp(ring, axis=0).max())
+        assert sec.loop is not None
+
+        def area(P):
+            q = P - P.mean(axis=0)
+            return 0.5 * np.linalg.norm(np.cross(q, np.roll(q, -1, axis=0)).sum(axis=0))
+        assert abs(area(ring) / area(sec.loop) - 1) <= 0.03
+
+
+def test_human_sample_reopens_in_a_fresh_process_scrubs_identically_renders_and_bakes(addon, tmp_path):
+    from conftest import ROOT, run_fresh
+
+    path = ROOT / "sample_blends" / "human.blend"
+    script = (
+        "import numpy as np\n"
+        "bpy.ops.wm.open_mainfile(filepath=ARGS[0])\n"
+        "sc = bpy.context.scene\n"
+        "res = {}\n"
+        "for f in (1, 12, 24):\n"
+        "    sc.frame_set(f)\n"
+        "    dg = bpy.context.evaluated_depsgraph_get()\n"
+        "    me = bpy.data.objects['Human'].evaluated_get(dg).to_mesh()\n"
+        "    co = np.empty(len(me.vertices) * 3); me.vertices.foreach_get('co', co)\n"
+        "    res[str(f)] = co.tolist()\n"
+        "print(json.dumps(res))\n")
+    a = run_fresh(script, path)
+    b = run_fresh(script, path)
+    for f in ("1", "12", "24"):
+        assert np.abs(np.array(a[f]) - np.array(b[f])).max() <= 1e-6
+    assert np.abs(np.array(a["24"]) - np.array(a["1"])).max() > 0.1  # it moves
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    scene = bpy.context.scene
+    scene.render.resolution_x = scene.render.resolution_y = 64
+    for f in (1, 24):
+        scene.frame_set(f)
+        scene.render.filepath = str(tmp_path / f"human_{f}.png")
+        bpy.ops.render.render(write_still=True)
+        assert (tmp_path / f"human_{f}.png").exists()
+    skin = bpy.data.objects["Human.Arm.rings.skin"]
+    bpy.context.view_layer.objects.active = skin
+    assert bpy.ops.odeskin.bake(frame_start=1, frame_end=3) == {"FINISHED"}
+    assert len(skin.data.shape_keys.key_blocks) >= 3
+
+
+def test_rings_from_a_chain_that_leaves_the_mesh_or_a_torn_limb_are_refused(human):
+    ob, arm = human
+    scene = bpy.context.scene
+    before = _rest_coords(ob)
+    # a chain whose bones are not in the mesh: the body moved away from its armature
+    ob.parent = None
+    ob.location = (3.0, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    with pytest.raises(RuntimeError, match="no plane across the chain"):
+        bpy.ops.odeskin.rings_from_mesh(mesh=ob.name, armature=arm.name, root_bone="upperarm01.L",
+                                        tip_bone="lowerarm02.L")
+    ob.location = (0.0, 0.0, 0.0)
+    # a torn limb: the forearm's faces cut away along its middle (a hole the sections run into)
+    body = mh.load()
+    w = body.chain_weight(mh.ARM)
+    keep = np.ones(len(body.quads), bool)
+    P = body.verts[body.quads].mean(axis=1)
+    h, t = body.heads_tails(["lowerarm01.L"])
+    d = (t[0] - h[0]) / np.linalg.norm(t[0] - h[0])
+    mid = (h[0] + t[0]) / 2
+    keep &= ~((np.abs((P - mid) @ d) < 0.02) & (w[body.quads].min(axis=1) > 0.5) & ((P - mid) @ np.array([0, 0, 1.0]) > 0))
+    me = bpy.data.meshes.new("Torn")
+    me.from_pydata(body.verts.tolist(), [], body.quads[keep].tolist())
+    torn = bpy.data.objects.new("Torn", me)
+    scene.collection.objects.link(torn)
+    for name in mh.ARM:
+        vg = torn.vertex_groups.new(name=name)
+        idx, val = body.weights[name]
+        for v in np.unique(val):
+            vg.add(idx[val == v].tolist(), float(v), "REPLACE")
+    assert bpy.ops.odeskin.rings_from_mesh(mesh="Torn", armature=arm.name, root_bone="upperarm01.L",
+                                           tip_bone="lowerarm02.L") == {"FINISHED"}
+    status = scene.odeskin.status
+    assert "runs out" in status  # it stops at the hole and says so
+    rings = _curve_rings(scene.odeskin.curve)
+    assert np.all(((rings - mid) @ d) > 0.0)  # every ring is beyond the hole, towards the tip
+    assert np.array_equal(_rest_coords(ob), before)
