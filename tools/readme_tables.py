@@ -35,6 +35,7 @@ def tables():
         "speed": (RESULTS / "speed.md").read_text().strip().replace("### ", "#### "),
         "scale": section((RESULTS / "scale.md").read_text(), "| bind", "\n\n"),
         "accuracy": (RESULTS / "accuracy.md").read_text().strip(),
+        "character": section((RESULTS / "character.md").read_text(), "#### Frame time"),
     }
 
 

@@ -1,0 +1,299 @@
+"""The MakeHuman body (sample_blends/human.blend): odeskin driving the character's own mesh
+against the Armature modifier with the MakeHuman weights (LBS and DQS), on the same mesh in
+the same process.
+
+    python bench/bench_character.py
+
+Poses: the left elbow bent 30-150 degrees (from straight), the left knee 30-120, every joint of
+the left hand's fingers 90.  Measures, on the body mesh as each deformer leaves it:
+  - limb volume change: the whole (closed) body's volume change over the limb skin's rest volume
+    (only the posed limb moves);
+  - intersecting triangle pairs among the limb's faces (faces sharing a vertex excluded);
+  - the smallest distance from the limb's posed bones to the body surface, over its rest value;
+  - how far the centre of a cross-section moves away from the bones, at most (its distance
+    from them posed, less at rest): the skin's rest rings are points on the body's triangles,
+    followed on the deformed body;
+and the frame time of the whole character, every odeskin rig live, against the Armature
+modifier alone (odeskin's rigs off and its Surface Deform modifiers disabled).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from common import ROOT, bpy, enable_addon, markdown, run_main  # noqa: F401
+from mathutils import Quaternion, Vector
+from mathutils.bvhtree import BVHTree
+
+from tests.kit import makehuman as mh
+
+ELBOW = (30, 60, 90, 120, 150)
+KNEE = (30, 60, 90, 110, 120)
+LIMBS = {"arm": ("Human.Arm.rings.skin", mh.ARM), "leg": ("Human.Leg.rings.skin", mh.LEG)}
+
+
+def open_human():
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    enable_addon()
+    scene = bpy.context.scene
+    return scene, bpy.data.objects["Human"], bpy.data.objects["HumanRig"]
+
+
+def skins(scene):
+    return [o for o in scene.objects if o.type == "MESH" and o.odeskin.is_bound]
+
+
+def evaluated(ob):
+    dg = bpy.context.evaluated_depsgraph_get()
+    e = ob.evaluated_get(dg)
+    me = e.to_mesh()
+    co = np.empty(len(me.vertices) * 3)
+    me.vertices.foreach_get("co", co)
+    e.to_mesh_clear()
+    mw = np.array(ob.matrix_world)
+    return co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
+
+
+def mode(body, name):
+    """Set the body's deformer: 'odeskin', 'LBS' or 'DQS' (the Armature modifier alone)."""
+    for m in body.modifiers:
+        if m.type == "SURFACE_DEFORM":
+            m.show_viewport = m.show_render = name == "odeskin"
+        elif m.type == "ARMATURE":
+            m.use_deform_preserve_volume = name == "DQS"
+
+
+def time_frames(scene, frames, repeat=3):
+    best = np.inf
+    for _ in range(repeat):
+        scene.frame_set(frames[-1])
+        t0 = time.perf_counter()
+        for f in frames:
+            scene.frame_set(f)
+        best = min(best, (time.perf_counter() - t0) / len(frames))
+    return best * 1000
+
+
+def turn(arm, name, axis_world, degrees):
+    bone = arm.data.bones[name]
+    R = (arm.matrix_world.to_3x3() @ bone.matrix_local.to_3x3()).normalized()
+    pb = arm.pose.bones[name]
+    pb.rotation_mode = "QUATERNION"
+    pb.rotation_quaternion = Quaternion((R.inverted() @ Vector(axis_world)).normalized(), np.radians(degrees))
+
+
+def direction(arm, name):
+    b = arm.data.bones[name]
+    return (b.tail_local - b.head_local).normalized()
+
+
+def bend(arm, parent, child, fallback):
+    u, f = direction(arm, parent), direction(arm, child)
+    k = u.cross(f)
+    if k.length < 0.05:
+        k = u.cross(Vector(fallback))
+    return k.normalized(), np.degrees(u.angle(f))
+
+
+def pose(arm, case, angle):
+    """Rest, then one joint bent to `angle` degrees from straight."""
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "QUATERNION"
+        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+    if case == "elbow":
+        k, rest = bend(arm, "upperarm02.L", "lowerarm01.L", (0, -1, 0))
+        turn(arm, "lowerarm01.L", k, angle - rest)
+    elif case == "knee":
+        thigh = direction(arm, "upperleg02.L")
+        k = thigh.cross(Vector((0.0, 1.0, 0.0))).normalized()
+        rest = np.degrees(thigh.angle(direction(arm, "lowerleg01.L")))
+        turn(arm, "lowerleg01.L", k, -(angle - rest))
+    elif case == "fingers":
+        bones = arm.data.bones
+        across = bones["finger2-1.L"].head_local - bones["finger5-1.L"].head_local
+        for i, chain in enumerate(mh.FINGERS):
+            along = (bones[chain[-1]].tail_local - bones[chain[0]].head_local).normalized()
+            palm = across.cross(along).normalized()
+            palm = -palm if palm.x > 0 else palm
+            k = along.cross(palm).normalized() if i else bend(arm, chain[0], chain[1], tuple(palm))[0]
+            for name in chain:
+                turn(arm, name, k, angle if i else angle / 3)
+    bpy.context.view_layer.update()
+
+
+def closed_volume(V, tris):
+    a, b, c = V[tris[:, 0]], V[tris[:, 1]], V[tris[:, 2]]
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def crossings(V, tris):
+    tree = BVHTree.FromPolygons([tuple(v) for v in V], [tuple(t) for t in tris], all_triangles=True)
+    return sum(1 for i, j in tree.overlap(tree) if i < j and not set(tris[i]) & set(tris[j]))
+
+
+def bone_clearance(arm, V, tris, names):
+    tree = BVHTree.FromPolygons([tuple(v) for v in V], [tuple(t) for t in tris], all_triangles=True)
+    mw = arm.matrix_world
+    best = np.inf
+    for n in names:
+        pb = arm.pose.bones[n]
+        h, t = mw @ pb.head, mw @ pb.tail
+        for s in np.linspace(0.0, 1.0, 21):
+            best = min(best, tree.find_nearest(h.lerp(t, s))[3])
+    return best
+
+
+def surface_points(V, tris, P):
+    """Each point P on the rest body as (triangle, barycentric weights)."""
+    tree = BVHTree.FromPolygons([tuple(v) for v in V], [tuple(t) for t in tris], all_triangles=True)
+    idx, bary = [], []
+    for p in P:
+        loc, _, i, _ = tree.find_nearest(tuple(p))
+        a, b, c = V[tris[i]]
+        M = np.stack([b - a, c - a], axis=1)
+        w = np.linalg.lstsq(M, np.array(loc) - a, rcond=None)[0]
+        idx.append(i)
+        bary.append((1 - w.sum(), w[0], w[1]))
+    return np.array(idx), np.array(bary)
+
+
+def centre_distance(arm, V, tris, idx, bary, K, M, names):
+    """Per ring, the distance of its centre (followed on the body) from the nearest bone."""
+    P = np.einsum("nk,nki->ni", bary, V[tris[idx]]).reshape(K, M, 3)
+    c = P.mean(axis=1)
+    mw = np.array(arm.matrix_world)
+    best = np.full(K, np.inf)
+    for n in names:
+        pb = arm.pose.bones[n]
+        h = (mw @ np.append(np.array(pb.head), 1.0))[:3]
+        t = (mw @ np.append(np.array(pb.tail), 1.0))[:3]
+        u = np.clip((c - h) @ (t - h) / ((t - h) @ (t - h)), 0, 1)
+        best = np.minimum(best, np.linalg.norm(c - (h + u[:, None] * (t - h)), axis=1))
+    return best
+
+
+def pictures(scene, body, arm):
+    """bench/results/character_bends.png: the elbow at 120 and the knee at 110 degrees, odeskin
+    and LBS, with the bones drawn inside the see-through body."""
+    import render_samples as rs
+    r = scene.render
+    r.resolution_x = r.resolution_y = 360
+    r.use_stamp = True
+    panels = []
+    for case, angle, bone in (("elbow", 120, "lowerarm01.L"), ("knee", 110, "lowerleg01.L")):
+        pose(arm, case, angle)
+        scene.frame_set(1)
+        target = arm.matrix_world @ arm.pose.bones[bone].head
+        cam = scene.camera
+        if case == "elbow":  # look along the elbow's axis, onto the plane it bends in
+            back = bend(arm, "upperarm02.L", "lowerarm01.L", (0, -1, 0))[0]
+            back = back if back.x > 0 else -back  # from outside the body
+        else:
+            back = Vector((1.0, 0.2, 0.0))
+        cam.location = target + 2.0 * back.normalized()
+        cam.rotation_euler = (-back).to_track_quat("-Z", "Y").to_euler()
+        cam.data.ortho_scale = 0.45 if case == "elbow" else 0.9
+        for m in ("odeskin", "LBS"):
+            mode(body, m)
+            r.stamp_note_text = f"{m}, {case} {angle}"
+            path = ROOT / "bench" / "results" / f"_panel_{case}_{m}.png"
+            rs.render_bones_panel(scene, 1, path)
+            panels.append(rs.read_png(path))
+            path.unlink()
+    white = np.ones((panels[0].shape[0], 6, 4), dtype=np.float32)
+    row = [panels[0]]
+    for p in panels[1:]:
+        row += [white, p]
+    rs.write_png(ROOT / "bench" / "results" / "character_bends.png", np.concatenate(row, axis=1))
+    for m in scene.timeline_markers:
+        m.camera = None
+
+
+def main(argv=None):
+    scene, body, arm = open_human()
+    out = ["### The MakeHuman body: odeskin driving the character's mesh against the Armature modifier",
+           ""]
+    # --- frame time: the sample's animation, every rig live, against the Armature modifier alone
+    frames = list(range(scene.frame_start, scene.frame_end + 1))
+    mode(body, "odeskin")
+    t_ode = time_frames(scene, frames)
+    live = [(s, s.odeskin.live) for s in skins(scene)]
+    for s, _ in live:
+        s.odeskin.live = False
+    mode(body, "LBS")
+    t_arm = time_frames(scene, frames)
+    for s, was in live:
+        s.odeskin.live = was
+    out += ["#### Frame time of the whole character, ms (frame_set, best of 3 runs of the sample's "
+            f"{len(frames)} frames)", "",
+            markdown(["body vertices", "odeskin rigs", "Armature modifier alone",
+                      "odeskin (every rig live, driving the mesh)", "ratio"],
+                     [[f"{len(body.data.vertices):,}", len(live), f"{t_arm:.2f}", f"{t_ode:.2f}",
+                       f"{t_ode / t_arm:.2f}"]]), ""]
+    # --- the shape of the limbs
+    if arm.animation_data:
+        arm.animation_data.action = None
+    scene.frame_set(1)
+    pose(arm, "rest", 0)
+    mode(body, "odeskin")
+    body.data.calc_loop_triangles()
+    tris = np.array([tuple(t.vertices) for t in body.data.loop_triangles])
+    rest = evaluated(body)
+    rest_volume = closed_volume(rest, tris)
+    limb = {}
+    for key, (skin_name, names) in LIMBS.items():
+        skin = bpy.data.objects[skin_name]
+        from odeskin import live as odelive
+        rig = odelive.evaluator(skin).rig
+        R = rig.rest_rings
+        K, M = R.shape[:2]
+        c = R.mean(axis=1)
+        caps = np.concatenate([[c[0]], [c[-1]]])
+        # the skin tube's rest volume: its side and two centroid fans
+        V = np.vstack([R.reshape(-1, 3), caps])
+        quads = [(k * M + m, k * M + (m + 1) % M, (k + 1) * M + (m + 1) % M, (k + 1) * M + m)
+                 for k in range(K - 1) for m in range(M)]
+        t = [(a, b, cc) for a, b, cc, d in quads] + [(a, cc, d) for a, b, cc, d in quads]
+        t += [(K * M, (m + 1) % M, m) for m in range(M)]
+        t += [(K * M + 1, (K - 1) * M + m, (K - 1) * M + (m + 1) % M) for m in range(M)]
+        vol = abs(closed_volume(V, np.array(t)))
+        w = mh.load().chain_weight(names)
+        faces = tris[(w[tris] > 0.05).any(axis=1)]
+        idx, bary = surface_points(rest, tris, R.reshape(-1, 3))
+        limb[key] = dict(names=names, volume=vol, faces=faces, idx=idx, bary=bary, K=K, M=M,
+                         clearance=bone_clearance(arm, rest, tris, names),
+                         centres=centre_distance(arm, rest, tris, idx, bary, K, M, names))
+    cases = [("elbow", a, "arm") for a in ELBOW] + [("knee", a, "leg") for a in KNEE] + [("fingers", 90, None)]
+    rows = {m: [] for m in ("odeskin", "LBS", "DQS")}
+    for case, angle, key in cases:
+        pose(arm, case, angle)
+        for m in rows:
+            mode(body, m)
+            scene.frame_set(1)
+            V = evaluated(body)
+            if key is None:  # the hand: crossings among the fingers' faces only
+                w = mh.load().chain_weight([n for ch in mh.FINGERS for n in ch])
+                faces = tris[(w[tris] > 0.05).any(axis=1)]
+                rows[m].append((case, angle, "", crossings(V, faces), "", ""))
+                continue
+            L = limb[key]
+            dv = (closed_volume(V, tris) - rest_volume) / L["volume"]
+            rows[m].append((case, angle, f"{100 * dv:+.1f} %", crossings(V, L["faces"]),
+                            f"{bone_clearance(arm, V, tris, L['names']) / L['clearance']:.2f}",
+                            f"{1000 * (centre_distance(arm, V, tris, L['idx'], L['bary'], L['K'], L['M'], L['names']) - L['centres']).max():.0f}"))
+    pictures(scene, body, arm)
+    mode(body, "odeskin")
+    header = ["pose", "bend (deg)", "limb volume change", "intersecting pairs",
+              "bone-to-skin distance / rest", "largest move of a ring centre away from the bones (mm)"]
+    for m, label in (("odeskin", "odeskin (Elbow, the default), driving the body's mesh"),
+                     ("LBS", "Armature modifier, MakeHuman weights (LBS)"),
+                     ("DQS", "Armature modifier, MakeHuman weights, Preserve Volume (DQS)")):
+        out += [f"#### {label}", "", markdown(header, rows[m]), ""]
+    text = "\n".join(out)
+    print(text)
+    (ROOT / "bench" / "results" / "character.md").write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    run_main(main)
