@@ -189,6 +189,20 @@ def bone_chain(arm_obj, root: str = "", names: str = "", tip: str = "") -> list[
     return chain
 
 
+def group_weights(mesh_obj, groups) -> np.ndarray | None:
+    """Per vertex of mesh_obj, the sum of its weights in the vertex groups named `groups`;
+    None if it has none of them."""
+    index = {vg.index for vg in mesh_obj.vertex_groups if vg.name in set(groups)}
+    if not index:
+        return None
+    w = np.zeros(len(mesh_obj.data.vertices))
+    for v in mesh_obj.data.vertices:
+        for g in v.groups:
+            if g.group in index:
+                w[v.index] += g.weight
+    return w
+
+
 def chain_text(chain, limit: int = 6) -> str:
     """A bone chain for the panel and messages: 'a > b > c' (the middle elided if long)."""
     if len(chain) > limit:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from . import live
+from . import adapter, live
 from .core import slicing
 from .errors import InputError
 
@@ -19,18 +19,6 @@ PREFIX = "ODE Skin "  # of the modifier and the vertex group made for a skin
 
 def names(skin) -> str:
     return f"{PREFIX}{skin.name}"
-
-
-def _chain_weight(mesh_obj, chain) -> np.ndarray | None:
-    index = {vg.index for vg in mesh_obj.vertex_groups if vg.name in set(chain)}
-    if not index:
-        return None
-    w = np.zeros(len(mesh_obj.data.vertices))
-    for v in mesh_obj.data.vertices:
-        for g in v.groups:
-            if g.group in index:
-                w[v.index] += g.weight
-    return w
 
 
 def drive_mesh(context, skin, mesh_obj, fade_root: float = 1.5, fade_tip: float = 1.0):
@@ -52,7 +40,8 @@ def drive_mesh(context, skin, mesh_obj, fade_root: float = 1.5, fade_tip: float 
     rings = ev.rig.rest_rings @ inv[:3, :3].T + inv[:3, 3]  # the rest rings in the mesh's space
     co = np.empty(len(mesh_obj.data.vertices) * 3)
     mesh_obj.data.vertices.foreach_get("co", co)
-    w = slicing.limb_weights(co.reshape(-1, 3), rings, _chain_weight(mesh_obj, chain), fade_root, fade_tip)
+    w = slicing.limb_weights(co.reshape(-1, 3), rings, adapter.group_weights(mesh_obj, chain),
+                             fade_root, fade_tip)
     if not np.any(w > 0):
         raise InputError(f"no vertex of '{mesh_obj.name}' is inside the skin '{skin.name}'")
     name = names(skin)

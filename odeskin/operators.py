@@ -22,6 +22,17 @@ def _progress(context):
     return step, wm.progress_end
 
 
+def _scene_in_object_or_pose_mode(cls, context, doing: str) -> bool:
+    """The poll of the operators that read objects: a scene, in Object or Pose Mode."""
+    if context.scene is None:
+        cls.poll_message_set("No scene")
+        return False
+    if context.mode not in {"OBJECT", "POSE"}:
+        cls.poll_message_set(f"Switch to Object or Pose Mode {doing}")
+        return False
+    return True
+
+
 class ODESKIN_OT_bind(bpy.types.Operator):
     """Bind a skin to armature bones: compute key rings, weights and force fields, and build the skin mesh"""
     bl_idname = "odeskin.bind"
@@ -54,13 +65,7 @@ class ODESKIN_OT_bind(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        if context.scene is None:
-            cls.poll_message_set("No scene")
-            return False
-        if context.mode not in {"OBJECT", "POSE"}:
-            cls.poll_message_set("Switch to Object or Pose Mode to bind")
-            return False
-        return True
+        return _scene_in_object_or_pose_mode(cls, context, "to bind")
 
     def _params(self, context):
         tpl = context.scene.odeskin
@@ -250,13 +255,7 @@ class ODESKIN_OT_rings_from_mesh(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        if context.scene is None:
-            cls.poll_message_set("No scene")
-            return False
-        if context.mode not in {"OBJECT", "POSE"}:
-            cls.poll_message_set("Switch to Object or Pose Mode")
-            return False
-        return True
+        return _scene_in_object_or_pose_mode(cls, context, "to slice a mesh")
 
     def execute(self, context):
         tpl = context.scene.odeskin

@@ -23,19 +23,6 @@ def _mesh_arrays(mesh_obj):
     return V, tri.reshape(-1, 3)
 
 
-def _weights(mesh_obj, groups) -> np.ndarray:
-    """Per vertex, the sum of its weights in the vertex groups named `groups`."""
-    index = {vg.index for vg in mesh_obj.vertex_groups if vg.name in set(groups)}
-    w = np.zeros(len(mesh_obj.data.vertices))
-    if not index:
-        return w
-    for v in mesh_obj.data.vertices:
-        for g in v.groups:
-            if g.group in index:
-                w[v.index] += g.weight
-    return w
-
-
 def rings_from_mesh(context, mesh_obj, arm, root: str, tip: str, vertex_group: str = "",
                     threshold: float = 0.5, n_rings: int = 24, n_points: int = 32,
                     name: str = "", progress=None):
@@ -57,10 +44,10 @@ def rings_from_mesh(context, mesh_obj, arm, root: str, tip: str, vertex_group: s
     if vertex_group:
         if vertex_group not in mesh_obj.vertex_groups:
             raise InputError(f"'{mesh_obj.name}' has no vertex group '{vertex_group}'")
-        w = _weights(mesh_obj, [vertex_group])
+        w = adapter.group_weights(mesh_obj, [vertex_group])
     else:
-        w = _weights(mesh_obj, chain)
-        if not w.any():
+        w = adapter.group_weights(mesh_obj, chain)
+        if w is None or not w.any():
             raise InputError(f"'{mesh_obj.name}' has no vertex groups named after the bones "
                              f"{adapter.chain_text(chain)}: paint weights or choose a vertex group")
     T = T[(w[T] >= threshold).all(axis=1)]
