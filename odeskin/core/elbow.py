@@ -26,7 +26,9 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   it, so a side that did not pass through itself still does not, the two sides keep a small
   gap, and skin nearer the plane at rest than the width keeps that room.  It acts on rigid
   rows too: from about 113 degrees the rigid inner sides of the two bones would meet.  The
-  bones' keep-out follows the plane step, once the pressure is known.
+  bones' keep-out follows the plane step, once the pressure is known: one push off each bone
+  of the joint (pushing again, off the other bone, until both clear keeps every vertex clear
+  at 120 degrees on the bench limb but folds the crease twice as often).
 
 With a model that has a pose shape, the tangent lengthening, the pressure and the contact fade
 out as the joint's ratio goes from 0 to 1, so the rest, final and adjacent shapes come back exactly.
@@ -42,11 +44,6 @@ from . import beam, forces
 MAX_TANGENT_SCALE = 3.0
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
 CONTACT_REACH = 3.0  # contact acts on skin within this many joint radii of the joint
-# A vertex pushed off one bone of a joint onto the other could be pushed again (rounds), a
-# little further each time (margin); at 120 degrees on the bench limb that keeps every vertex
-# clear but folds the crease twice as often, so the default is one push per bone.
-KEEP_OUT_ROUNDS = 1
-KEEP_OUT_MARGIN = 0.0
 SECANT_ROWS = 24  # a joint's pressure is found on at most this many rows of its patch
 
 _P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
@@ -240,17 +237,11 @@ class Elbow:
         for i, s in enumerate(f["sides"]):
             Y = X[:, s.rows]
             free = f["hit"][i] | (s.carrier < 0)  # rows no longer a rigid copy of their rest
-            first = True
-            for _ in range(KEEP_OUT_ROUNDS):  # a vertex pushed off one bone onto the other
-                moved = np.zeros(len(free), bool)
-                for k in range(2):
-                    rows = self._near(s, i, k, Mrel, bones, f, free) if first else np.flatnonzero(last)
-                    if len(rows) and self._push(Y, rows, s, i, k, bones, f):
-                        moved[rows] = True
-                        free = free | moved  # tested in full for the other bone from now on
-                first, last = False, moved
-                if not moved.any():
-                    break
+            for k in range(2):
+                rows = self._near(s, i, k, Mrel, bones, f, free)
+                if len(rows) and self._push(Y, rows, s, i, k, bones, f):
+                    free = free.copy()
+                    free[rows] = True  # moved: tested in full for the other bone
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
 
@@ -291,8 +282,7 @@ class Elbow:
         close = np.flatnonzero(dd < need * need)
         e = Zf[:, close] - h[:, None] - ab[:, None] * u[close]  # from the nearest point
         dist = np.sqrt((e * e).sum(axis=0))
-        out = need * (1.0 + KEEP_OUT_MARGIN)  # a little further, so alternate pushes settle
-        Zf[:, close] += e * (f["fade"][i] * np.maximum(out / np.maximum(dist, 1e-300) - 1.0, 0.0))
+        Zf[:, close] += e * (f["fade"][i] * np.maximum(need / np.maximum(dist, 1e-300) - 1.0, 0.0))
         Y[:, rows] = Zf.reshape(Z.shape)
         return True
 
