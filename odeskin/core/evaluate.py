@@ -78,27 +78,28 @@ class Evaluator:
             return (A @ X.reshape(len(X), -1)).reshape(nr, M, 3).transpose(0, 2, 1)
 
         parts = [cm(self.Hm, rig.key_pos) + cm(self.Hd, rig.key_tan), cm(self.Ag, rig.rest_force)]
-        joints = []
+        joints = []  # (pose shape, joint) of each pair of parts
         nb = len(rig.rest_pose)
-        for j in range(nb if rig.force_model.pose_shape else 0):  # no differences without one
-            e = np.zeros(nb)
-            e[j] = 1.0
-            pr, kr = rig.spread(e)
-            if not np.any(kr) and not np.any(pr):
-                continue
-            sr = pr[L.slot_patch]
-            parts.append(cm(self.Hm, kr[:, None, None] * rig.d_key_pos)
-                         + cm(self.Hd, kr[:, None, None] * rig.d_key_tan))
-            parts.append(cm(self.Ag, sr[:, None, None] * rig.d_force))
-            joints.append(j)
+        for k, (dk, dt, df) in enumerate(rig.differences()):  # none without a pose shape
+            for j in range(nb):
+                e = np.zeros(nb)
+                e[j] = 1.0
+                pr, kr = rig.spread(e)
+                if not np.any(kr) and not np.any(pr):
+                    continue
+                sr = pr[L.slot_patch]
+                parts.append(cm(self.Hm, kr[:, None, None] * dk) + cm(self.Hd, kr[:, None, None] * dt))
+                parts.append(cm(self.Ag, sr[:, None, None] * df))
+                joints.append((k, j))
         basis = np.zeros((len(parts), nr, 4, M), dtype=self.dtype)
         for i, part in enumerate(parts):
             basis[i, :, :3] = part
         basis[0, :, 3] = 1.0
-        return basis.reshape(len(parts), -1), np.array(joints, dtype=int)
+        return basis.reshape(len(parts), -1), np.array(joints, dtype=int).reshape(-1, 2)
 
-    def _local(self, r, D):
-        """Local curves (rows, 4, points), homogeneous, for joint ratios r and rigidity D."""
+    def _local(self, W, D):
+        """Local curves (rows, 4, points), homogeneous, for the pose shapes' weights per joint
+        W (S, nb) and rigidity D."""
         rig = self.rig
         key = (rig.model, rig.revision)
         if self._basis is None or self._basis[0] != key:  # built once per bound pose shape
@@ -106,8 +107,9 @@ class Evaluator:
         _, basis, joints = self._basis
         c = np.empty(len(basis), dtype=self.dtype)
         c[0], c[1] = 1.0, 1.0 / D
-        c[2::2] = r[joints]
-        c[3::2] = r[joints] / D
+        w = W[joints[:, 0], joints[:, 1]] if len(joints) else np.zeros(0)
+        c[2::2] = w
+        c[3::2] = w / D
         return (c @ basis).reshape(self.n_rows, 4, self.M)
 
     def evaluate(self, pose, D: float | None = None) -> np.ndarray:
@@ -123,25 +125,30 @@ class Evaluator:
             return E.evaluate(J.motion(pose, rotations=False)[0], D, self.dtype)
         Mrel, rv = J.motion(pose)
         if rig.formulation in ("PLAIN", "ELBOW"):
-            r = rig.joint_ratios(rv)
-            pr, kr = rig.spread(r)
-            sr = pr[L.slot_patch]
+            key_pos, key_tan, force = rig.key_pos, rig.key_tan, rig.rest_force
+            share = np.zeros(L.n_patches)  # how much of the pose shapes each patch shows
+            for w, (dk, dt, df) in zip(rig.shape_weights(rv), rig.differences()):
+                pr, kr = rig.spread(w)
+                key_pos = key_pos + kr[:, None, None] * dk
+                key_tan = key_tan + kr[:, None, None] * dt
+                force = force + pr[L.slot_patch][:, None, None] * df
+                share += np.abs(pr)
             kb = L.key_bone
-            B = tf.apply(Mrel[kb], rig.key_pos + kr[:, None, None] * rig.d_key_pos)
-            T = tf.rotate(Mrel[kb, :3, :3], rig.key_tan + kr[:, None, None] * rig.d_key_tan)
+            B = tf.apply(Mrel[kb], key_pos)
+            T = tf.rotate(Mrel[kb, :3, :3], key_tan)
             Fm = J.force_matrices(Mrel)
-            F = tf.rotate(Fm, rig.rest_force + sr[:, None, None] * rig.d_force)
+            F = tf.rotate(Fm, force)
             if E is None:
                 return self._solve(B, T, F, D)
-            fade = 1.0 - np.clip(np.abs(pr[E.joint_patches]), 0.0, 1.0)
+            fade = 1.0 - np.clip(share[E.joint_patches], 0.0, 1.0)
             return E.evaluate(Mrel, D, self.dtype, (B, T, F, Fm), fade)
         if not forces.get(rig.model).pose_shape:
             if self._static_key != (D, rig.revision):  # these curves stay from frame to frame
-                self._static_local = self._local(np.zeros(len(rv)), D)
+                self._static_local = self._local(np.zeros((0, len(rv))), D)
                 self._static_key = (D, rig.revision)
             local_h = self._static_local
         else:
-            local_h = self._local(rig.joint_ratios(rv), D)
+            local_h = self._local(rig.shape_weights(rv), D)
         # frame of every row: C @ G, C holding (1, sin, 1 - cos, w) in the row's patch block
         G, phi = J.frame_maps(Mrel, rv)
         ang = self.row_w * phi[self.sampling.row_patch]
@@ -160,8 +167,9 @@ class Evaluator:
         rig = self.rig
         L, J = rig.layout, rig.joints
         Mrel, rv = J.motion(pose)
-        pr, _ = rig.ratios(rv)
-        F_local = rig.rest_force + pr[L.slot_patch][:, None, None] * rig.d_force
+        F_local = rig.rest_force
+        for w, (_, _, df) in zip(rig.shape_weights(rv), rig.differences()):
+            F_local = F_local + rig.spread(w)[0][L.slot_patch][:, None, None] * df
         if rig.formulation == "JOINT_FRAME":
             R, _ = J.slot_frames(Mrel, rv)
         else:

@@ -38,6 +38,7 @@ class ForceModel:
     description: str        # tooltip
     pose_shape: str = ""    # the pose shape it needs ("final", "adjacent"), "" for none
     uses_limit: bool = False  # whether the user's Limit caps the ratio
+    several: bool = False   # it takes any number of sculpted poses (see piecewise_weights)
     # ratio(r, limit): the share of dP applied at r = theta / theta_s per joint (r >= 0 when
     # the joint bends towards the pose shape); limit is the user's Limit (0 = none)
     ratio: Callable[[np.ndarray, float], np.ndarray] = _no_ratio
@@ -102,6 +103,43 @@ EXTRAPOLATION = add(ForceModel(
     "up to the Limit; needs an adjacent pose shape",
     pose_shape="adjacent", uses_limit=True,
     ratio=lambda r, limit: np.clip(r, 0.0, limit if limit > 0 else np.inf)))
+
+SEVERAL_POSES = add(ForceModel(
+    "SEVERAL_POSES", 3, "Several Poses",
+    "Go through any number of sculpted pose shapes: between neighbouring poses the force field "
+    "blends by each joint's angle (paper eq. 2, piecewise), past the last it goes on up to the "
+    "Limit; needs one or more sculpted pose shapes",
+    pose_shape="sculpted", uses_limit=True, several=True))
+
+
+def piecewise_weights(theta: np.ndarray, knots: np.ndarray, limit: float = 0.0) -> np.ndarray:
+    """Weights (S, n) of S sculpted poses at joint angles theta (n,), each pose at its signed
+    angle knots (S,) of the joint (rest is the knot 0 with no weight): piecewise linear between
+    neighbouring knots, 1 at a pose's own knot; past the outermost knot on a side the last
+    piece goes on (extrapolation) up to `limit` times that knot's angle (0 = no limit); on a
+    side with no pose, 0.  Poses that do not bend the joint (|knot| < MIN_SHAPE_ANGLE) weigh 0."""
+    theta = np.asarray(theta, float)
+    knots = np.asarray(knots, float)
+    W = np.zeros((len(knots), len(theta)))
+    used = np.flatnonzero(np.abs(knots) >= MIN_SHAPE_ANGLE)
+    for side in (1.0, -1.0):
+        mine = used[side * knots[used] > 0]
+        if len(mine) == 0:
+            continue
+        order = mine[np.argsort(side * knots[mine])]
+        x = np.concatenate([[0.0], side * knots[order]])  # 0 = rest, then the poses outwards
+        t = side * theta
+        on = t > 0
+        if limit > 0:
+            t = np.minimum(t, limit * x[-1])
+        i = np.clip(np.searchsorted(x, t, side="right") - 1, 0, len(x) - 2)  # the piece
+        f = (t - x[i]) / (x[i + 1] - x[i])  # past the last knot: f > 1 (extrapolated)
+        for n in np.flatnonzero(on):
+            if i[n] + 1 < len(x):
+                W[order[i[n]], n] += f[n]          # the knot at the piece's outer end
+            if i[n] >= 1:
+                W[order[i[n] - 1], n] += 1 - f[n]  # the inner end (rest has no weight)
+    return W
 
 
 def signed_ratios(rv: np.ndarray, axis: np.ndarray, theta: np.ndarray) -> np.ndarray:

@@ -38,6 +38,10 @@ class Rig:
     d_force: np.ndarray = field(init=False, repr=False)    # dP, in the bones' local frames
     joint_axis: np.ndarray = field(init=False, repr=False)   # (nb, 3) at the pose shape
     joint_theta: np.ndarray = field(init=False, repr=False)  # (nb,) theta_s per joint
+    # the Several Poses model: the second and later pose shapes' differences (the first is in
+    # d_key_pos, d_key_tan, d_force), and every shape's signed angle about joint_axis
+    more: list = field(init=False, repr=False, default_factory=list)
+    shape_theta: np.ndarray = field(init=False, repr=False, default=None)  # (S, nb)
     revision: int = field(init=False, default=0)  # counts set_pose_shape() calls (caches)
 
     # ------------------------------------------------------------------ bind
@@ -86,16 +90,16 @@ class Rig:
     def set_pose_shape(self, rings, pose, model: str, limit: float = 0.0) -> None:
         """The skin sculpted at a known pose: the final pose shape (interpolation) or the
         adjacent pose shape (extrapolation), or whatever `model`'s table entry asks for."""
-        fm = forces.get(model)
-        if not fm.pose_shape:
-            raise RigError(f"the {fm.name.lower()} model uses no pose shape")
+        self.set_pose_shapes([(rings, pose)], model, limit)
+
+    def _difference(self, fm, rings, pose):
+        """A pose shape's differences from rest in the bones' local frames, and its joints'
+        rotation axes and angles."""
         rings = patches.check_rings(rings)
         if rings.shape != self.rest_rings.shape:
             raise RigError(
                 f"the {fm.pose_shape} pose shape has {rings.shape[0]} rings x {rings.shape[1]} "
                 f"points, the rest shape {self.rest_rings.shape[0]} x {self.rest_rings.shape[1]}")
-        if len(self.rest_pose) < 2:
-            raise RigError(f"the {fm.name.lower()} model needs at least two bones")
         L, J = self.layout, self.joints
         Mrel, rv = J.motion(pose)
         theta = np.linalg.norm(rv, axis=1)
@@ -117,14 +121,65 @@ class Rig:
             R, t = J.slot_frames(Mrel, rv)
             P_loc = tf.rotate(np.linalg.inv(R), rings[L.slot_ring] - t[:, None, :])
             F_loc = self.invert(P_loc, B_loc, T_loc)
-        self.d_key_pos = B_loc - self.key_pos
-        self.d_key_tan = T_loc - self.key_tan
-        self.d_force = F_loc - self.rest_force
-        self.joint_axis = axis
-        self.joint_theta = theta
+        return (B_loc - self.key_pos, T_loc - self.key_tan, F_loc - self.rest_force), rv, axis, theta
+
+    def set_pose_shapes(self, shapes, model: str, limit: float = 0.0) -> None:
+        """Pose shapes [(rings, pose), ...] for `model`: one for a model with a pose shape,
+        one or more for Several Poses (each exact at its pose)."""
+        fm = forces.get(model)
+        if not fm.pose_shape:
+            raise RigError(f"the {fm.name.lower()} model uses no pose shape")
+        if len(self.rest_pose) < 2:
+            raise RigError(f"the {fm.name.lower()} model needs at least two bones")
+        if not shapes:
+            raise RigError(f"the {fm.name.lower()} model needs a {fm.pose_shape} pose shape")
+        if len(shapes) > 1 and not fm.several:
+            raise RigError(f"the {fm.name.lower()} model takes one pose shape, not {len(shapes)}")
+        done = [self._difference(fm, rings, pose) for rings, pose in shapes]
+        rvs = np.stack([d[1] for d in done])
+        thetas = np.stack([d[3] for d in done])
+        # one axis per joint: that of the pose that bends the joint most; each pose's angle
+        # about it, signed
+        most = np.argmax(thetas, axis=0)
+        axis = np.stack([done[most[j]][2][j] for j in range(thetas.shape[1])])
+        shape_theta = np.einsum("sji,ji->sj", rvs, axis)
+        if fm.several:
+            for j in range(thetas.shape[1]):
+                a = shape_theta[:, j][np.abs(shape_theta[:, j]) >= forces.MIN_SHAPE_ANGLE]
+                if len(np.unique(np.round(a, 6))) != len(a):
+                    raise RigError(f"two pose shapes bend joint {j} by the same angle: "
+                                   "give each pose a different bend")
+        (self.d_key_pos, self.d_key_tan, self.d_force), _, _, _ = done[0]
+        self.more = [d[0] for d in done[1:]]
+        self.joint_axis = done[0][2] if not fm.several else axis
+        self.joint_theta = done[0][3] if not fm.several else np.abs(shape_theta).max(axis=0)
+        self.shape_theta = shape_theta if fm.several else None
         self.model = model
         self.limit = float(limit)
         self.revision += 1
+
+    def differences(self):
+        """The pose shapes' differences [(d_key_pos, d_key_tan, d_force), ...] ([] without)."""
+        if not forces.get(self.model).pose_shape:
+            return []
+        return [(self.d_key_pos, self.d_key_tan, self.d_force)] + list(self.more)
+
+    def shape_weights(self, rv: np.ndarray) -> np.ndarray:
+        """Each pose shape's weight per joint (S, nb) for joint rotation vectors rv."""
+        fm = forces.get(self.model)
+        if not fm.pose_shape:
+            return np.zeros((0, len(rv)))
+        if not fm.several:
+            return self.joint_ratios(rv)[None]
+        angle = (rv * self.joint_axis).sum(axis=1)
+        W = np.stack([forces.piecewise_weights(angle[j:j + 1], self.shape_theta[:, j], self.limit)[:, 0]
+                      for j in range(len(rv))], axis=1)
+        # a joint no pose bends follows the most bent one (as with one pose shape)
+        bent = np.abs(self.shape_theta).max(axis=0) >= forces.MIN_SHAPE_ANGLE
+        if bent.any():
+            lead = int(np.argmax(np.abs(self.shape_theta).max(axis=0)))
+            W[:, ~bent] = W[:, lead][:, None]
+        return W
 
     def joint_ratios(self, rv: np.ndarray) -> np.ndarray:
         """The model's ratio per joint for joint rotation vectors rv (zero without a pose shape)."""
@@ -163,6 +218,10 @@ class Rig:
             "rest_force": self.rest_force, "key_tan": self.key_tan,
             "d_key_pos": self.d_key_pos, "d_key_tan": self.d_key_tan, "d_force": self.d_force,
             "joint_axis": self.joint_axis, "joint_theta": self.joint_theta,
+            **({"more_d_key_pos": np.stack([m[0] for m in self.more]),
+                "more_d_key_tan": np.stack([m[1] for m in self.more]),
+                "more_d_force": np.stack([m[2] for m in self.more])} if self.more else {}),
+            **({"shape_theta": self.shape_theta} if self.shape_theta is not None else {}),
         }
 
     @classmethod
@@ -187,5 +246,12 @@ class Rig:
         rig.joint_theta = np.asarray(d["joint_theta"], float).reshape(-1)
         rig.model = forces.by_code(int(d["model"][0])).id
         rig.limit = float(d["limit"][0])
+        if "shape_theta" in d:
+            rig.shape_theta = np.asarray(d["shape_theta"], float).reshape(-1, nb)
+            n = len(rig.shape_theta) - 1
+            if n:
+                rig.more = list(zip(np.asarray(d["more_d_key_pos"], float).reshape((n,) + rig.key_pos.shape),
+                                    np.asarray(d["more_d_key_tan"], float).reshape((n,) + rig.key_tan.shape),
+                                    np.asarray(d["more_d_force"], float).reshape((n,) + rig.rest_force.shape)))
         rig.revision += 1
         return rig

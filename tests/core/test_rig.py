@@ -565,3 +565,59 @@ def test_elbow_skin_keeps_half_its_rest_clearance_from_the_joints_bones(degrees)
     X = ev.evaluate(pose)
     for b in (0, 1):
         assert clearance(X, pose, b) >= elbow.BONE_CLEARANCE * clearance(rest, m, b) * (1 - 1e-9)
+
+
+def _two_sculpts(form, bends=(0.7, 1.4)):
+    rings, h, t, m = limb(2)
+    rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
+    shapes = []
+    for k, b in enumerate(bends):
+        pose = limbs.bend_pose(m, h, [0, b])
+        base = Evaluator(rig, 1).evaluate(pose)
+        shapes.append((sculpt(base, h, amount=0.03 * (k + 1)), pose))
+    return rig, h, m, shapes
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_several_poses_are_each_exact_and_the_skin_is_continuous_between(form):
+    rig, h, m, shapes = _two_sculpts(form)
+    rig.set_pose_shapes(shapes, "SEVERAL_POSES")
+    ev = Evaluator(rig, 1)
+    for rings, pose in shapes:
+        assert np.abs(ev.evaluate(pose) - rings).max() <= 1e-9 * rig.size
+    assert np.abs(ev.evaluate(m) - rig.rest_rings).max() <= 1e-9 * rig.size
+    # continuous: small steps of the bend make small steps of the skin, through both poses
+    theta = np.linspace(0.0, 2.0, 201)
+    X = np.stack([ev.evaluate(limbs.bend_pose(m, h, [0, a])) for a in theta])
+    steps = np.abs(np.diff(X, axis=0)).max(axis=(1, 2, 3))
+    assert steps.max() <= 5 * np.median(steps) + 1e-12
+    # and it differs from one sculpt only: the second sculpt is not the first's extrapolation
+    one = Rig(rig.rest_rings, rig.heads, rig.tails, rig.rest_pose, 1.0, formulation=form)
+    one.set_pose_shapes(shapes[:1], "SEVERAL_POSES")
+    assert np.abs(Evaluator(one, 1).evaluate(shapes[1][1]) - shapes[1][0]).max() > 1e-3 * rig.size
+
+
+@pytest.mark.parametrize("form", LINEAR_FORMS)
+def test_several_poses_with_one_pose_is_the_extrapolation_model(form):
+    rig, h, m, shapes = _two_sculpts(form)
+    a = Rig(rig.rest_rings, rig.heads, rig.tails, rig.rest_pose, 1.0, formulation=form)
+    b = Rig(rig.rest_rings, rig.heads, rig.tails, rig.rest_pose, 1.0, formulation=form)
+    a.set_pose_shapes(shapes[:1], "SEVERAL_POSES", limit=2.0)
+    b.set_pose_shape(*shapes[0], "EXTRAPOLATION", limit=2.0)
+    for bend in (0.0, 0.3, 0.7, 1.1, 1.6, 2.4):
+        pose = limbs.bend_pose(m, h, [0, bend])
+        assert np.abs(Evaluator(a, 1).evaluate(pose) - Evaluator(b, 1).evaluate(pose)).max() <= 1e-9 * rig.size
+
+
+def test_several_poses_survive_storage_and_refuse_two_poses_at_one_bend():
+    rig, h, m, shapes = _two_sculpts("JOINT_FRAME")
+    rig.set_pose_shapes(shapes, "SEVERAL_POSES", limit=1.5)
+    back = Rig.from_arrays(rig.to_arrays())
+    assert back.model == "SEVERAL_POSES" and len(back.more) == 1 and back.limit == 1.5
+    for bend in (0.35, 1.0, 1.9, 2.5):
+        pose = limbs.bend_pose(m, h, [0, bend])
+        assert np.array_equal(Evaluator(back, 1).evaluate(pose), Evaluator(rig, 1).evaluate(pose))
+    with pytest.raises(RigError, match="same angle"):
+        rig.set_pose_shapes([shapes[0], shapes[0]], "SEVERAL_POSES")
+    with pytest.raises(RigError, match="takes one pose shape"):
+        rig.set_pose_shapes(shapes, "INTERPOLATION")
