@@ -53,6 +53,9 @@ class ODESKIN_OT_bind(bpy.types.Operator):
     pose_shape_key: StringProperty(name="Pose Shape Key",
                                    description="Shape key of the rest curves with the final or adjacent pose shape")
     pose_frame: IntProperty(name="Pose Frame", description="Frame at which the armature holds the pose shape's pose")
+    more_pose_shapes: StringProperty(name="More Pose Shapes",
+                                     description="Several Poses: the poses after the first, as "
+                                                 "'Curves:frame, Curves:frame' (default: the panel's)")
     extrapolation_limit: FloatProperty(name="Limit", min=0.0,
                                        description="Largest theta / theta_a of the extrapolation model (0 = none)")
     blend_width: FloatProperty(name="Blend Width", min=0.05, max=1.0, default=1.0,
@@ -82,6 +85,15 @@ class ODESKIN_OT_bind(bpy.types.Operator):
                 if ob is None:
                     raise InputError(f"no object named '{getattr(self, name)}'")
                 setattr(p, name, ob)
+        p.more_pose_shapes = skin_mod.more_pose_shapes(tpl)
+        if self.properties.is_property_set("more_pose_shapes"):
+            p.more_pose_shapes = []
+            for item in filter(None, (s.strip() for s in self.more_pose_shapes.split(","))):
+                name, _, frame = item.rpartition(":")
+                ob = bpy.data.objects.get(name)
+                if ob is None or not frame.strip().lstrip("-").isdigit():
+                    raise InputError(f"more pose shapes: '{item}' is not 'Curves:frame' with an existing object")
+                p.more_pose_shapes.append((ob, int(frame)))
         for name in ("root_bone", "tip_bone", "bones", "model", "formulation", "pose_shape_key",
                      "pose_frame", "extrapolation_limit", "blend_width", "joint_reach",
                      "subdivisions"):
@@ -172,7 +184,8 @@ class ODESKIN_OT_rebuild(_SkinOperator, bpy.types.Operator):
         ob = self._skin(context)
         if ob is None:
             return {"CANCELLED"}
-        params = SimpleNamespace(**{n: getattr(ob.odeskin, n) for n in SETTINGS})
+        params = SimpleNamespace(**{n: getattr(ob.odeskin, n) for n in SETTINGS},
+                                 more_pose_shapes=skin_mod.more_pose_shapes(ob.odeskin))
         if self._run(context, ob, lambda step: skin_mod.bind(context, params, ob.name, progress=step)) is None:
             return {"CANCELLED"}
         self.report({"INFO"}, f"odeskin: '{ob.name}' {ob.odeskin.status}")
@@ -328,6 +341,24 @@ class ODESKIN_OT_drive_mesh(_SkinOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
+class ODESKIN_OT_remove_pose_shape(bpy.types.Operator):
+    """Take one of the Several Poses model's later pose shapes off the list (its curve object is kept; Rebuild to apply)"""
+    bl_idname = "odeskin.remove_pose_shape"
+    bl_label = "Remove Pose Shape"
+    bl_options = {"REGISTER", "UNDO"}
+
+    index: IntProperty(name="Index", min=0, description="Which of the later pose shapes (0 = the second pose)")
+
+    def execute(self, context):
+        ob = context.active_object
+        s = ob.odeskin if registry.is_skin(ob) else context.scene.odeskin
+        if self.index >= len(s.more_pose_shapes):
+            self.report({"ERROR"}, f"odeskin: there is no pose shape {self.index + 2}")
+            return {"CANCELLED"}
+        s.more_pose_shapes.remove(self.index)
+        return {"FINISHED"}
+
+
 classes = (ODESKIN_OT_rings_from_mesh, ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild, ODESKIN_OT_bake,
-           ODESKIN_OT_add_pose_shape, ODESKIN_OT_drive_mesh)
+           ODESKIN_OT_add_pose_shape, ODESKIN_OT_drive_mesh, ODESKIN_OT_remove_pose_shape)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -1,7 +1,7 @@
 """Rig settings, stored in the .blend: on each skin object, and on the scene as the template for Bind."""
 import bpy
-from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
-                       StringProperty)
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
+                       PointerProperty, StringProperty)
 
 from . import display, live
 from .core import forces
@@ -65,6 +65,15 @@ def _live_update(self, context):
     live.evaluate_safely(self.id_data, context.evaluated_depsgraph_get())
 
 
+class ODESKIN_PG_pose_shape(bpy.types.PropertyGroup):
+    """One more sculpted pose of the Several Poses model."""
+    curve: PointerProperty(type=bpy.types.Object, poll=_is_curve, name="Pose Shape Curves",
+                           description="Curve object holding the skin sculpted at this pose (same rings "
+                                       "and points as the rest curves)")
+    frame: IntProperty(name="Pose Frame", default=1,
+                       description="Frame at which the armature holds this pose")
+
+
 class ODESKIN_PG_rig(bpy.types.PropertyGroup):
     armature: PointerProperty(type=bpy.types.Object, poll=_is_armature, name="Armature",
                               description="Armature whose bones drive the skin")
@@ -96,6 +105,10 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
                     "(used when no Pose Shape Curves are set)")
     pose_frame: IntProperty(name="Pose Frame", default=1,
                             description="Frame at which the armature holds the pose of the pose shape")
+    more_pose_shapes: CollectionProperty(
+        type=ODESKIN_PG_pose_shape, name="More Pose Shapes",
+        description="Several Poses: the sculpted poses after the first, each a curve object and "
+                    "the frame of its pose (each joint bent by a different angle in each)")
     extrapolation_limit: FloatProperty(name="Limit", default=0.0, min=0.0, soft_max=10.0,
                                        description="Largest theta / theta_a the extrapolation model "
                                                    "reaches, so the sculpt stops growing past that "
@@ -159,7 +172,7 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
     status: StringProperty(name="Status", description="Last result of binding or evaluating the skin")
 
 
-classes = (ODESKIN_PG_rig,)
+classes = (ODESKIN_PG_pose_shape, ODESKIN_PG_rig)
 
 # settings renamed since odeskin 0.1.0: old name -> new name
 RENAMED = {"target_curve": "pose_shape_curve", "target_shape_key": "pose_shape_key",

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import random
+from types import SimpleNamespace
 import time
 
 import bpy
@@ -53,10 +54,15 @@ def bind(context, params, skin_name: str = "", progress=None):
                   blend_width=params.blend_width, joint_reach=getattr(params, "joint_reach", 1.5))
         if model.pose_shape:
             _log(progress, 0.5, f"computing the {model.pose_shape} pose shape's force")
-            shape, pose = _read_pose_shape(context, params, model, curve, arm, chain)
+            shapes = [_read_pose_shape(context, params, model, curve, arm, chain)]
+            for k, (more, frame) in enumerate(more_pose_shapes(params) if model.several else ()):
+                if more is None:
+                    raise InputError(f"pose shape {k + 2} has no curve object: set it or remove it")
+                shapes.append(_read_pose_shape(context, SimpleNamespace(
+                    pose_frame=frame, pose_shape_curve=more, pose_shape_key=""), model, curve, arm, chain))
             if reverse:
-                shape = shape[::-1].copy()
-            rig.set_pose_shape(shape, pose, model.id, params.extrapolation_limit)
+                shapes = [(shape[::-1].copy(), pose) for shape, pose in shapes]
+            rig.set_pose_shapes(shapes, model.id, params.extrapolation_limit)
     except (LayoutError, RigError) as e:
         raise InputError(f"{e} (bone chain: {adapter.chain_text(chain)})") from None
     _log(progress, 0.8, "building the skin mesh")
@@ -64,6 +70,11 @@ def bind(context, params, skin_name: str = "", progress=None):
     s = skin.odeskin
     for name in SETTINGS:
         setattr(s, name, getattr(params, name))
+    shapes = more_pose_shapes(params)
+    s.more_pose_shapes.clear()
+    for more, frame in shapes:
+        item = s.more_pose_shapes.add()
+        item.curve, item.frame = more, frame
     adapter.store(skin, rig.to_arrays())
     s.bound_chain = "\n".join(chain)
     s.bind_id = random.randrange(1, 2 ** 31 - 1)
@@ -79,6 +90,13 @@ def bind(context, params, skin_name: str = "", progress=None):
                 f"{rig.layout.n_patches} patches ({ms:.0f} ms)")
     _log(progress, 1.0, s.status)
     return skin
+
+
+def more_pose_shapes(params) -> list:
+    """The Several Poses model's pose shapes after the first, [(curve object, frame), ...],
+    from a settings group's collection or a list already made."""
+    items = getattr(params, "more_pose_shapes", ())
+    return [(it.curve, it.frame) if hasattr(it, "frame") else tuple(it) for it in items]
 
 
 def _read_pose_shape(context, params, model, curve, arm, chain):
@@ -148,6 +166,10 @@ def add_pose_shape(context, skin, model_id: str):
     shape = adapter.new_ring_curve(f"{curve.name}.{model.pose_shape}", rings,
                                    cols[0] if cols else context.scene.collection)
     shape.hide_render = True
+    if model.several and s.model == model.id and (s.pose_shape_curve is not None or s.pose_shape_key):
+        item = s.more_pose_shapes.add()  # one more pose for the model that takes several
+        item.curve, item.frame = shape, context.scene.frame_current
+        return shape
     s.model = model.id
     s.pose_shape_curve = shape
     s.pose_shape_key = ""

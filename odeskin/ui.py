@@ -40,6 +40,14 @@ def _settings_ui(layout, s, bound):
         else:
             box.prop(s, "pose_shape_key")
         box.prop(s, "pose_frame")
+        if model.several:
+            for i, item in enumerate(s.more_pose_shapes):
+                row = box.row(align=True)
+                row.prop(item, "curve", text=f"Pose {i + 2}")
+                row.prop(item, "frame", text="")
+                op = row.operator("odeskin.remove_pose_shape", text="", icon="X")
+                op.index = i
+            box.label(text="Add Pose Shape on a bound skin adds one more", icon="INFO")
         if model.uses_limit:
             box.prop(s, "extrapolation_limit")
     elbow = s.formulation == "ELBOW" or (s.formulation == "AUTO" and not (model and model.pose_shape))

@@ -229,3 +229,50 @@ def test_add_pose_shape_refuses_a_model_without_one(limb):
     skin = scenes.bind(*limb)
     with pytest.raises(RuntimeError, match="uses no pose shape"):
         bpy.ops.odeskin.add_pose_shape(skin=skin.name, model="LINEAR")
+
+
+def test_several_poses_from_the_panel_and_from_a_script_are_exact_at_each_pose(scene):
+    """Several Poses: Add Pose Shape at two frames (the second is added to the list), sculpt
+    both, Rebuild: the skin passes through each sculpt at its frame and moves continuously
+    between; a script binding the same curves with more_pose_shapes gives the same skin."""
+    arm, curve, names = scenes.make_limb(n_rings=13, n_points=12)
+    for f, a in ((1, 0.0), (10, 0.6), (20, 1.2), (30, 1.5)):
+        scenes.key_rotation(arm, names[1], f, a)
+    scene.frame_start, scene.frame_end = 1, 30
+    skin = scenes.bind(arm, curve, names)
+    sculpts = {}
+    for frame, amount in ((10, 0.10), (20, 0.18)):
+        scene.frame_set(frame)
+        assert bpy.ops.odeskin.add_pose_shape(skin=skin.name, model="SEVERAL_POSES") == {"FINISHED"}
+        s = skin.odeskin
+        shape = s.pose_shape_curve if frame == 10 else s.more_pose_shapes[-1].curve
+        got = scenes.curve_points(shape).reshape(13, 12, 4)[..., :3]
+        c = got.mean(axis=1, keepdims=True)
+        got[5:8] += amount * (got[5:8] - c[5:8])
+        shape.data.splines.clear()
+        for ring in got:
+            scenes.add_spline(shape.data, ring)
+        sculpts[frame] = got
+    s = skin.odeskin
+    assert s.model == "SEVERAL_POSES" and s.pose_frame == 10
+    assert [(i.curve.name, i.frame) for i in s.more_pose_shapes] == [(shape.name, 20)]
+    assert bpy.ops.odeskin.rebuild(skin=skin.name) == {"FINISHED"}, s.status
+    for frame, want in sculpts.items():
+        scene.frame_set(frame)
+        assert np.abs(scenes.skin_vertices(skin).reshape(-1, 12, 3)[::4] - want).max() <= 1e-5 * 2.3
+    frames = []
+    for f in range(1, 31):
+        scene.frame_set(f)
+        frames.append(scenes.skin_vertices(skin))
+    steps = np.abs(np.diff(np.stack(frames), axis=0)).max(axis=(1, 2))
+    assert steps.max() <= 4 * np.median(steps)
+    # the same from a script
+    first = s.pose_shape_curve.name
+    other = scenes.bind(arm, curve, names, model="SEVERAL_POSES", pose_shape_curve=first, pose_frame=10,
+                        more_pose_shapes=f"{shape.name}:20", skin="Script")
+    for f in (5, 15, 25, 30):
+        scene.frame_set(f)
+        assert np.abs(scenes.skin_vertices(other) - scenes.skin_vertices(skin)).max() <= 1e-6
+    # a later pose can be taken off the list again
+    bpy.context.view_layer.objects.active = skin
+    assert bpy.ops.odeskin.remove_pose_shape(index=0) == {"FINISHED"} and len(s.more_pose_shapes) == 0
