@@ -276,3 +276,57 @@ def test_several_poses_from_the_panel_and_from_a_script_are_exact_at_each_pose(s
     # a later pose can be taken off the list again
     bpy.context.view_layer.objects.active = skin
     assert bpy.ops.odeskin.remove_pose_shape(index=0) == {"FINISHED"} and len(s.more_pose_shapes) == 0
+
+
+class _Layout:
+    """A stand-in for bpy's UILayout that checks every property the panel draws exists."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def _sub(self, *a, **k):
+        return _Layout(self.log)
+
+    column = row = box = _sub
+
+    def prop(self, data, name, **k):
+        getattr(data, name)  # raises for a setting that does not exist
+        self.log.append(name)
+
+    def prop_search(self, data, name, search_data, search_name, **k):
+        getattr(data, name)
+        getattr(search_data, search_name)
+        self.log.append(name)
+
+    def operator(self, idname, **k):
+        module, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, module), name), idname
+        self.log.append(idname)
+        return type("Props", (), {})()
+
+    def label(self, **k):
+        self.log.append("label")
+
+    def separator(self, **k):
+        pass
+
+
+@pytest.mark.parametrize("model", ["LINEAR", "INTERPOLATION", "EXTRAPOLATION", "SEVERAL_POSES"])
+def test_the_panel_draws_every_setting_it_names(scene, model):
+    ui = _addon_module("ui")
+    arm, curve, names = scenes.make_limb(n_rings=13, n_points=12)
+    tpl = scene.odeskin
+    tpl.armature, tpl.curve, tpl.root_bone, tpl.model = arm, curve, names[0], model
+    tpl.more_pose_shapes.add().frame = 5
+    for s, bound in ((tpl, False),):
+        log = []
+        ui._settings_ui(_Layout(log), s, bound)
+        assert "curve" in log and "odeskin.rings_from_mesh" in log and "tip_bone" in log
+        if model == "SEVERAL_POSES":
+            assert "odeskin.remove_pose_shape" in log and "frame" in log
+    tpl.model = "LINEAR"
+    skin = scenes.bind(arm, curve, names)
+    skin.odeskin.model = model  # as a bound skin about to be rebuilt with another model
+    log = []
+    ui._settings_ui(_Layout(log), skin.odeskin, True)
+    assert "curve" in log and "odeskin.rings_from_mesh" not in log
