@@ -388,6 +388,7 @@ def quality_tables(table, poses, rest_dev):
 
 # ------------------------------------------------------------ 2. held-out poses
 THETA_F, THETA_A = 120.0, 20.0
+TWO_INTERP, TWO_EXTRAP = (THETA_A, THETA_F), (THETA_A, 60.0)  # Several Poses: two sculpts
 HELD_INTERP = (30.0, 60.0, 90.0)
 HELD_EXTRAP = (40.0, 60.0, 90.0, 120.0)
 
@@ -491,6 +492,22 @@ def held_out():
         objs[f"odeskin extrapolation, {tag}"] = bind(
             arm, names, curve, f"extrap_{form}", formulation=form, model="EXTRAPOLATION",
             pose_shape_curve="Adjacent", pose_frame=scene.frame_current)
+    # Several Poses: two sculpts each (the interpolation study: 20 and 120 degrees; the
+    # extrapolation study: 20 and 60), read at keyed frames, then the keys are taken away
+    make_curve(truth(s_in, TWO_EXTRAP[1], axis), "Second")
+    for f, th in ((101, THETA_A), (102, THETA_F), (103, TWO_EXTRAP[1])):
+        pb = arm.pose.bones[names[1]]
+        pb.rotation_mode = "XYZ"
+        pb.rotation_euler = (math.radians(th), 0.0, 0.0)
+        pb.keyframe_insert("rotation_euler", frame=f)
+    objs["odeskin several poses (20 + 120 deg), joint frame"] = bind(
+        arm, names, curve, "two_interp", formulation="JOINT_FRAME", model="SEVERAL_POSES",
+        pose_shape_curve="Adjacent", pose_frame=101, more_pose_shapes="Final:102", extrapolation_limit=1.0)
+    objs["odeskin several poses (20 + 60 deg), joint frame"] = bind(
+        arm, names, curve, "two_extrap", formulation="JOINT_FRAME", model="SEVERAL_POSES",
+        pose_shape_curve="Adjacent", pose_frame=101, more_pose_shapes="Second:103")
+    arm.animation_data_clear()
+    scene.frame_set(1)
     rig = Rig(rings, heads, tails, mats, D_bind=1.0)
     ev = Evaluator(rig, SUB)
     rest = ev.evaluate(mats)
@@ -502,7 +519,9 @@ def held_out():
                             ("Armature LBS + corrective key (final)", False),
                             ("Armature LBS + corrective key (adjacent)", False),
                             ("Armature DQS + corrective key (final)", True),
-                            ("Armature DQS + corrective key (adjacent)", True)):
+                            ("Armature DQS + corrective key (adjacent)", True),
+                            ("Armature LBS + two corrective keys (interpolation)", False),
+                            ("Armature LBS + two corrective keys (extrapolation)", False)):
         ob = grid_mesh(label, rest, ev.n_rows, M, flip)
         add_armature_modifier(ob, arm, names, W, preserve)
         twins[label] = ob
@@ -514,14 +533,29 @@ def held_out():
             ob = twins[f"Armature {mode} + corrective key ({which})"]
             keys[mode, which] = corrective_key(ob, truth(s_out, theta, axis), which.capitalize())
             drive_by_joint_angle(keys[mode, which], arm, names[1], theta, clamp)
+    # two corrective keys per study, driven the usual way: the first rises to its pose and falls
+    # to the second's, the second rises from the first's pose (clamped at 1 when interpolating)
+    for which, (a, b), clamp in (("interpolation", TWO_INTERP, True), ("extrapolation", TWO_EXTRAP, False)):
+        ob = twins[f"Armature LBS + two corrective keys ({which})"]
+        ra, rb = math.radians(a), math.radians(b)
+        for th, name in ((a, "First"), (b, "Second")):
+            set_pose(arm, names, th)
+            key = corrective_key(ob, truth(s_out, th, axis), name)
+            fc = drive_by_joint_angle(key, arm, names[1], th, clamp)
+            up, down = f"bend / {ra!r}", f"({rb!r} - bend) / {rb - ra!r}"
+            second = f"(bend - {ra!r}) / {rb - ra!r}"
+            fc.driver.expression = (f"max(0.0, min({up}, {down}))" if name == "First"
+                                    else f"min(max({second}, 0.0), 1.0)" if clamp else f"max({second}, 0.0)")
     results = {}
     for which, angles, sculpt in (("interpolation", (0.0,) + HELD_INTERP + (THETA_F,), THETA_F),
                                   ("extrapolation", (0.0, THETA_A) + HELD_EXTRAP, THETA_A)):
-        rows = {k: v for k, v in objs.items() if which in k}
+        two = "20 + 120" if which == "interpolation" else "20 + 60"
+        rows = {k: v for k, v in objs.items() if which in k or two in k}
         rows.update({k: v for k, v in twins.items() if "rest only" in k})
         sculpted = "final" if which == "interpolation" else "adjacent"
         for mode in ("LBS", "DQS"):
             rows[f"Armature {mode} + corrective key"] = twins[f"Armature {mode} + corrective key ({sculpted})"]
+        rows["Armature LBS + two corrective keys"] = twins[f"Armature LBS + two corrective keys ({which})"]
         key = keys["LBS", sculpted]
         res = {k: {} for k in rows}
         for th in angles:
