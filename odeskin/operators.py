@@ -359,6 +359,32 @@ class ODESKIN_OT_remove_pose_shape(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def _preset_items(self, context):
+    from .props import STIFFNESS_PRESETS
+    return [(k, v[0], v[1]) for k, v in STIFFNESS_PRESETS.items()]
+
+
+class ODESKIN_OT_stiffness_preset(bpy.types.Operator):
+    """Set Young's modulus, thickness and Poisson's ratio from a preset (of the active skin, or of the settings for a new skin)"""
+    bl_idname = "odeskin.stiffness_preset"
+    bl_label = "Stiffness Preset"
+    bl_options = {"REGISTER", "UNDO"}
+
+    preset: EnumProperty(items=_preset_items, name="Preset", description="The material to start from")
+    skin: StringProperty(name="Skin Object", description="Skin object name (default: the active skin, "
+                                                         "or the settings for a new skin)")
+
+    def execute(self, context):
+        from .props import STIFFNESS_PRESETS
+        ob = bpy.data.objects.get(self.skin) if self.skin else context.active_object
+        s = ob.odeskin if registry.is_skin(ob) else context.scene.odeskin
+        _, _, E, h, nu = STIFFNESS_PRESETS[self.preset]
+        s.stiffness_mode = "MATERIAL"
+        s.youngs_modulus, s.thickness, s.poisson_ratio = E, h, nu
+        return {"FINISHED"}
+
+
 classes = (ODESKIN_OT_rings_from_mesh, ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild, ODESKIN_OT_bake,
-           ODESKIN_OT_add_pose_shape, ODESKIN_OT_drive_mesh, ODESKIN_OT_remove_pose_shape)
+           ODESKIN_OT_add_pose_shape, ODESKIN_OT_drive_mesh, ODESKIN_OT_remove_pose_shape,
+           ODESKIN_OT_stiffness_preset)
 register, unregister = bpy.utils.register_classes_factory(classes)

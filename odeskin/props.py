@@ -29,6 +29,16 @@ FORMULATION_ITEMS = [
     ("PLAIN", "Plain",
      "The paper as written: key rings move rigidly, forces are transformed, solved in world space"),
 ]
+# stiffness presets: (name, description, E in Pa, h in m, nu).  A starting point, not measured
+# material data; what a skin shows is D at bind / D now (see Young's Modulus).
+STIFFNESS_PRESETS = {
+    "SOFT_FLESH": ("Soft Flesh", "A thick, soft layer (E 500 Pa, h 10 cm, nu 0.45): sculpted bulges "
+                                 "and creases show strongly", 500.0, 0.10, 0.45),
+    "RUBBER": ("Rubber", "A thin, stiff, nearly incompressible sheet (E 1 MPa, h 1 cm, nu 0.49)",
+               1.0e6, 0.01, 0.49),
+    "SKIN_OVER_BONE": ("Skin over Bone", "A taut layer over bone (E 20 kPa, h 4 cm, nu 0.45): sculpted "
+                                         "bulges and creases show the least", 2.0e4, 0.04, 0.45),
+}
 STIFFNESS_ITEMS = [
     ("MATERIAL", "Material", "Flexural rigidity from Young's modulus, thickness and Poisson's ratio"),
     ("DIRECT", "Rigidity", "Set the flexural rigidity D directly"),

@@ -3,6 +3,7 @@ import bpy
 
 from . import adapter, live, registry
 from .errors import InputError
+from .props import STIFFNESS_PRESETS
 from .core import forces
 
 
@@ -54,6 +55,9 @@ def _settings_ui(layout, s, bound):
     col.prop(s, "joint_reach" if elbow else "blend_width")
     col.separator()
     col.prop(s, "stiffness_mode")
+    row = col.row(align=True)
+    for key, (name, *_rest) in STIFFNESS_PRESETS.items():
+        row.operator("odeskin.stiffness_preset", text=name).preset = key
     if s.stiffness_mode == "MATERIAL":
         col.prop(s, "youngs_modulus")
         col.prop(s, "thickness")

@@ -36,6 +36,7 @@ def tables():
         "scale": section((RESULTS / "scale.md").read_text(), "| bind", "\n\n"),
         "accuracy": (RESULTS / "accuracy.md").read_text().strip(),
         "character": section((RESULTS / "character.md").read_text(), "#### Frame time"),
+        "stiffness": section((RESULTS / "stiffness.md").read_text(), "| material", "\n\n"),
     }
 
 

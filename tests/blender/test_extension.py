@@ -10,7 +10,7 @@ from conftest import MODULE, ROOT, build_tool
 
 TYPES = ("ODESKIN_OT_bind", "ODESKIN_OT_unbind", "ODESKIN_OT_rebuild", "ODESKIN_OT_bake",
          "ODESKIN_OT_add_pose_shape", "ODESKIN_OT_rings_from_mesh", "ODESKIN_OT_drive_mesh",
-         "ODESKIN_OT_remove_pose_shape", "VIEW3D_PT_odeskin", "ODESKIN_PG_rig", "ODESKIN_PG_pose_shape")
+         "ODESKIN_OT_remove_pose_shape", "ODESKIN_OT_stiffness_preset", "VIEW3D_PT_odeskin", "ODESKIN_PG_rig", "ODESKIN_PG_pose_shape")
 
 
 def _property_group_registered(name):
@@ -118,7 +118,7 @@ def test_every_property_has_a_tooltip(addon):
     missing = [f"{pg.__name__}.{p.identifier}" for pg in (props.ODESKIN_PG_rig, props.ODESKIN_PG_pose_shape)
                for p in pg.bl_rna.properties if p.identifier not in ("rna_type", "name") and not p.description]
     for op in ("bind", "unbind", "rebuild", "bake", "add_pose_shape", "rings_from_mesh", "drive_mesh",
-               "remove_pose_shape"):
+               "remove_pose_shape", "stiffness_preset"):
         assert getattr(bpy.types, f"ODESKIN_OT_{op}").__doc__, op
         rna = getattr(bpy.ops.odeskin, op).get_rna_type()
         missing += [f"{op}.{p.identifier}" for p in rna.properties

@@ -330,3 +330,34 @@ def test_the_panel_draws_every_setting_it_names(scene, model):
     log = []
     ui._settings_ui(_Layout(log), skin.odeskin, True)
     assert "curve" in log and "odeskin.rings_from_mesh" not in log
+
+
+def test_stiffness_presets_set_the_material_and_scale_what_the_forces_hold_by_one_over_D(scene):
+    """A preset sets E, h and nu (D = E h^3 / (12 (1 - nu^2))); the skin is affine in 1 / D, so
+    what the forces hold (bulges, creases) grows by D at bind / D: skins at three stiffnesses lie
+    on one line in 1 / D."""
+    props = _addon_module("props")
+    arm, curve, names = scenes.animated_limb(scene, n_rings=13, n_points=12, end_frame=10, angle=1.2)
+    skin = scenes.bind(arm, curve, names)
+    scene.frame_set(6)
+    D_bind = flexural_rigidity(skin.odeskin.youngs_modulus, skin.odeskin.thickness, skin.odeskin.poisson_ratio)
+    skins, Ds = [scenes.skin_vertices(skin)], [D_bind]
+    bpy.context.view_layer.objects.active = skin
+    for key in ("SOFT_FLESH", "SKIN_OVER_BONE", "RUBBER"):
+        assert bpy.ops.odeskin.stiffness_preset(preset=key) == {"FINISHED"}
+        _, _, E, h, nu = props.STIFFNESS_PRESETS[key]
+        s = skin.odeskin
+        assert (s.stiffness_mode, s.youngs_modulus, s.thickness) == ("MATERIAL", pytest.approx(E), pytest.approx(h))
+        assert s.poisson_ratio == pytest.approx(nu)
+        scene.frame_set(6)
+        skins.append(scenes.skin_vertices(skin))
+        Ds.append(flexural_rigidity(E, h, nu))
+    inv = 1.0 / np.array(Ds)
+    base, step = skins[0], skins[1] - skins[0]
+    assert np.abs(step).max() > 1e-3  # a softer skin shows its forces more
+    for X, k in zip(skins[2:], inv[2:]):
+        t = (k - inv[0]) / (inv[1] - inv[0])
+        assert np.abs(X - (base + t * step)).max() <= 1e-4 * np.abs(step).max() + 1e-6
+    # the presets span soft to taut: D from the least to the most
+    order = sorted(props.STIFFNESS_PRESETS, key=lambda k: flexural_rigidity(*props.STIFFNESS_PRESETS[k][2:]))
+    assert order == ["SOFT_FLESH", "RUBBER", "SKIN_OVER_BONE"]
