@@ -64,7 +64,8 @@ class Chain:
 
 def sections(V, T, origin, normal):
     """The closed loops and open chains where the plane (origin, normal) cuts triangles T of
-    vertices V: a list of (points (n, 3), closed).  A vertex on the plane counts as above it,
+    vertices V: a list of (points (n, 3), closed, manifold) (manifold: no cut edge borders more
+    than two of the cut triangles).  A vertex on the plane counts as above it,
     so no cut passes exactly through a vertex."""
     h = (V - origin) @ normal
     above = h >= 0.0
@@ -107,7 +108,8 @@ def sections(V, T, origin, normal):
             path.append(cur)
         seen[list(comp)] = True
         closed = not ends and len(path) == len(comp) and len(path) > 2
-        out.append((pts[path], closed))
+        manifold = all(len(nbr[k]) <= 2 for k in comp)
+        out.append((pts[path], closed, manifold))
     return out
 
 
@@ -142,11 +144,13 @@ def section(V, T, origin, normal, reach: float) -> Section:
     of the mesh being sliced within reach has no loop there."""
     basis = _plane_basis(normal)
     best, best_d = None, np.inf
-    for pts, closed in sections(V, T, origin, normal):
+    for pts, closed, manifold in sections(V, T, origin, normal):
         q = (pts - origin) @ basis.T
         d = 0.0 if closed and abs(_winding(q)) > 0.5 else float(np.sqrt((q * q).sum(axis=1)).min())
         if d > reach:
             continue
+        if not manifold:
+            return Section(None, "the mesh there is not manifold (an edge with more than two faces)")
         if not closed:
             return Section(None, "the section runs out of the part of the mesh that is sliced")
         if d < best_d:

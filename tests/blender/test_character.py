@@ -305,3 +305,40 @@ def test_rings_from_a_chain_that_leaves_the_mesh_or_a_torn_limb_are_refused(huma
     rings = _curve_rings(scene.odeskin.curve)
     assert np.all(((rings - mid) @ d) > 0.0)  # every ring is beyond the hole, towards the tip
     assert np.array_equal(_rest_coords(ob), before)
+
+
+def test_rings_from_a_non_manifold_limb_say_so(human):
+    ob, arm = human
+    scene = bpy.context.scene
+    body = mh.load()
+    # a fin on the forearm: one more face on an edge along the arm, which then has three faces
+    h, t = body.heads_tails(["lowerarm01.L"])
+    d = (t[0] - h[0]) / np.linalg.norm(t[0] - h[0])
+    mid = (h[0] + t[0]) / 2
+    q = body.quads
+    P = body.verts[q].mean(axis=1)
+    k = int(np.argmin(np.linalg.norm(P - mid, axis=1)))
+    pairs = [(q[k][i], q[k][(i + 1) % 4]) for i in range(4)]
+    a, b = max(pairs, key=lambda e: abs((body.verts[e[1]] - body.verts[e[0]]) @ d))
+    V = np.vstack([body.verts, (body.verts[a] + body.verts[b]) / 2 + 0.04 * np.array([0.0, 0.0, 1.0])])
+    me = bpy.data.meshes.new("Fin")
+    me.from_pydata(V.tolist(), [], body.quads.tolist() + [[int(a), int(b), len(V) - 1]])
+    fin = bpy.data.objects.new("Fin", me)
+    scene.collection.objects.link(fin)
+    for name in mh.ARM:
+        vg = fin.vertex_groups.new(name=name)
+        idx, val = body.weights[name]
+        for v in np.unique(val):
+            vg.add(idx[val == v].tolist(), float(v), "REPLACE")
+    fin.vertex_groups["lowerarm01.L"].add([len(V) - 1], 1.0, "REPLACE")
+    before = _rest_coords(fin)
+    try:
+        res = bpy.ops.odeskin.rings_from_mesh(mesh="Fin", armature=arm.name, root_bone="upperarm01.L",
+                                              tip_bone="lowerarm02.L")
+    except RuntimeError as e:
+        res = {"CANCELLED"}
+        assert "not manifold" in str(e)
+    assert "not manifold" in scene.odeskin.status
+    if res == {"FINISHED"}:  # it stopped at the fin: every ring is beyond it, towards the tip
+        assert np.all(((_curve_rings(scene.odeskin.curve) - mid) @ d) > 0.0)
+    assert np.array_equal(_rest_coords(fin), before)

@@ -129,3 +129,23 @@ def test_makehuman_limbs_slice_into_rings_on_the_body_up_to_where_they_join_it(c
     dist = np.linalg.norm(c[:, None] - (heads + u[..., None] * ab), axis=2).min(axis=1)
     radius = np.linalg.norm(res.rings - c[:, None], axis=2).mean(axis=1)
     assert np.all(dist < 0.6 * radius)
+
+
+def test_a_non_manifold_limb_stops_the_slices_and_says_why():
+    V, T = arc_tube()
+    # a fin at 50 degrees along the arc: one more triangle on an edge, which then has three faces
+    a = np.arctan2(V[:, 2], V[:, 0])
+    k = int(np.argmin(np.abs(a[T].mean(axis=1) - np.radians(50.0))))
+    e = T[k][1:]  # an edge along the tube
+    V2 = np.vstack([V, V[e].mean(axis=0) + np.array([0.0, 0.3, 0.0])])
+    T2 = np.vstack([T, [[e[0], e[1], len(V2) - 1]]])
+    # the slices stop at the fin, or (where the probes stepped over it and a ring meets it)
+    # the mesh is refused; either way the message says why
+    try:
+        res = slicing.rings_from_mesh(V2, T2, *arc_bones(3), 12, 16)
+    except LayoutError as e:
+        assert "not manifold" in str(e)
+    else:
+        assert "not manifold" in res.stopped
+        ang = np.arctan2(res.rings[..., 2], res.rings[..., 0])
+        assert ang.min() > np.radians(50.0) - np.radians(2.0)  # every ring past the fin
