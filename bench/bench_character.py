@@ -201,11 +201,7 @@ def pictures(scene, body, arm):
             rs.render_bones_panel(scene, 1, path)
             panels.append(rs.read_png(path))
             path.unlink()
-    white = np.ones((panels[0].shape[0], 6, 4), dtype=np.float32)
-    row = [panels[0]]
-    for p in panels[1:]:
-        row += [white, p]
-    rs.write_png(ROOT / "bench" / "results" / "character_bends.png", np.concatenate(row, axis=1))
+    rs.write_png(ROOT / "bench" / "results" / "character_bends.png", rs.join_panels(panels))
     for m in scene.timeline_markers:
         m.camera = None
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from common import ROOT, bpy, fresh, markdown, run_main, world_vertices  # noqa: F401
+from common import ROOT, bpy, fresh, make_armature, make_curve, markdown, run_main, world_vertices  # noqa: F401
 from mathutils import Vector
 
 from odeskin.core import flexural_rigidity
@@ -23,22 +23,8 @@ SIZE = (360, 300)
 def setup():
     scene = fresh()
     rings, heads, tails, _ = limbs.tube([1.0, 1.0], n_rings=17, n_points=32, radius=0.15, bulge=0.3)
-    arm = bpy.data.objects.new("Arm", bpy.data.armatures.new("Arm"))
-    scene.collection.objects.link(arm)
-    bpy.context.view_layer.objects.active = arm
-    bpy.ops.object.mode_set(mode="EDIT")
-    names, prev = [], None
-    for i, (h, t) in enumerate(zip(heads, tails)):
-        eb = arm.data.edit_bones.new(f"bone{i}")
-        eb.head, eb.tail = h, t
-        if prev is not None:
-            eb.parent, eb.use_connect = prev, True
-        prev = eb
-        names.append(eb.name)
-    bpy.ops.object.mode_set(mode="OBJECT")
-    from odeskin import adapter
-    curve = adapter.new_ring_curve("Rings", rings, scene.collection)
-    curve.hide_render = True
+    arm, names = make_armature([1.0, 1.0])
+    curve = make_curve(rings)
     pb = arm.pose.bones[names[1]]
     pb.rotation_mode = "XYZ"
     for f, a in ((1, 0.0), (20, 1.4)):
@@ -47,7 +33,7 @@ def setup():
     scene.frame_set(1)
     assert bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name,
                                 subdivisions=4) == {"FINISHED"}
-    skin = bpy.data.objects["Rings.skin"]
+    skin = bpy.data.objects[f"{curve.name}.skin"]
     scene.frame_set(20)
     bpy.context.view_layer.objects.active = skin
     assert bpy.ops.odeskin.add_pose_shape(skin=skin.name) == {"FINISHED"}
@@ -118,11 +104,7 @@ def main(argv=None):
         bpy.ops.render.render(write_still=True)
         panels.append(rs.read_png(path))
         path.unlink()
-    white = np.ones((panels[0].shape[0], 6, 4), dtype=np.float32)
-    row = [panels[0]]
-    for p in panels[1:]:
-        row += [white, p]
-    rs.write_png(ROOT / "bench" / "results" / "stiffness.png", np.concatenate(row, axis=1))
+    rs.write_png(ROOT / "bench" / "results" / "stiffness.png", rs.join_panels(panels))
     print("#### The sculpted final pose (a bulge round the elbow, bend 80 degrees) with each preset\n")
     print(markdown(["material", "E (Pa)", "h (m)", "nu", "D (N m)", "D at bind / D",
                     "largest move from the skin as bound (mm)"], rows))

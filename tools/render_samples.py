@@ -50,6 +50,15 @@ def write_png(path, px):
     bpy.data.images.remove(img)
 
 
+def join_panels(panels, gap=6):
+    """Images of one height side by side, a white gap between them."""
+    white = np.ones((max(p.shape[0] for p in panels), gap, 4), dtype=np.float32)
+    row = [panels[0]]
+    for p in panels[1:]:
+        row += [white, p]
+    return np.concatenate(row, axis=1)
+
+
 def sheet_panels(scene):
     text = scene.get("odeskin_sheet", "")
     out = []
@@ -147,15 +156,8 @@ def render_sample(name, out_dir, step=1, log=print):
     render_bones_panel(scene, last, path)
     panels.append(read_png(path))
     r.use_stamp = False
-    gap = 6
-    h = max(p.shape[0] for p in panels)
-    white = np.ones((h, gap, 4), dtype=np.float32)
-    row = [panels[0]]
-    for p in panels[1:]:
-        row += [white, p]
-    sheet = np.concatenate(row, axis=1)
     sheet_path = Path(out_dir) / f"{name}_sheet.png"
-    write_png(sheet_path, sheet)
+    write_png(sheet_path, join_panels(panels))
     log(f"[{name}] contact sheet {sheet_path} ({len(panels)} poses, {time.perf_counter() - t0:.1f} s)")
     return sheet_path
 
