@@ -27,6 +27,21 @@ def _rest_coords(ob):
     return co.reshape(-1, 3)
 
 
+def _weighted_copy(name, verts, faces):
+    """A mesh object of these faces with the MakeHuman arm's weights as vertex groups."""
+    body = mh.load()
+    me = bpy.data.meshes.new(name)
+    me.from_pydata(np.asarray(verts).tolist(), [], faces)
+    ob = bpy.data.objects.new(name, me)
+    bpy.context.scene.collection.objects.link(ob)
+    for bone in mh.ARM:
+        vg = ob.vertex_groups.new(name=bone)
+        idx, val = body.weights[bone]
+        for v in np.unique(val):
+            vg.add(idx[val == v].tolist(), float(v), "REPLACE")
+    return ob
+
+
 def _curve_rings(curve):
     return np.array([[tuple(p.co)[:3] for p in sp.points] for sp in curve.data.splines])
 
@@ -289,15 +304,7 @@ def test_rings_from_a_chain_that_leaves_the_mesh_or_a_torn_limb_are_refused(huma
     d = (t[0] - h[0]) / np.linalg.norm(t[0] - h[0])
     mid = (h[0] + t[0]) / 2
     keep &= ~((np.abs((P - mid) @ d) < 0.02) & (w[body.quads].min(axis=1) > 0.5) & ((P - mid) @ np.array([0, 0, 1.0]) > 0))
-    me = bpy.data.meshes.new("Torn")
-    me.from_pydata(body.verts.tolist(), [], body.quads[keep].tolist())
-    torn = bpy.data.objects.new("Torn", me)
-    scene.collection.objects.link(torn)
-    for name in mh.ARM:
-        vg = torn.vertex_groups.new(name=name)
-        idx, val = body.weights[name]
-        for v in np.unique(val):
-            vg.add(idx[val == v].tolist(), float(v), "REPLACE")
+    _weighted_copy("Torn", body.verts, body.quads[keep].tolist())
     assert bpy.ops.odeskin.rings_from_mesh(mesh="Torn", armature=arm.name, root_bone="upperarm01.L",
                                            tip_bone="lowerarm02.L") == {"FINISHED"}
     status = scene.odeskin.status
@@ -321,15 +328,7 @@ def test_rings_from_a_non_manifold_limb_say_so(human):
     pairs = [(q[k][i], q[k][(i + 1) % 4]) for i in range(4)]
     a, b = max(pairs, key=lambda e: abs((body.verts[e[1]] - body.verts[e[0]]) @ d))
     V = np.vstack([body.verts, (body.verts[a] + body.verts[b]) / 2 + 0.04 * np.array([0.0, 0.0, 1.0])])
-    me = bpy.data.meshes.new("Fin")
-    me.from_pydata(V.tolist(), [], body.quads.tolist() + [[int(a), int(b), len(V) - 1]])
-    fin = bpy.data.objects.new("Fin", me)
-    scene.collection.objects.link(fin)
-    for name in mh.ARM:
-        vg = fin.vertex_groups.new(name=name)
-        idx, val = body.weights[name]
-        for v in np.unique(val):
-            vg.add(idx[val == v].tolist(), float(v), "REPLACE")
+    fin = _weighted_copy("Fin", V, body.quads.tolist() + [[int(a), int(b), len(V) - 1]])
     fin.vertex_groups["lowerarm01.L"].add([len(V) - 1], 1.0, "REPLACE")
     before = _rest_coords(fin)
     try:
