@@ -10,7 +10,8 @@ pose shape (eq. 2):
     P^theta = T_theta(P^r) + ratio(theta / theta_s) * T_theta(dP)
 
 The same ratio scales the differences of the key rings and their tangents, so the pose shape
-comes back exactly where the ratio is 1.  An entry says whether the model needs a pose shape,
+comes back exactly where the ratio is 1.  A model marked `several` takes any number of pose
+shapes, each weighted per joint by piecewise_weights (eq. 2 between neighbouring poses).  An entry says whether the model needs a pose shape,
 what the panel calls it, its limit, and its ratio; props, panel, operators and the rig read this
 table, so a model added with `add()` is offered everywhere.
 """
