@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from common import ROOT, bpy, enable_addon, markdown, run_main  # noqa: F401
+from common import ROOT, bpy, enable_addon, markdown, run_main, world_vertices as evaluated  # noqa: F401
 from mathutils import Quaternion, Vector
 from mathutils.bvhtree import BVHTree
 
@@ -42,17 +42,6 @@ def open_human():
 
 def skins(scene):
     return [o for o in scene.objects if o.type == "MESH" and o.odeskin.is_bound]
-
-
-def evaluated(ob):
-    dg = bpy.context.evaluated_depsgraph_get()
-    e = ob.evaluated_get(dg)
-    me = e.to_mesh()
-    co = np.empty(len(me.vertices) * 3)
-    me.vertices.foreach_get("co", co)
-    e.to_mesh_clear()
-    mw = np.array(ob.matrix_world)
-    return co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
 
 
 def mode(body, name):
