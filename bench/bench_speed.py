@@ -135,15 +135,9 @@ def main(argv=None):
                 finally:
                     bpy.app.handlers.frame_change_pre.remove(write)
             elif kind == "odeskin":
-                from odeskin import live
-                chosen = live.SINGLE_PASS_MIN_OBJECTS
-                live.SINGLE_PASS_MIN_OBJECTS = 0  # both paths at every scene size
-                try:
-                    for single_pass in (True, False):
-                        ob.odeskin.single_pass = single_pass
-                        row[("odeskin", single_pass)] = time_frames(scene, frames, a.repeat)
-                finally:
-                    live.SINGLE_PASS_MIN_OBJECTS = chosen
+                for single_pass in (True, False):
+                    ob.odeskin.single_pass = single_pass
+                    row[("odeskin", single_pass)] = time_frames(scene, frames, a.repeat)
             else:
                 row[kind] = time_frames(scene, frames, a.repeat)
         crowd.append((n_other, row))

@@ -288,22 +288,71 @@ def build_topology(mesh, n_rows, M, loops, starts, uvs) -> None:
     mesh.polygons.foreach_set("use_smooth", np.ones(len(starts), dtype=bool))
 
 
+# The skin's positions live in a shape key of its own, the mesh's reference key: Blender picks a
+# shape key's new data up in the frame's own evaluation, where a write to the mesh's vertex array
+# costs a pass over the whole scene's dependency graph (see docs/architecture.md).
+LIVE_KEY = "ODE Skin"
+
+
+def live_block(mesh):
+    """The shape key block that carries the skin (None if the mesh has none, or its reference
+    key is not odeskin's)."""
+    keys = mesh.shape_keys
+    if keys is None or keys.reference_key is None or keys.reference_key.name != LIVE_KEY:
+        return None
+    return keys.reference_key
+
+
+def ensure_live_block(obj):
+    """The skin object's live shape key block, made (from the mesh's positions) when missing.
+    Raises InputError when the mesh has shape keys of someone else's as its reference."""
+    mesh = obj.data
+    keys = mesh.shape_keys
+    if keys is None:
+        kb = obj.shape_key_add(name=LIVE_KEY, from_mix=False)
+        obj.active_shape_key_index = 0
+        return kb
+    block = live_block(mesh)
+    if block is None:
+        raise InputError(f"the skin mesh has shape keys not made by odeskin (its Basis is "
+                         f"'{keys.reference_key.name}'): remove them, or Clear Bake")
+    return block
+
+
 def read_positions(mesh) -> np.ndarray:
-    """The mesh's vertex positions (n, 3), float32."""
+    """The skin's vertex positions (n, 3), float32: its live shape key's when it has one."""
     co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-    mesh.attributes["position"].data.foreach_get("vector", co)
+    block = live_block(mesh)
+    if block is not None:
+        block.data.foreach_get("co", co)
+    else:
+        mesh.attributes["position"].data.foreach_get("vector", co)
     return co.reshape(-1, 3)
 
 
-def write_positions(mesh, points: np.ndarray) -> None:
-    """One position write for the whole mesh (float32, no copy when already so)."""
+def write_positions(obj, points: np.ndarray) -> None:
+    """One position write for the whole skin (float32, no copy when already so), into its live
+    shape key; Blender's next evaluation picks it up (the frame's own, when written ahead)."""
+    ensure_live_block(obj).data.foreach_set(
+        "co", np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
+
+
+def write_mesh_positions(mesh, points: np.ndarray) -> None:
+    """The mesh's own vertex positions (a new topology's first shape, before the live key)."""
     mesh.attributes["position"].data.foreach_set(
         "vector", np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
     mesh.update()
 
 
+def remove_live_block(obj) -> None:
+    """Drop the live shape key (before the mesh's topology changes); the next write makes it."""
+    if live_block(obj.data) is not None:
+        obj.shape_key_clear()
+
+
 def remove_shape_keys(obj, prefix: str) -> int:
-    """Remove the shape keys named with `prefix` (and a Basis left alone); returns how many."""
+    """Remove the shape keys named with `prefix` (and a Basis left alone, but not the live key);
+    returns how many."""
     keys = obj.data.shape_keys if obj.data is not None else None
     if keys is None:
         return 0
@@ -311,6 +360,6 @@ def remove_shape_keys(obj, prefix: str) -> int:
     for kb in found:
         obj.shape_key_remove(kb)
     keys = obj.data.shape_keys
-    if keys is not None and len(keys.key_blocks) == 1:
+    if keys is not None and len(keys.key_blocks) == 1 and live_block(obj.data) is None:
         obj.shape_key_remove(keys.key_blocks[0])  # the Basis a bake added
     return len(found)

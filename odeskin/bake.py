@@ -31,7 +31,8 @@ def bake(context, skin, frame_start: int, frame_end: int, progress=None) -> int:
                 progress(0.8 * (i + 1) / len(frames), f"baking frame {f} ({i + 1}/{len(frames)})")
     finally:
         scene.frame_set(frame, subframe=subframe)
-    skin.shape_key_add(name="Basis", from_mix=False)
+    if mesh.shape_keys is None:
+        skin.shape_key_add(name="Basis", from_mix=False)
     keys = mesh.shape_keys
     for i, (f, co) in enumerate(zip(frames, shots)):
         kb = skin.shape_key_add(name=f"{live.BAKE_PREFIX}{f:04d}", from_mix=False)

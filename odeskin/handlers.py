@@ -26,7 +26,7 @@ def _moved(ob, names) -> bool:
     return False
 
 
-def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=frozenset()):
+def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=frozenset(), in_frame=False):
     """Rebuild the scene's live skins (only those whose armature is in `only_armatures`, or
     that moved with their object or a parent, when given)."""
     global _busy
@@ -34,7 +34,7 @@ def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=froze
         return
     _busy = True
     try:
-        for ob in registry.skins_in(scene):
+        for ob in registry.skins_in(scene, in_frame):
             try:
                 if not ob.odeskin.live:
                     continue
@@ -84,7 +84,7 @@ def on_frame_change_pre(scene, *_args):
         return
     _busy = True
     try:
-        for ob in registry.skins_in(scene):
+        for ob in registry.skins_in(scene, in_frame=True):
             try:
                 if ob.odeskin.live:
                     live.write_ahead(ob, scene)
@@ -99,7 +99,7 @@ def on_frame_change_pre(scene, *_args):
 @persistent
 @_timed
 def on_frame_change_post(scene, depsgraph=None):
-    _run(scene, depsgraph, written_ahead=True)
+    _run(scene, depsgraph, written_ahead=True, in_frame=True)
 
 
 @persistent

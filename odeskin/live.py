@@ -151,14 +151,16 @@ def _write(skin, mesh, live, pose, t0, t_read, rebuild_topology=False):
     topology = _topology(s, ev)
     if rebuild_topology or s.topology != topology:
         adapter.remove_shape_keys(skin, BAKE_PREFIX)  # shape keys cannot follow a new topology
+        adapter.remove_live_block(skin)
         flip = grid.outward_flip(ev.rig.rest_rings)
         loops, starts, _ = grid.topology(ev.n_rows, ev.M, s.use_caps, flip)
         uvs = grid.uvs(ev.sampling.row_s, ev.M, s.use_caps, flip)
         adapter.build_topology(mesh, ev.n_rows, ev.M, loops, starts, uvs)
+        adapter.write_mesh_positions(mesh, pts)
         s.topology = topology
     elif len(mesh.vertices) != ev.n_rows * ev.M:
         raise InputError("the skin mesh's topology was edited: press Rebuild to restore it")
-    adapter.write_positions(mesh, pts)
+    adapter.write_positions(skin, pts)
     if s.show_forces:
         display.show(skin, ev, pose, pts)
     t1 = time.perf_counter()
@@ -168,9 +170,6 @@ def _write(skin, mesh, live, pose, t0, t_read, rebuild_topology=False):
 
 # ------------------------------------------------- one evaluation per frame
 POSE_TOLERANCE = 1e-5  # share of the rig's size a predicted bone matrix may be off by
-# Writing ahead costs a prediction and a check (about 0.1 ms a skin) and saves Blender's second
-# pass over the scene (about 1 us an object): it pays in files with more objects than this.
-SINGLE_PASS_MIN_OBJECTS = 300
 
 
 def _predictor(live, arm, scene, skin):
@@ -199,9 +198,6 @@ def single_pass_reason(skin, scene) -> str:
     s = skin.odeskin
     if not s.single_pass:
         return "One Evaluation per Frame is off"
-    n = registry.object_count()
-    if n < SINGLE_PASS_MIN_OBJECTS:
-        return f"the file has {n} objects; writing ahead pays from {SINGLE_PASS_MIN_OBJECTS}"
     arm, mesh = _checked(skin)
     if mesh is None:
         return "the skin is in Edit Mode"

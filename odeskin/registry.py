@@ -3,8 +3,11 @@ from __future__ import annotations
 
 import bpy
 
-# names of the file's local skins, and len(bpy.data.objects) when they were listed
-_index = {"count": -1, "names": ()}
+# The file's local skins (their Python objects: Blender makes a freed object's Python object
+# raise ReferenceError, so a deleted skin is noticed without a lookup), those in each scene (by
+# the scene's pointer), and len(bpy.data.objects) when they were listed. Looking an object up by name, or counting the file's objects, visits every object
+# (about 0.5 ms at 10,000 objects): the frame handlers do neither.
+_index = {"count": -1, "skins": (), "scenes": {}}
 
 
 def is_skin(obj) -> bool:
@@ -20,39 +23,59 @@ def linked_library(obj):
 
 def forget_skins() -> None:
     """Make the next skins_in() list the file's skins again (after bind, unbind, undo, load)."""
-    _index["count"] = -1
+    _index.update(count=-1, skins=(), scenes={})
 
 
 def notice_skins(objects) -> None:
     """Objects the depsgraph reports as updated: a skin not listed yet (a copy, an append)
     makes the next skins_in() list the skins again."""
-    listed = _index["names"]
-    if any(is_skin(o) and o.name not in listed for o in objects):
+    listed = {o.as_pointer() for o in _alive(_index["skins"])}
+    if any(is_skin(o) and o.as_pointer() not in listed for o in objects):
         forget_skins()
 
 
-def object_count() -> int:
-    """len(bpy.data.objects) as skins_in() last saw it (a guess of the scene's size)."""
-    return max(_index["count"], 0)
+def _alive(skins):
+    out = []
+    for ob in skins:
+        try:
+            ob.name
+        except ReferenceError:
+            continue
+        out.append(ob)
+    return out
 
 
-def skins_in(scene):
-    """The bound skins of a scene, without visiting every object of the file each frame:
-    the list of skin names is redone only when objects were added or removed, a listed
-    skin is gone or renamed, or after a bind, unbind, undo or load."""
+def _list(scene):
     objects = bpy.data.objects
-    for attempt in (0, 1):
-        if attempt or _index["count"] != len(objects):
-            _index["names"] = tuple(o.name for o in objects if o.library is None and is_skin(o))
-            _index["count"] = len(objects)
-        found, stale = [], False
-        for name in _index["names"]:
-            ob = objects.get(name)
-            if ob is None or not is_skin(ob):
-                stale = True
-                break
-            if scene.objects.get(name) == ob:
-                found.append(ob)
-        if not stale:
-            return found
+    if _index["count"] < 0:
+        _index["skins"] = tuple(o for o in objects if o.library is None and is_skin(o))
+        _index["count"] = len(objects)
+        _index["scenes"] = {}
+    key = scene.as_pointer()
+    found = _index["scenes"].get(key)
+    if found is None:
+        members = {o.as_pointer() for o in scene.objects}
+        found = _index["scenes"][key] = tuple(o for o in _index["skins"] if o.as_pointer() in members)
     return found
+
+
+def skins_in(scene, in_frame: bool = False):
+    """The bound skins of a scene, without visiting every object of the file each frame.
+
+    The list is redone after a bind, unbind, undo or load, when a listed skin is deleted or
+    unbound, when the depsgraph reports a skin it does not hold (a copy, an append: see
+    notice_skins), and, outside the frame handlers, when objects were added
+    or removed. The frame handlers (`in_frame`) do not count the file's objects: that alone
+    visits every object (about 0.8 ms a frame at 10,000 objects)."""
+    if not in_frame and _index["count"] != len(bpy.data.objects):
+        forget_skins()
+    for attempt in (0, 1):
+        if attempt:
+            forget_skins()
+        found = _list(scene)
+        try:
+            if all(is_skin(o) for o in found):
+                return list(found)
+        except ReferenceError:  # a listed skin was deleted
+            pass
+    return [o for o in _alive(found) if is_skin(o)]

@@ -69,6 +69,31 @@ def key_rotation(arm, bone, frame, angle, axis=0):
     pb.keyframe_insert("rotation_euler", frame=frame)
 
 
+def shape_key_names(skin):
+    """The skin mesh's shape key names (odeskin's live key "ODE Skin" first, then any baked)."""
+    keys = skin.data.shape_keys
+    return [] if keys is None else [kb.name for kb in keys.key_blocks]
+
+
+def live_key_positions(skin):
+    """The skin's live shape key (its positions before any modifier of the user's), float32."""
+    kb = skin.data.shape_keys.reference_key
+    assert kb.name == "ODE Skin"
+    co = np.empty(len(kb.data) * 3, np.float32)
+    kb.data.foreach_get("co", co)
+    return co.reshape(-1, 3)
+
+
+def skin_local(skin, depsgraph=None):
+    """The evaluated skin mesh's vertices in the skin object's space, float32 (what Blender
+    draws and renders; the skin's live shape key, not the mesh's own vertex array)."""
+    dg = depsgraph or bpy.context.evaluated_depsgraph_get()
+    me = skin.evaluated_get(dg).data
+    co = np.empty(len(me.vertices) * 3, np.float32)
+    me.attributes["position"].data.foreach_get("vector", co)
+    return co.reshape(-1, 3)
+
+
 def skin_vertices(skin, depsgraph=None):
     """World-space vertices of the evaluated skin mesh."""
     dg = depsgraph or bpy.context.evaluated_depsgraph_get()

@@ -6,6 +6,7 @@ import pytest
 from mathutils.bvhtree import BVHTree
 
 import character
+import scenes
 from conftest import MODULE
 from tests.kit import makehuman as mh
 
@@ -97,10 +98,7 @@ def test_rings_from_the_arm_lie_on_the_body_and_bind(human):
     pb.rotation_euler = (np.radians(60.0), 0.0, 0.0)
     bpy.context.view_layer.update()
     scene.frame_set(scene.frame_current)
-    n = len(skin.data.vertices)
-    X = np.empty(n * 3)
-    skin.data.vertices.foreach_get("co", X)
-    X = X.reshape(-1, 3) @ np.array(skin.matrix_world)[:3, :3].T + np.array(skin.matrix_world)[:3, 3]
+    X = scenes.skin_vertices(skin)
     assert np.all(np.isfinite(X))
     # the forearm's skin went with the forearm bone: its far end is within the arm's radius of
     # the posed wrist

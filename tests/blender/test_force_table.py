@@ -78,8 +78,6 @@ def test_settings_saved_under_their_old_names_are_carried_over(addon):
     frames = list(want["frames"])
     for f in (40, 15):
         scene.frame_set(f)
-        me = skin.data
-        co = np.empty(len(me.vertices) * 3, np.float32)
-        me.attributes["position"].data.foreach_get("vector", co)
+        co = scenes.skin_local(skin)
         ref = want["horse_front_leg/FrontLeg.rest.skin"][frames.index(f)]
         assert np.abs(co.reshape(-1, 3) - ref).max() <= 1e-5 * np.ptp(ref, axis=0).max(), f

@@ -252,7 +252,7 @@ def test_undo_after_bake_rebuild_and_unbind(rig):
     bpy.context.view_layer.objects.active = skin
     for op, check in (
             (lambda: bpy.ops.odeskin.bake(frame_start=1, frame_end=5),
-             lambda s: s.data.shape_keys is None and s.odeskin.live),
+             lambda s: scenes.shape_key_names(s) == ["ODE Skin"] and s.odeskin.live),
             (lambda: bpy.ops.odeskin.rebuild(),
              lambda s: s.odeskin.bind_id == bind_id),
             (lambda: bpy.ops.odeskin.unbind(),

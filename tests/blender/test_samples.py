@@ -168,8 +168,6 @@ def test_files_saved_by_release_0_1_0_scrub_to_the_same_vertices(addon, name):
     for i, f in enumerate(want["frames"]):
         scene.frame_set(int(f))
         for s, k in zip(skins, keys):
-            me = s.data
-            co = np.empty(len(me.vertices) * 3, np.float32)
-            me.attributes["position"].data.foreach_get("vector", co)
+            co = scenes.skin_local(s)
             size = np.ptp(want[k][0], axis=0).max()
             assert np.abs(co.reshape(-1, 3) - want[k][i]).max() <= 1e-6 * size, (name, f)

@@ -121,7 +121,7 @@ def test_rebuild_or_resolution_change_removes_a_bake(limb, how):
         assert bpy.ops.odeskin.rebuild(skin=skin.name) == {"FINISHED"}
     else:
         skin.odeskin.subdivisions = 2
-    assert skin.data.shape_keys is None
+    assert scenes.shape_key_names(skin) == ["ODE Skin"]  # the bake's are gone, the live key is new
     assert len(skin.data.vertices) == (12 * (4 if how == "rebuild" else 2) + 1) * 12
 
 

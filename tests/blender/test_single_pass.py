@@ -21,10 +21,7 @@ def _skins(scene):
 
 
 def _positions(skin):
-    me = skin.data
-    co = np.empty(len(me.vertices) * 3, np.float32)
-    me.attributes["position"].data.foreach_get("vector", co)
-    return co.reshape(-1, 3)
+    return scenes.skin_local(skin)
 
 
 def _scrub(scene, skins, frames):
@@ -35,14 +32,8 @@ def _scrub(scene, skins, frames):
     return out
 
 
-@pytest.fixture
-def any_file_size(addon, monkeypatch):
-    """Write ahead whatever the number of objects in the file."""
-    monkeypatch.setattr(_mod("live"), "SINGLE_PASS_MIN_OBJECTS", 0)
-
-
 @pytest.mark.parametrize("name", SAMPLES)
-def test_samples_scrub_the_same_with_one_evaluation_per_frame(any_file_size, name):
+def test_samples_scrub_the_same_with_one_evaluation_per_frame(name):
     ui, live = _mod("ui"), _mod("live")
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
     scene = bpy.context.scene
@@ -111,7 +102,7 @@ def _add_ik(arm, names):
 
 
 @pytest.mark.parametrize("add", [_add_constraint, _add_driver, _add_ik])
-def test_rigs_with_constraints_drivers_or_ik_fall_back_and_stay_exact(scene, any_file_size, add):
+def test_rigs_with_constraints_drivers_or_ik_fall_back_and_stay_exact(scene, add):
     from test_skin import _core_reference, _pose
     ui = _mod("ui")
     arm, curve, names, skin = _limb(scene)
@@ -129,7 +120,7 @@ def test_rigs_with_constraints_drivers_or_ik_fall_back_and_stay_exact(scene, any
     assert np.abs(moved[0] - moved[3]).max() > 1e-2
 
 
-def test_a_missed_prediction_is_caught_in_the_same_frame(scene, any_file_size, monkeypatch):
+def test_a_missed_prediction_is_caught_in_the_same_frame(scene, monkeypatch):
     """Every prediction is checked against the evaluated pose: one that misses is replaced in
     the same frame by the skin of the evaluated pose, and the rig leaves the fast path."""
     from test_skin import _core_reference, _pose
@@ -147,15 +138,3 @@ def test_a_missed_prediction_is_caught_in_the_same_frame(scene, any_file_size, m
 
 def self_chain(pred, arm):
     return [pred.names[i] for i in pred.chain]
-
-
-def test_the_path_is_chosen_by_the_files_size(scene):
-    ui, live = _mod("ui"), _mod("live")
-    arm, curve, names, skin = _limb(scene)
-    scene.frame_set(3)
-    assert "writing ahead pays from" in ui.frame_path_text(skin, scene)
-    for i in range(live.SINGLE_PASS_MIN_OBJECTS):
-        scene.collection.objects.link(bpy.data.objects.new(f"Crowd{i}", None))
-    scene.frame_set(4)
-    scene.frame_set(5)
-    assert ui.frame_path_text(skin, scene).startswith("Per frame: one evaluation")

@@ -125,9 +125,7 @@ def test_user_additions_survive_rebuild_and_resolution_change(limb):
     # world-locked to the skeleton whatever the skin object's transform
     ev = _core_reference(arm, curve, names, 17, 24, subdivisions=2)
     ob = skin.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    co = np.empty(len(skin.data.vertices) * 3)
-    skin.data.vertices.foreach_get("co", co)
-    world = co.reshape(-1, 3) + np.array([0.5, 0, 0])
+    world = scenes.live_key_positions(skin) + np.array([0.5, 0, 0])
     assert np.abs(world - ev.evaluate(_pose(arm, names)).reshape(-1, 3)).max() <= 1e-5 * 2.3
     assert ob.data.uv_layers.get("UVMap") is not None
 
