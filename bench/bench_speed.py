@@ -37,7 +37,7 @@ def time_frames(scene, frames, repeat):
     return best * 1000.0
 
 
-def setup(sub, kind, frames):
+def setup(sub, kind, frames, formulation=None):
     scene = fresh()
     arm, names = make_armature([1.0, 1.0])
     animate(arm, names, frames)
@@ -45,8 +45,9 @@ def setup(sub, kind, frames):
     scene.frame_set(1)
     if kind == "odeskin":
         curve = make_curve(rings)
+        extra = {"formulation": formulation} if formulation else {}
         res = bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name,
-                                   subdivisions=sub)
+                                   subdivisions=sub, **extra)
         assert res == {"FINISHED"}
         skin = bpy.data.objects[curve.name + ".skin"]
         return scene, skin, arm, names
@@ -89,9 +90,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--crowd-only", action="store_true", help="only the crowded-scene tables")
     a = ap.parse_args(argv)
     rows, parts = [], []
-    for sub in SUBDIVISIONS:
+    for sub in () if a.crowd_only else SUBDIVISIONS:
         ms = {}
         for kind in ("none", "lbs", "dqs", "odeskin"):
             scene, ob, arm, names = setup(sub, kind, a.frames)
@@ -109,9 +111,10 @@ def main(argv=None):
     for n_other in CROWD:
         frames = a.frames if n_other <= 1000 else max(a.frames // 3, 10)
         row = {}
-        for kind in ("none", "lbs", "dqs", "odeskin", "tag", "key"):
-            scene, ob, arm, names = setup(SUBDIVISIONS[0], "none" if kind in ("tag", "key") else kind,
-                                          a.frames)
+        for kind in ("none", "lbs", "dqs", "odeskin", "joint_frame", "tag", "key"):
+            base_kind = "none" if kind in ("tag", "key") else "odeskin" if kind == "joint_frame" else kind
+            scene, ob, arm, names = setup(SUBDIVISIONS[0], base_kind, a.frames,
+                                          "JOINT_FRAME" if kind == "joint_frame" else None)
             nv0 = len(ob.data.vertices)
             for i in range(n_other):
                 scene.collection.objects.link(bpy.data.objects.new(f"Empty{i}", None))
@@ -134,38 +137,60 @@ def main(argv=None):
                     row[kind] = time_frames(scene, frames, a.repeat)
                 finally:
                     bpy.app.handlers.frame_change_pre.remove(write)
-            elif kind == "odeskin":
+            elif kind in ("odeskin", "joint_frame"):
+                from odeskin import handlers, live
                 for single_pass in (True, False):
                     ob.odeskin.single_pass = single_pass
-                    row[("odeskin", single_pass)] = time_frames(scene, frames, a.repeat)
+                    row[(kind, single_pass)] = time_frames(scene, frames, a.repeat)
+                    if single_pass:  # odeskin's own handlers in the same kind of frames
+                        assert not live.single_pass_reason(ob, scene), live.single_pass_reason(ob, scene)
+                        handlers.stats.update(ms=0.0, calls=0)
+                        for f in range(1, frames + 1):
+                            scene.frame_set(f)
+                        row[(kind, "own")] = handlers.stats["ms"] / frames
             else:
                 row[kind] = time_frames(scene, frames, a.repeat)
         crowd.append((n_other, row))
         print(f"  measured a scene with {n_other:,} other objects", flush=True)
-    print("\n### frame_set, ms per frame (best of %d runs of %d frames)\n" % (a.repeat, a.frames))
-    print(markdown(["vertices", "no deformer", "Armature LBS", "Armature DQS", "odeskin",
-                    "odeskin / LBS", "odeskin / DQS"], rows))
-    print("\n### where odeskin's frame goes, ms (mean of the same %d frames in every column)\n"
-          % (a.repeat * a.frames))
-    print(markdown(["vertices", "frame_set", "odeskin handlers", "of which: read bones",
-                    "force model + solve", "mesh write", "rest of the handlers",
-                    "outside the handlers (Blender)", "handler calls per frame"], parts))
+    if a.crowd_only:
+        rows = None
+    if rows is not None:
+        print("\n### frame_set, ms per frame (best of %d runs of %d frames)\n" % (a.repeat, a.frames))
+        print(markdown(["vertices", "no deformer", "Armature LBS", "Armature DQS", "odeskin",
+                        "odeskin / LBS", "odeskin / DQS"], rows))
+        print("\n### where odeskin's frame goes, ms (mean of the same %d frames in every column)\n"
+              % (a.repeat * a.frames))
+        print(markdown(["vertices", "frame_set", "odeskin handlers", "of which: read bones",
+                        "force model + solve", "mesh write", "rest of the handlers",
+                        "outside the handlers (Blender)", "handler calls per frame"], parts))
     print(f"\n### frame_set in a scene crowded with other objects (empties), {nv0:,} skin vertices, ms\n")
-    table = []
+    table, extra = [], []
     for n_other, r in crowd:
         base = r["none"]
         lbs = r["lbs"] - base
-        one, two = r[("odeskin", True)] - base, r[("odeskin", False)] - base
         table.append((f"{n_other:,}", f"{base:.3f}", f"{r['lbs']:.3f}", f"{r['dqs']:.3f}",
                       f"{r[('odeskin', True)]:.3f}", f"{r[('odeskin', False)]:.3f}",
-                      f"{r['tag']:.3f}", f"{r['key']:.3f}", f"{lbs:.3f}", f"{one:.3f}",
-                      f"{r['tag'] - base:.3f}", f"{r['key'] - base:.3f}"))
+                      f"{r[('joint_frame', True)]:.3f}", f"{r[('joint_frame', False)]:.3f}",
+                      f"{r['tag']:.3f}", f"{r['key']:.3f}"))
+        cells = [f"{n_other:,}", f"{lbs:.3f}"]
+        for kind in ("odeskin", "joint_frame"):
+            one, two, own = r[(kind, True)] - base, r[(kind, False)] - base, r[(kind, "own")]
+            cells += [f"{one:.3f}", f"{two:.3f}", f"{own:.3f}", f"{one - own:.3f}",
+                      f"{one / lbs:.1f}" if lbs > 0.02 else "-"]
+        cells += [f"{r['tag'] - base:.3f}", f"{r['key'] - base:.3f}"]
+        extra.append(cells)
     print(markdown(["other objects", "no deformer", "Armature LBS", "Armature DQS",
-                    "odeskin, one evaluation", "odeskin, after the evaluation",
-                    "a handler that only tags the mesh", "a handler that writes a shape key",
-                    "LBS extra", "odeskin extra (one evaluation)", "tag-only extra",
-                    "shape-key-write extra"], table))
-
+                    "odeskin (Elbow), one evaluation", "odeskin (Elbow), after the evaluation",
+                    "odeskin (Joint Frame), one evaluation", "odeskin (Joint Frame), after the evaluation",
+                    "a handler that only tags the mesh", "a handler that writes a shape key"], table))
+    print("\n### the same frames: the cost over no deformer, ms (own: odeskin's handlers; "
+          "Blender: the rest of the extra, the part that could grow with the scene)\n")
+    print(markdown(["other objects", "LBS extra",
+                    "Elbow extra, one evaluation", "Elbow extra, after", "Elbow own", "Elbow: Blender",
+                    "Elbow extra / LBS extra",
+                    "Joint Frame extra, one evaluation", "Joint Frame extra, after", "Joint Frame own",
+                    "Joint Frame: Blender", "Joint Frame extra / LBS extra",
+                    "tag-only extra", "shape-key-write extra"], extra))
 
 if __name__ == "__main__":
     from common import run_main

@@ -319,12 +319,19 @@ def ensure_live_block(obj):
     return block
 
 
+def _points(block):
+    """A shape key block's points for foreach_get/set: `points` is the array-speed accessor
+    (`data` goes point by point, some 40 times slower)."""
+    points = getattr(block, "points", None)
+    return block.data if points is None else points
+
+
 def read_positions(mesh) -> np.ndarray:
     """The skin's vertex positions (n, 3), float32: its live shape key's when it has one."""
     co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
     block = live_block(mesh)
     if block is not None:
-        block.data.foreach_get("co", co)
+        _points(block).foreach_get("co", co)
     else:
         mesh.attributes["position"].data.foreach_get("vector", co)
     return co.reshape(-1, 3)
@@ -333,7 +340,7 @@ def read_positions(mesh) -> np.ndarray:
 def write_positions(obj, points: np.ndarray) -> None:
     """One position write for the whole skin (float32, no copy when already so), into its live
     shape key; Blender's next evaluation picks it up (the frame's own, when written ahead)."""
-    ensure_live_block(obj).data.foreach_set(
+    _points(ensure_live_block(obj)).foreach_set(
         "co", np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
 
 
