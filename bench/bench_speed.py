@@ -86,6 +86,91 @@ def breakdown(skin, frames, repeat):
                 calls=r[:, 5].mean(), n=len(r))
 
 
+CROWD_ROWS = ("none", "lbs", "dqs", ("odeskin", True), ("odeskin", False),
+              ("joint_frame", True), ("joint_frame", False), "tag", "key")
+
+
+def crowded(n_other, frames, repeat):
+    """frame_set in one scene holding `n_other` empties and every deformer of the table at once
+    (each on its own mesh, all driven by one armature), each row timed with only its deformer
+    switched on; the rows take turns, `repeat` rounds, best of each (one scene's memory layout
+    for every row, and the machine's drift shared by all)."""
+    from odeskin import handlers
+    scene = fresh()
+    arm, names = make_armature([1.0, 1.0])
+    animate(arm, names, frames)
+    rings, heads, tails, mats = limbs.tube([1.0, 1.0], n_rings=17, n_points=64, radius=0.15, bulge=0.3)
+    scene.frame_set(1)
+    skins = {}
+    for kind, formulation in (("odeskin", "ELBOW"), ("joint_frame", "JOINT_FRAME")):
+        curve = make_curve(rings, name=f"Rings {kind}")
+        assert bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name,
+                                    subdivisions=SUBDIVISIONS[0], formulation=formulation) == {"FINISHED"}
+        skins[kind] = bpy.data.objects[curve.name + ".skin"]
+    rig = Rig(rings, heads, tails, mats, D_bind=1.0)
+    ev = Evaluator(rig, SUBDIVISIONS[0])
+    pts = ev.evaluate(mats)
+    tubes = {}
+    for kind in ("lbs", "dqs", "plain"):
+        tubes[kind] = grid_mesh(f"Tube {kind}", pts, ev.n_rows, 64, grid.outward_flip(rings))
+        if kind != "plain":
+            add_armature_modifier(tubes[kind], arm, names, falloff_weights(rig, ev), kind == "dqs")
+    plain = tubes["plain"]
+    nv = len(plain.data.vertices)
+    assert nv == len(skins["odeskin"].data.vertices)
+    plain.shape_key_add(name="Basis")
+    block = plain.shape_key_add(name="Written")
+    block.value = 1.0
+    co = np.empty(nv * 3, np.float32)
+    block.points.foreach_get("co", co)
+
+    def tag(*_args):
+        plain.data.update_tag()
+
+    def key(*_args):
+        block.points.foreach_set("co", co)
+    for i in range(n_other):
+        scene.collection.objects.link(bpy.data.objects.new(f"Empty{i}", None))
+
+    def switch(row):
+        kind, single = row if isinstance(row, tuple) else (row, None)
+        for k in ("lbs", "dqs"):
+            tubes[k].modifiers[0].show_viewport = k == kind
+        for k, skin in skins.items():
+            skin.odeskin.live = k == kind
+            if k == kind:
+                skin.odeskin.single_pass = single
+        for fn in (tag, key):
+            if fn in bpy.app.handlers.frame_change_pre:
+                bpy.app.handlers.frame_change_pre.remove(fn)
+        if kind in ("tag", "key"):
+            bpy.app.handlers.frame_change_pre.append(tag if kind == "tag" else key)
+        bpy.context.view_layer.update()
+        scene.frame_set(frames)
+        scene.frame_set(1)
+
+    best, own = {}, {}
+    try:
+        for _ in range(repeat):
+            for row in CROWD_ROWS:
+                switch(row)
+                handlers.stats.update(ms=0.0, calls=0)
+                ms = time_frames(scene, frames, 1)
+                if ms < best.get(row, np.inf):
+                    best[row] = ms
+                    own[row] = handlers.stats["ms"] / (frames + 1)  # and time_frames' first frame
+    finally:
+        switch("none")
+    for kind, skin in skins.items():
+        from odeskin import live
+        skin.odeskin.live, skin.odeskin.single_pass = True, True
+        assert not live.single_pass_reason(skin, scene), live.single_pass_reason(skin, scene)
+    out = dict(best, vertices=nv)
+    for kind in skins:
+        out[(kind, "own")] = own[(kind, True)]
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=60)
@@ -110,47 +195,7 @@ def main(argv=None):
     crowd = []
     for n_other in CROWD:
         frames = a.frames if n_other <= 1000 else max(a.frames // 3, 10)
-        row = {}
-        for kind in ("none", "lbs", "dqs", "odeskin", "joint_frame", "tag", "key"):
-            base_kind = "none" if kind in ("tag", "key") else "odeskin" if kind == "joint_frame" else kind
-            scene, ob, arm, names = setup(SUBDIVISIONS[0], base_kind, a.frames,
-                                          "JOINT_FRAME" if kind == "joint_frame" else None)
-            nv0 = len(ob.data.vertices)
-            for i in range(n_other):
-                scene.collection.objects.link(bpy.data.objects.new(f"Empty{i}", None))
-            if kind in ("tag", "key"):  # no odeskin: a handler that only tags the mesh, or that
-                # writes its positions to a shape key, before each frame
-                if kind == "key":
-                    ob.shape_key_add(name="Basis")
-                    block = ob.shape_key_add(name="Written")
-                    block.value = 1.0
-                    co = np.empty(nv0 * 3, np.float32)
-                    block.data.foreach_get("co", co)
-
-                def write(_scene, *_args, mesh=ob.data, kind=kind):
-                    if kind == "tag":
-                        mesh.update_tag()
-                    else:
-                        block.data.foreach_set("co", co)
-                bpy.app.handlers.frame_change_pre.append(write)
-                try:
-                    row[kind] = time_frames(scene, frames, a.repeat)
-                finally:
-                    bpy.app.handlers.frame_change_pre.remove(write)
-            elif kind in ("odeskin", "joint_frame"):
-                from odeskin import handlers, live
-                for single_pass in (True, False):
-                    ob.odeskin.single_pass = single_pass
-                    row[(kind, single_pass)] = time_frames(scene, frames, a.repeat)
-                    if single_pass:  # odeskin's own handlers in the same kind of frames
-                        assert not live.single_pass_reason(ob, scene), live.single_pass_reason(ob, scene)
-                        handlers.stats.update(ms=0.0, calls=0)
-                        for f in range(1, frames + 1):
-                            scene.frame_set(f)
-                        row[(kind, "own")] = handlers.stats["ms"] / frames
-            else:
-                row[kind] = time_frames(scene, frames, a.repeat)
-        crowd.append((n_other, row))
+        crowd.append((n_other, crowded(n_other, frames, max(a.repeat, 5))))
         print(f"  measured a scene with {n_other:,} other objects", flush=True)
     if a.crowd_only:
         rows = None
@@ -163,7 +208,7 @@ def main(argv=None):
         print(markdown(["vertices", "frame_set", "odeskin handlers", "of which: read bones",
                         "force model + solve", "mesh write", "rest of the handlers",
                         "outside the handlers (Blender)", "handler calls per frame"], parts))
-    print(f"\n### frame_set in a scene crowded with other objects (empties), {nv0:,} skin vertices, ms\n")
+    print(f"\n### frame_set in a scene crowded with other objects (empties), {crowd[0][1]['vertices']:,} skin vertices, ms\n")
     table, extra = [], []
     for n_other, r in crowd:
         base = r["none"]
@@ -191,6 +236,7 @@ def main(argv=None):
                     "Joint Frame extra, one evaluation", "Joint Frame extra, after", "Joint Frame own",
                     "Joint Frame: Blender", "Joint Frame extra / LBS extra",
                     "tag-only extra", "shape-key-write extra"], extra))
+
 
 if __name__ == "__main__":
     from common import run_main

@@ -33,7 +33,7 @@ def _scrub(scene, skins, frames):
 
 
 @pytest.mark.parametrize("name", SAMPLES)
-def test_samples_scrub_the_same_with_one_evaluation_per_frame(name):
+def test_samples_scrub_the_same_with_one_evaluation_per_frame(addon, name):
     ui, live = _mod("ui"), _mod("live")
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
     scene = bpy.context.scene
@@ -138,3 +138,32 @@ def test_a_missed_prediction_is_caught_in_the_same_frame(scene, monkeypatch):
 
 def self_chain(pred, arm):
     return [pred.names[i] for i in pred.chain]
+
+
+def test_a_written_ahead_frame_is_evaluated_once(scene):
+    """Blender's evaluations of each frame, counted by a driver that reads the skin's shape key:
+    one with the skin written ahead, two (the second pass) when it is written after."""
+    arm, curve, names, skin = _limb(scene)
+    calls = []
+    bpy.app.driver_namespace["odeskin_test_count"] = lambda value: calls.append(value) or 0.0
+    counter = bpy.data.objects.new("Counter", None)
+    scene.collection.objects.link(counter)
+    fc = counter.driver_add("location", 0)
+    fc.driver.expression = "odeskin_test_count(v)"
+    var = fc.driver.variables.new()
+    var.name = "v"
+    var.targets[0].id_type = "KEY"
+    var.targets[0].id = skin.data.shape_keys
+    var.targets[0].data_path = "key_blocks[0].slider_max"
+    per_frame = {}
+    try:
+        for single_pass in (True, False):
+            skin.odeskin.single_pass = single_pass
+            scene.frame_set(1)
+            calls.clear()
+            for f in range(2, 12):
+                scene.frame_set(f)
+            per_frame[single_pass] = len(calls) / 10
+    finally:
+        del bpy.app.driver_namespace["odeskin_test_count"]
+    assert per_frame == {True: 1.0, False: 2.0}, per_frame
