@@ -201,21 +201,29 @@ def main(argv=None):
            ""]
     # --- frame time: the sample's animation, every rig live, against the Armature modifier alone
     frames = list(range(scene.frame_start, scene.frame_end + 1))
+    rigs = skins(scene)
+    from odeskin import live as odelive
+    paths = sorted({odelive.single_pass_reason(s, scene) or "one evaluation" for s in rigs})
+    best = {}
+    for _ in range(3):  # the rows take turns, best of each
+        for row in ("arm", True, False):
+            for s in rigs:
+                s.odeskin.live = row != "arm"
+                s.odeskin.single_pass = row is True
+            mode(body, "LBS" if row == "arm" else "odeskin")
+            best[row] = min(best.get(row, np.inf), time_frames(scene, frames, repeat=1))
+    for s in rigs:
+        s.odeskin.live, s.odeskin.single_pass = True, True
     mode(body, "odeskin")
-    t_ode = time_frames(scene, frames)
-    live = [(s, s.odeskin.live) for s in skins(scene)]
-    for s, _ in live:
-        s.odeskin.live = False
-    mode(body, "LBS")
-    t_arm = time_frames(scene, frames)
-    for s, was in live:
-        s.odeskin.live = was
+    t_arm = best["arm"]
     out += ["#### Frame time of the whole character, ms (frame_set, best of 3 runs of the sample's "
-            f"{len(frames)} frames)", "",
+            f"{len(frames)} frames; the rigs' path: {'; '.join(paths)})", "",
             markdown(["body vertices", "odeskin rigs", "Armature modifier alone",
-                      "odeskin (every rig live, driving the mesh)", "ratio"],
-                     [[f"{len(body.data.vertices):,}", len(live), f"{t_arm:.2f}", f"{t_ode:.2f}",
-                       f"{t_ode / t_arm:.2f}"]]), ""]
+                      "odeskin, one evaluation (every rig live, driving the mesh)", "ratio",
+                      "odeskin, written after the evaluation", "ratio"],
+                     [[f"{len(body.data.vertices):,}", len(rigs), f"{t_arm:.2f}",
+                       f"{best[True]:.2f}", f"{best[True] / t_arm:.2f}",
+                       f"{best[False]:.2f}", f"{best[False] / t_arm:.2f}"]]), ""]
     # --- the shape of the limbs
     if arm.animation_data:
         arm.animation_data.action = None

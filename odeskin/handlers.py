@@ -9,7 +9,7 @@ import time
 import bpy
 from bpy.app.handlers import persistent
 
-from . import live, props, registry
+from . import adapter, live, props, registry
 
 _busy = False
 # time spent in the skin handlers since the caller last reset it (ms), and their calls
@@ -135,6 +135,14 @@ def on_load_post(*_args):
             props.migrate(owner)
     except Exception as e:  # never raise from a handler
         print(f"odeskin: could not update settings saved by an older version: {e}")
+    try:  # skins saved before they had their shape key get it now, not in a render's frame
+        for ob in registry.skins_in(bpy.context.scene) if bpy.context.scene else ():
+            if ob.odeskin.live and ob.data.shape_keys is None and not ob.data.is_editmode \
+                    and registry.linked_library(ob) is None:
+                adapter.ensure_live_block(ob)
+    except Exception as e:
+        print(f"odeskin: could not give the skins their shape key: {e}")
+    registry.forget_skins()
 
 
 @persistent

@@ -59,15 +59,21 @@ def _list(scene):
     return found
 
 
+# Files up to this many objects are counted every frame (a few tens of microseconds); larger
+# ones only outside the frame handlers (the depsgraph's updates report new skins there).
+COUNT_EVERY_FRAME = 3000
+
+
 def skins_in(scene, in_frame: bool = False):
     """The bound skins of a scene, without visiting every object of the file each frame.
 
     The list is redone after a bind, unbind, undo or load, when a listed skin is deleted or
     unbound, when the depsgraph reports a skin it does not hold (a copy, an append: see
-    notice_skins), and, outside the frame handlers, when objects were added
-    or removed. The frame handlers (`in_frame`) do not count the file's objects: that alone
-    visits every object (about 0.8 ms a frame at 10,000 objects)."""
-    if not in_frame and _index["count"] != len(bpy.data.objects):
+    notice_skins), and when objects were added or removed. Counting the file's objects visits
+    every one of them (about 0.2-0.8 ms at 10,000), so the frame handlers (`in_frame`) count
+    only in files of up to COUNT_EVERY_FRAME objects; in larger ones a skin a script adds is
+    noticed at the next depsgraph update (view_layer.update(), or any edit in the UI)."""
+    if (not in_frame or _index["count"] <= COUNT_EVERY_FRAME) and _index["count"] != len(bpy.data.objects):
         forget_skins()
     for attempt in (0, 1):
         if attempt:

@@ -269,7 +269,15 @@ def test_undo_after_bake_rebuild_and_unbind(rig):
         assert bpy.data.objects["LimbRings.skin"].odeskin.status.startswith("Bound")
 
 
-def test_copied_and_deleted_skins_are_followed(rig):
+@pytest.mark.parametrize("counted", [True, False], ids=["file counted each frame", "large file"])
+def test_copied_and_deleted_skins_are_followed(rig, counted, monkeypatch):
+    """Also where the frame handlers do not count the file's objects (files of more than
+    registry.COUNT_EVERY_FRAME): the copy is noticed through the depsgraph's updates."""
+    import importlib
+    from conftest import MODULE
+    registry = importlib.import_module(f"{MODULE}.odeskin.registry")
+    if not counted:
+        monkeypatch.setattr(registry, "COUNT_EVERY_FRAME", 0)
     arm, curve, names, skin = rig
     scene = bpy.context.scene
     scene.frame_set(1)
