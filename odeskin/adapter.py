@@ -326,6 +326,11 @@ def _points(block):
     return block.data if points is None else points
 
 
+def write_block(block, co) -> None:
+    """A shape key block's points, at array speed."""
+    _points(block).foreach_set("co", np.ascontiguousarray(co, dtype=np.float32).reshape(-1))
+
+
 def read_positions(mesh) -> np.ndarray:
     """The skin's vertex positions (n, 3), float32: its live shape key's when it has one."""
     co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
@@ -349,6 +354,17 @@ def write_mesh_positions(mesh, points: np.ndarray) -> None:
     mesh.attributes["position"].data.foreach_set(
         "vector", np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
     mesh.update()
+
+
+def fold_live_block(obj) -> None:
+    """The live shape key's points into the mesh's own vertex array, and the key removed, when
+    it is the mesh's only shape key (a skin kept as a plain mesh; a bake keeps it as Basis)."""
+    keys = obj.data.shape_keys
+    if live_block(obj.data) is None or len(keys.key_blocks) != 1:
+        return
+    co = read_positions(obj.data)
+    obj.shape_key_clear()
+    write_mesh_positions(obj.data, co)
 
 
 def remove_live_block(obj) -> None:

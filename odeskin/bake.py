@@ -36,7 +36,7 @@ def bake(context, skin, frame_start: int, frame_end: int, progress=None) -> int:
     keys = mesh.shape_keys
     for i, (f, co) in enumerate(zip(frames, shots)):
         kb = skin.shape_key_add(name=f"{live.BAKE_PREFIX}{f:04d}", from_mix=False)
-        kb.data.foreach_set("co", co)
+        adapter.write_block(kb, co)
         path = f'key_blocks["{kb.name}"].value'
         for at, value in ((f - 1, 0.0), (f, 1.0), (f + 1, 0.0)):
             kb.value = value

@@ -187,6 +187,7 @@ def unbind(skin, keep_mesh: bool = False) -> None:
     if keep_mesh:
         if adapter.DATA_KEY in skin:
             del skin[adapter.DATA_KEY]
+        adapter.fold_live_block(skin)  # a plain mesh in the shape it has now
         skin.odeskin.is_bound = False
         skin.odeskin.status = "Unbound"
         return

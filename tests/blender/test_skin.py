@@ -264,9 +264,18 @@ def test_skin_operators_by_name_without_the_skin_active(limb):
     assert bpy.ops.odeskin.rebuild(skin=skin.name) == {"FINISHED"}
     with pytest.raises(RuntimeError, match="'Nope' is not an ODE skin"):
         bpy.ops.odeskin.unbind(skin="Nope")
+    bpy.context.scene.frame_set(14)
+    posed = scenes.skin_local(skin).copy()
     assert bpy.ops.odeskin.unbind(skin=skin.name, keep_mesh=True) == {"FINISHED"}
     kept = bpy.data.objects["LimbRings.skin"]
     assert not kept.odeskin.is_bound and len(kept.data.vertices) > 0
+    # a plain mesh in the shape it had: its own vertices, no shape key of odeskin's left
+    assert kept.data.shape_keys is None
+    co = np.empty(len(kept.data.vertices) * 3, np.float32)
+    kept.data.vertices.foreach_get("co", co)
+    assert np.abs(co.reshape(-1, 3) - posed).max() <= 1e-6
+    bpy.context.scene.frame_set(1)
+    assert np.abs(scenes.skin_local(kept) - posed).max() <= 1e-6
 
 
 def _drawn_rings(curve, K):
