@@ -169,7 +169,7 @@ def _write(skin, mesh, live, pose, t0, t_read, rebuild_topology=False):
 
 
 # ------------------------------------------------- one evaluation per frame
-POSE_TOLERANCE = 1e-5  # share of the rig's size a predicted bone matrix may be off by
+POSE_TOLERANCE = 1e-7  # share of the rig's size a predicted bone matrix may be off by (it is Blender's to the bit on 4.5 and 5.3)
 
 
 def _predictor(live, arm, scene, skin):

@@ -46,6 +46,13 @@ def _static_object_reason(ob, what: str) -> str:
     return ""
 
 
+def _mul(a, b):
+    """a @ b for float32 4x4 arrays, rounded as Blender's own product rounds (single precision,
+    each entry's four products summed in pairs): the predicted pose is then Blender's to the bit."""
+    p = a[:, :, None] * b[None, :, :]
+    return (p[:, 0] + p[:, 1]) + (p[:, 2] + p[:, 3])
+
+
 class Predictor:
     """The action-driven pose of one bone chain (and the bones above it), in mathutils.
 
@@ -66,12 +73,24 @@ class Predictor:
         self.parent = [index.get(bones[n].parent.name, -1) if bones[n].parent else -1 for n in order]
         rest = [bones[n].matrix_local.copy() for n in order]
         self.rest = rest
-        self.offset = [rest[p].inverted() @ rest[i] if p >= 0 else rest[i]
-                       for i, p in enumerate(self.parent)]
+        # each bone's matrix in its parent's, made as Blender makes it (the bone's own 3x3, its
+        # head, and the parent's length along y), so that the predicted pose is Blender's to
+        # the last bit rather than to a rounding of an inverse
+        self.offset = [self._offset(bones[n]) if p >= 0 else rest[i]
+                       for i, (n, p) in enumerate(zip(order, self.parent))]
+        self.connected = [bones[n].parent is not None and bones[n].use_connect for n in order]
+        self._offset32 = [np.array(m, np.float32) for m in self.offset]
         self.chain = [index[n] for n in chain]
         self._curves_key = None
         self._curves = {}
         self.reason = "not checked yet"
+
+    @staticmethod
+    def _offset(bone):
+        m = bone.matrix.to_4x4()
+        head = bone.head
+        m.translation = (head[0], head[1] + bone.parent.length, head[2])
+        return m
 
     # ------------------------------------------------------------------ checks
     def check(self, scene, arm, skin) -> str:
@@ -160,8 +179,11 @@ class Predictor:
                 R = mathutils.Matrix.Rotation(rot[0], 3, mathutils.Vector(rot[1:]).normalized())
             else:
                 R = mathutils.Euler(rot, mode).to_matrix()
+            if self.connected[i]:
+                loc = (0.0, 0.0, 0.0)  # Blender ignores a connected bone's location
             basis = mathutils.Matrix.LocRotScale(mathutils.Vector(loc), R, mathutils.Vector(scale))
             p = self.parent[i]
-            pose.append((pose[p] @ self.offset[i] if p >= 0 else self.offset[i]) @ basis)
+            b = np.array(basis, np.float32)
+            pose.append(_mul(_mul(pose[p], self._offset32[i]), b) if p >= 0 else _mul(self._offset32[i], b))
         mw = space @ arm.matrix_world
-        return matrices_to_array([mw @ pose[i] for i in self.chain])
+        return matrices_to_array([mw @ mathutils.Matrix(pose[i].tolist()) for i in self.chain])

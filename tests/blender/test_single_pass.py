@@ -9,7 +9,7 @@ import pytest
 import scenes
 from conftest import MODULE, ROOT
 
-SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
+SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg", "human")
 
 
 def _mod(name):
