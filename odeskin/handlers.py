@@ -108,7 +108,10 @@ def on_depsgraph_update_post(scene, depsgraph=None):
     if _busy or depsgraph is None:
         return
     try:
-        updates = [u for u in depsgraph.updates if isinstance(u.id, bpy.types.Object)]
+        every = list(depsgraph.updates)
+        if any(isinstance(u.id, bpy.types.Collection) for u in every):
+            registry.forget_skins()  # objects linked or unlinked: which skins are in the scene
+        updates = [u for u in every if isinstance(u.id, bpy.types.Object)]
         objects = [u.id.original for u in updates]
         names = {o.name for o in objects if o.type == "ARMATURE"}
         # a skin moved with its object or a parent is put back on the skeleton at once

@@ -5,8 +5,8 @@ import bpy
 
 # The file's local skins (their Python objects: Blender makes a freed object's Python object
 # raise ReferenceError, so a deleted skin is noticed without a lookup), those in each scene (by
-# the scene's pointer), and len(bpy.data.objects) when they were listed. Looking an object up by name, or counting the file's objects, visits every object
-# (about 0.5 ms at 10,000 objects): the frame handlers do neither.
+# the scene's pointer), and len(bpy.data.objects) when they were listed. Looking an object up
+# by name visits the file's objects one by one (about 0.5 ms at 10,000): skins_in() does not.
 _index = {"count": -1, "skins": (), "scenes": {}}
 
 
@@ -69,7 +69,8 @@ def skins_in(scene, in_frame: bool = False):
 
     The list is redone after a bind, unbind, undo or load, when a listed skin is deleted or
     unbound, when the depsgraph reports a skin it does not hold (a copy, an append: see
-    notice_skins), and when objects were added or removed. Counting the file's objects visits
+    notice_skins) or a collection changed (objects linked or unlinked), and when objects were
+    added or removed. Counting the file's objects visits
     every one of them (about 0.2-0.8 ms at 10,000), so the frame handlers (`in_frame`) count
     only in files of up to COUNT_EVERY_FRAME objects; in larger ones a skin a script adds is
     noticed at the next depsgraph update (view_layer.update(), or any edit in the UI)."""

@@ -112,6 +112,21 @@ def test_appended_or_linked_from_another_file(rig, tmp_path, link, capfd):
     assert "Traceback" not in out.err
 
 
+def test_a_skin_taken_out_of_the_scene_is_left_alone_and_put_back_follows(rig):
+    arm, curve, names, skin = rig
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    rest = scenes.skin_local(skin).copy()
+    scene.collection.objects.unlink(skin)
+    bpy.context.view_layer.update()
+    scene.frame_set(14)
+    assert np.abs(scenes.live_key_positions(skin) - rest).max() == 0.0
+    scene.collection.objects.link(skin)
+    bpy.context.view_layer.update()
+    scene.frame_set(15)
+    assert np.abs(scenes.skin_local(skin) - rest).max() > 0.1
+
+
 def test_several_scenes_and_renames(rig):
     arm, curve, names, skin = rig
     scene_a = bpy.context.scene
