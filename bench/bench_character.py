@@ -204,6 +204,7 @@ def main(argv=None):
     rigs = skins(scene)
     from odeskin import live as odelive
     paths = sorted({odelive.single_pass_reason(s, scene) or "one evaluation" for s in rigs})
+    chosen, odelive.SINGLE_PASS_MIN_OBJECTS = odelive.SINGLE_PASS_MIN_OBJECTS, 0  # both paths
     best = {}
     for _ in range(3):  # the rows take turns, best of each
         for row in ("arm", True, False):
@@ -214,10 +215,11 @@ def main(argv=None):
             best[row] = min(best.get(row, np.inf), time_frames(scene, frames, repeat=1))
     for s in rigs:
         s.odeskin.live, s.odeskin.single_pass = True, True
+    odelive.SINGLE_PASS_MIN_OBJECTS = chosen
     mode(body, "odeskin")
     t_arm = best["arm"]
     out += ["#### Frame time of the whole character, ms (frame_set, best of 3 runs of the sample's "
-            f"{len(frames)} frames; the rigs' path: {'; '.join(paths)})", "",
+            f"{len(frames)} frames; both paths forced, the rigs' own: {'; '.join(paths)})", "",
             markdown(["body vertices", "odeskin rigs", "Armature modifier alone",
                       "odeskin, one evaluation (every rig live, driving the mesh)", "ratio",
                       "odeskin, written after the evaluation", "ratio"],

@@ -149,6 +149,8 @@ def crowded(n_other, frames, repeat):
         scene.frame_set(frames)
         scene.frame_set(1)
 
+    from odeskin import live
+    chosen, live.SINGLE_PASS_MIN_OBJECTS = live.SINGLE_PASS_MIN_OBJECTS, 0  # both paths at every size
     best, own = {}, {}
     try:
         for _ in range(repeat):
@@ -159,12 +161,12 @@ def crowded(n_other, frames, repeat):
                 if ms < best.get(row, np.inf):
                     best[row] = ms
                     own[row] = handlers.stats["ms"] / (frames + 1)  # and time_frames' first frame
+        for kind, skin in skins.items():
+            skin.odeskin.live, skin.odeskin.single_pass = True, True
+            assert not live.single_pass_reason(skin, scene), live.single_pass_reason(skin, scene)
     finally:
         switch("none")
-    for kind, skin in skins.items():
-        from odeskin import live
-        skin.odeskin.live, skin.odeskin.single_pass = True, True
-        assert not live.single_pass_reason(skin, scene), live.single_pass_reason(skin, scene)
+        live.SINGLE_PASS_MIN_OBJECTS = chosen
     out = dict(best, vertices=nv)
     for kind in skins:
         out[(kind, "own")] = own[(kind, True)]

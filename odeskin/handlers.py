@@ -9,7 +9,7 @@ import time
 import bpy
 from bpy.app.handlers import persistent
 
-from . import adapter, live, props, registry
+from . import adapter, live, predict, props, registry
 
 _busy = False
 # time spent in the skin handlers since the caller last reset it (ms), and their calls
@@ -84,6 +84,7 @@ def on_frame_change_pre(scene, *_args):
         return
     _busy = True
     try:
+        predict.clear_frame()
         for ob in registry.skins_in(scene, in_frame=True):
             try:
                 if ob.odeskin.live:

@@ -170,6 +170,10 @@ def _write(skin, mesh, live, pose, t0, t_read, rebuild_topology=False):
 
 # ------------------------------------------------- one evaluation per frame
 POSE_TOLERANCE = 1e-7  # share of the rig's size a predicted bone matrix may be off by (it is Blender's to the bit on 4.5 and 5.3)
+# Writing ahead costs a prediction and a check (about 0.05 ms a rig and 0.04 ms a bone above
+# it) and saves Blender's second pass over what the skin touches (about 1.5 us an object in
+# the file): in smaller files than this the second pass is the cheaper (bench_speed, 100 objects).
+SINGLE_PASS_MIN_OBJECTS = 300
 
 
 def _predictor(live, arm, scene, skin):
@@ -198,6 +202,9 @@ def single_pass_reason(skin, scene) -> str:
     s = skin.odeskin
     if not s.single_pass:
         return "One Evaluation per Frame is off"
+    n = registry.object_count()
+    if n < SINGLE_PASS_MIN_OBJECTS:
+        return f"the file has {n} objects; writing ahead pays from {SINGLE_PASS_MIN_OBJECTS}"
     arm, mesh = _checked(skin)
     if mesh is None:
         return "the skin is in Edit Mode"

@@ -159,31 +159,50 @@ class Predictor:
     # ------------------------------------------------------------------- pose
     def pose(self, scene, arm, space) -> np.ndarray:
         """Bone matrices of the chain at the scene's current frame, as the evaluation will
-        give them, in the space whose inverse world matrix is `space` (nb, 4, 4)."""
+        give them, in the space whose inverse world matrix is `space` (nb, 4, 4). Each bone's
+        armature-space pose is worked out once a frame for all the rigs of an armature (the
+        fingers of a hand share their arm), until clear_frame() forgets them."""
         frame = scene.frame_current + scene.frame_subframe
+        cache = _frame.setdefault((arm.as_pointer(), frame), {})
         curves = self._channel_curves(arm)
         pbs = arm.pose.bones
         pose = []
         for i, name in enumerate(self.names):
-            pb = pbs[name]
-            loc = self._channel(pb, i, "location", curves, frame)
-            scale = self._channel(pb, i, "scale", curves, frame)
-            mode = pb.rotation_mode
-            channel = _ROTATION.get(mode, "rotation_euler")
-            rot = self._channel(pb, i, channel, curves, frame)
-            if mode == "QUATERNION":
-                q = mathutils.Quaternion(rot)
-                q.normalize()
-                R = q.to_matrix()
-            elif mode == "AXIS_ANGLE":
-                R = mathutils.Matrix.Rotation(rot[0], 3, mathutils.Vector(rot[1:]).normalized())
-            else:
-                R = mathutils.Euler(rot, mode).to_matrix()
-            if self.connected[i]:
-                loc = (0.0, 0.0, 0.0)  # Blender ignores a connected bone's location
-            basis = mathutils.Matrix.LocRotScale(mathutils.Vector(loc), R, mathutils.Vector(scale))
-            p = self.parent[i]
-            b = np.array(basis, np.float32)
-            pose.append(_mul(_mul(pose[p], self._offset32[i]), b) if p >= 0 else _mul(self._offset32[i], b))
+            m = cache.get(name)
+            if m is None:
+                m = cache[name] = self._bone(pbs[name], i, curves, frame, pose)
+            pose.append(m)
         mw = space @ arm.matrix_world
         return matrices_to_array([mw @ mathutils.Matrix(pose[i].tolist()) for i in self.chain])
+
+    def _bone(self, pb, i, curves, frame, pose):
+        """Bone i's pose in armature space (float32 4x4), its parent's being pose[parent]."""
+        loc = self._channel(pb, i, "location", curves, frame)
+        scale = self._channel(pb, i, "scale", curves, frame)
+        mode = pb.rotation_mode
+        channel = _ROTATION.get(mode, "rotation_euler")
+        rot = self._channel(pb, i, channel, curves, frame)
+        if mode == "QUATERNION":
+            q = mathutils.Quaternion(rot)
+            q.normalize()
+            R = q.to_matrix()
+        elif mode == "AXIS_ANGLE":
+            R = mathutils.Matrix.Rotation(rot[0], 3, mathutils.Vector(rot[1:]).normalized())
+        else:
+            R = mathutils.Euler(rot, mode).to_matrix()
+        if self.connected[i]:
+            loc = (0.0, 0.0, 0.0)  # Blender ignores a connected bone's location
+        b = np.array(mathutils.Matrix.LocRotScale(mathutils.Vector(loc), R, mathutils.Vector(scale)),
+                     np.float32)
+        p = self.parent[i]
+        return _mul(_mul(pose[p], self._offset32[i]), b) if p >= 0 else _mul(self._offset32[i], b)
+
+
+# (armature pointer, frame) -> {bone name: its predicted armature-space pose}, for one frame
+# handler's run: the rigs of one armature share the bones above them
+_frame: dict = {}
+
+
+def clear_frame() -> None:
+    """Forget the bones' predicted poses (at the start of each frame's prediction)."""
+    _frame.clear()

@@ -45,6 +45,11 @@ def _alive(skins):
     return out
 
 
+def object_count() -> int:
+    """len(bpy.data.objects) when the skins were last listed (the file's size, near enough)."""
+    return _index["count"] if _index["count"] >= 0 else len(bpy.data.objects)
+
+
 def _list(scene):
     objects = bpy.data.objects
     if _index["count"] < 0:

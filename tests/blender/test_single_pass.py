@@ -32,8 +32,14 @@ def _scrub(scene, skins, frames):
     return out
 
 
+@pytest.fixture
+def any_file_size(addon, monkeypatch):
+    """Write ahead whatever the number of objects in the file."""
+    monkeypatch.setattr(_mod("live"), "SINGLE_PASS_MIN_OBJECTS", 0)
+
+
 @pytest.mark.parametrize("name", SAMPLES)
-def test_samples_scrub_the_same_with_one_evaluation_per_frame(addon, name):
+def test_samples_scrub_the_same_with_one_evaluation_per_frame(any_file_size, name):
     ui, live = _mod("ui"), _mod("live")
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
     scene = bpy.context.scene
@@ -102,7 +108,7 @@ def _add_ik(arm, names):
 
 
 @pytest.mark.parametrize("add", [_add_constraint, _add_driver, _add_ik])
-def test_rigs_with_constraints_drivers_or_ik_fall_back_and_stay_exact(scene, add):
+def test_rigs_with_constraints_drivers_or_ik_fall_back_and_stay_exact(scene, any_file_size, add):
     from test_skin import _core_reference, _pose
     ui = _mod("ui")
     arm, curve, names, skin = _limb(scene)
@@ -120,7 +126,7 @@ def test_rigs_with_constraints_drivers_or_ik_fall_back_and_stay_exact(scene, add
     assert np.abs(moved[0] - moved[3]).max() > 1e-2
 
 
-def test_a_missed_prediction_is_caught_in_the_same_frame(scene, monkeypatch):
+def test_a_missed_prediction_is_caught_in_the_same_frame(scene, any_file_size, monkeypatch):
     """Every prediction is checked against the evaluated pose: one that misses is replaced in
     the same frame by the skin of the evaluated pose, and the rig leaves the fast path."""
     from test_skin import _core_reference, _pose
@@ -140,7 +146,7 @@ def self_chain(pred, arm):
     return [pred.names[i] for i in pred.chain]
 
 
-def test_a_written_ahead_frame_is_evaluated_once(scene):
+def test_a_written_ahead_frame_is_evaluated_once(scene, any_file_size):
     """Blender's evaluations of each frame, counted by a driver that reads the skin's shape key:
     one with the skin written ahead, two (the second pass) when it is written after."""
     arm, curve, names, skin = _limb(scene)
@@ -167,3 +173,15 @@ def test_a_written_ahead_frame_is_evaluated_once(scene):
     finally:
         del bpy.app.driver_namespace["odeskin_test_count"]
     assert per_frame == {True: 1.0, False: 2.0}, per_frame
+
+
+def test_the_path_is_chosen_by_the_files_size(scene):
+    ui, live = _mod("ui"), _mod("live")
+    arm, curve, names, skin = _limb(scene)
+    scene.frame_set(3)
+    assert "writing ahead pays from" in ui.frame_path_text(skin, scene)
+    for i in range(live.SINGLE_PASS_MIN_OBJECTS):
+        scene.collection.objects.link(bpy.data.objects.new(f"Crowd{i}", None))
+    scene.frame_set(4)
+    scene.frame_set(5)
+    assert ui.frame_path_text(skin, scene).startswith("Per frame: one evaluation")
