@@ -7,6 +7,7 @@ odeskin's frame goes; and the same frame in a scene crowded with other objects.
 from __future__ import annotations
 
 import argparse
+import gc
 import time
 
 import numpy as np
@@ -35,6 +36,18 @@ def time_frames(scene, frames, repeat):
             scene.frame_set(f)
         best = min(best, (time.perf_counter() - t0) / frames)
     return best * 1000.0
+
+
+def median_frame(scene, frames):
+    """The median of each frame_set's own time over frames 1..frames, ms (a spike in one frame,
+    a collection or the machine, does not move it)."""
+    scene.frame_set(frames)
+    ms = []
+    for f in range(1, frames + 1):
+        t0 = time.perf_counter()
+        scene.frame_set(f)
+        ms.append(time.perf_counter() - t0)
+    return float(np.median(ms)) * 1000.0
 
 
 def setup(sub, kind, frames, formulation=None):
@@ -93,8 +106,8 @@ CROWD_ROWS = ("none", "lbs", "dqs", ("odeskin", True), ("odeskin", False),
 def crowded(n_other, frames, repeat):
     """frame_set in one scene holding `n_other` empties and every deformer of the table at once
     (each on its own mesh, all driven by one armature), each row timed with only its deformer
-    switched on; the rows take turns, `repeat` rounds, best of each (one scene's memory layout
-    for every row, and the machine's drift shared by all)."""
+    switched on; the rows take turns, `repeat` rounds, the best round's median frame of each
+    (one scene's memory layout for every row, and the machine's drift shared by all)."""
     from odeskin import handlers
     scene = fresh()
     arm, names = make_armature([1.0, 1.0])
@@ -156,11 +169,12 @@ def crowded(n_other, frames, repeat):
         for _ in range(repeat):
             for row in CROWD_ROWS:
                 switch(row)
+                gc.collect()
                 handlers.stats.update(ms=0.0, calls=0)
-                ms = time_frames(scene, frames, 1)
+                ms = median_frame(scene, frames)
                 if ms < best.get(row, np.inf):
                     best[row] = ms
-                    own[row] = handlers.stats["ms"] / (frames + 1)  # and time_frames' first frame
+                    own[row] = handlers.stats["ms"] / (frames + 1)  # and the first frame's jump
         for kind, skin in skins.items():
             skin.odeskin.live, skin.odeskin.single_pass = True, True
             assert not live.single_pass_reason(skin, scene), live.single_pass_reason(skin, scene)
@@ -196,8 +210,8 @@ def main(argv=None):
         print(f"  measured {nv:,} vertices", flush=True)
     crowd = []
     for n_other in CROWD:
-        frames = a.frames if n_other <= 1000 else max(a.frames // 3, 10)
-        crowd.append((n_other, crowded(n_other, frames, max(a.repeat, 5))))
+        frames = a.frames if n_other <= 1000 else max(a.frames // 2, 10)
+        crowd.append((n_other, crowded(n_other, frames, max(a.repeat, 5 if n_other <= 1000 else 7))))
         print(f"  measured a scene with {n_other:,} other objects", flush=True)
     if a.crowd_only:
         rows = None
