@@ -47,8 +47,9 @@ def _static_object_reason(ob, what: str) -> str:
 
 
 def _mul(a, b):
-    """a @ b for float32 4x4 arrays, rounded as Blender's own product rounds (single precision,
-    each entry's four products summed in pairs): the predicted pose is then Blender's to the bit."""
+    """a @ b for float32 4x4 arrays in single precision, as Blender multiplies bone matrices
+    (each entry's four products summed in pairs, the order of its SSE product); mathutils'
+    own product, more precise, leaves the pose a rounding or two off Blender's."""
     p = a[:, :, None] * b[None, :, :]
     return (p[:, 0] + p[:, 1]) + (p[:, 2] + p[:, 3])
 
@@ -74,8 +75,7 @@ class Predictor:
         rest = [bones[n].matrix_local.copy() for n in order]
         self.rest = rest
         # each bone's matrix in its parent's, made as Blender makes it (the bone's own 3x3, its
-        # head, and the parent's length along y), so that the predicted pose is Blender's to
-        # the last bit rather than to a rounding of an inverse
+        # head, and the parent's length along y) rather than from an inverse
         self.offset = [self._offset(bones[n]) if p >= 0 else rest[i]
                        for i, (n, p) in enumerate(zip(order, self.parent))]
         self.connected = [bones[n].parent is not None and bones[n].use_connect for n in order]
@@ -124,6 +124,8 @@ class Predictor:
             if not b.use_inherit_rotation or b.inherit_scale != "FULL" or not b.use_local_location \
                     or b.use_relative_parent:
                 return f"bone '{n}' does not inherit its parent's full transform"
+            if arm.pose.bones[n].rotation_mode == "AXIS_ANGLE":  # not rounded as Blender does
+                return f"bone '{n}' rotates by axis and angle"
         if anim is not None:
             for fc in _fcurves(anim):
                 if not fc.data_path.startswith("pose.bones["):
@@ -187,7 +189,7 @@ class Predictor:
             q.normalize()
             R = q.to_matrix()
         elif mode == "AXIS_ANGLE":
-            R = mathutils.Matrix.Rotation(rot[0], 3, mathutils.Vector(rot[1:]).normalized())
+            R = mathutils.Matrix.Rotation(rot[0], 3, mathutils.Vector(rot[1:]))
         else:
             R = mathutils.Euler(rot, mode).to_matrix()
         if self.connected[i]:

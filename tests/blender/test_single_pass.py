@@ -185,3 +185,47 @@ def test_the_path_is_chosen_by_the_files_size(scene):
     scene.frame_set(4)
     scene.frame_set(5)
     assert ui.frame_path_text(skin, scene).startswith("Per frame: one evaluation")
+
+
+def test_the_predicted_pose_is_blenders_to_the_bit(scene):
+    """The action's pose worked out before the evaluation equals the evaluated pose exactly,
+    for quaternions and Euler angles, a scaled and a translated bone, a connected bone with a location
+    key (which Blender ignores), and a moved, rotated, scaled armature object."""
+    predict = _mod("predict")
+    arm, curve, names = scenes.make_limb(lengths=(0.7, 0.9, 0.5, 0.4))
+    arm.location, arm.rotation_euler, arm.scale = (0.3, -1.2, 0.5), (0.2, -0.4, 1.1), (1.3, 1.3, 1.3)
+    modes = ["QUATERNION", "ZXY", "QUATERNION", "XYZ"]
+    rng = np.random.default_rng(7)
+    for name, mode in zip(names, modes):
+        pb = arm.pose.bones[name]
+        pb.rotation_mode = mode
+        for frame in (1, 9, 20):
+            if mode == "QUATERNION":
+                pb.rotation_quaternion = rng.normal(size=4)
+                pb.keyframe_insert("rotation_quaternion", frame=frame)
+            elif mode == "AXIS_ANGLE":
+                pb.rotation_axis_angle = (rng.uniform(-2, 2), *rng.normal(size=3))
+                pb.keyframe_insert("rotation_axis_angle", frame=frame)
+            else:
+                pb.rotation_euler = rng.uniform(-1.5, 1.5, size=3)
+                pb.keyframe_insert("rotation_euler", frame=frame)
+            pb.location = rng.normal(scale=0.1, size=3)
+            pb.keyframe_insert("location", frame=frame)
+            if name == names[1]:
+                pb.scale = rng.uniform(0.6, 1.5, size=3)
+                pb.keyframe_insert("scale", frame=frame)
+    assert arm.data.bones[names[2]].use_connect  # its location key is ignored by Blender
+    pred = predict.Predictor(arm, names)
+    assert pred.check(scene, arm, curve) == ""
+    identity = arm.matrix_world.copy()
+    identity.identity()
+    for f in (1, 4, 9, 13, 20):
+        scene.frame_set(f)
+        want = _mod("adapter").pose_matrices(arm.evaluated_get(bpy.context.evaluated_depsgraph_get()),
+                                             names, identity)
+        predict.clear_frame()
+        got = pred.pose(scene, arm, identity)
+        assert np.array_equal(got, want), (f, np.abs(got - want).max())
+    # axis-angle rotations are not predicted (to the bit), the rig writes after the evaluation
+    arm.pose.bones[names[2]].rotation_mode = "AXIS_ANGLE"
+    assert "rotates by axis and angle" in pred.check(scene, arm, curve)
