@@ -345,8 +345,7 @@ def read_positions(mesh) -> np.ndarray:
 def write_positions(obj, points: np.ndarray) -> None:
     """One position write for the whole skin (float32, no copy when already so), into its live
     shape key; Blender's next evaluation picks it up (the frame's own, when written ahead)."""
-    _points(ensure_live_block(obj)).foreach_set(
-        "co", np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
+    write_block(ensure_live_block(obj), points)
 
 
 def write_mesh_positions(mesh, points: np.ndarray) -> None:
