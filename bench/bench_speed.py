@@ -50,7 +50,7 @@ def median_frame(scene, frames):
     return float(np.median(ms)) * 1000.0
 
 
-def setup(sub, kind, frames, formulation=None):
+def setup(sub, kind, frames):
     scene = fresh()
     arm, names = make_armature([1.0, 1.0])
     animate(arm, names, frames)
@@ -58,9 +58,8 @@ def setup(sub, kind, frames, formulation=None):
     scene.frame_set(1)
     if kind == "odeskin":
         curve = make_curve(rings)
-        extra = {"formulation": formulation} if formulation else {}
         res = bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name,
-                                   subdivisions=sub, **extra)
+                                   subdivisions=sub)
         assert res == {"FINISHED"}
         skin = bpy.data.objects[curve.name + ".skin"]
         return scene, skin, arm, names
