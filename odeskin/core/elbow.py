@@ -45,6 +45,7 @@ MAX_TANGENT_SCALE = 3.0
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
 CONTACT_REACH = 3.0  # contact acts on skin within this many joint radii of the joint
 SECANT_ROWS = 24  # a joint's pressure is found on at most this many rows of its patch
+SLOPE_RANGE = (0.5, 2.0)  # the secant's slope against the free response's (see evaluate)
 
 _P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
 
@@ -550,6 +551,11 @@ class Elbow:
             p1 = (target[i] - V0) / dV if abs(dV) > 1e-300 else 0.0
             V1 = _volume(pressed(p1, X0 + p1 * X1), J[i])
             slope = (V1 - V0) / p1 if abs(V1 - V0) > 1e-14 * abs(target[i]) else dV
+            # the contact can flatten (or, past a fold, reverse) the volume's response to p;
+            # the secant's slope is kept within SLOPE_RANGE of the free response's, so that
+            # the step stays bounded rather than running off to a blown-up skin
+            if abs(dV) > 1e-300:
+                slope = dV * min(max(slope / dV, SLOPE_RANGE[0]), SLOPE_RANGE[1])
             p[i] = (p1 + ((target[i] - V1) / slope if abs(slope) > 1e-300 else 0.0)) * fade[i]
             XA[:, sl] += p[i] * X1s[i]
         self.pressure = p * lscale / D

@@ -152,6 +152,57 @@ def test_sample_joint_bends_to_120_degrees_without_folding(addon, name, curve, b
         assert _self_intersections(skin) == 0, (name, deg)
 
 
+@pytest.mark.parametrize("name, curve, bone, sign", [
+    ("fingers", "Middle.curves", "Middle.middle", -1.0),
+    ("horse_front_leg", "FrontLeg.rest", "cannon", 1.0),
+    ("horse_rear_leg", "RearLeg.rest", "cannon", -1.0),
+])
+def test_a_bend_past_the_targets_never_blows_the_skin_up(addon, name, curve, bone, sign):
+    """Past 120 degrees the contact flattens the joint's volume against its pressure; the
+    pressure must stay bounded there: at every bend up to 150 degrees a skin bound on the
+    sample's curve with the defaults keeps its volume within 15 % and no vertex goes further
+    from the bones than twice its rest reach."""
+    import math
+    from tests.kit import metrics
+    scene = _open(name)
+    skin = next(s for s in _skins(scene) if s.odeskin.curve.name == curve)
+    arm = skin.odeskin.armature
+    arm.animation_data_clear()
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "XYZ"
+        pb.rotation_euler = (0.0, 0.0, 0.0)
+    names = skin.odeskin.bound_chain.split("\n")
+    res = bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(names), curve=curve, skin="Probe",
+                               subdivisions=2, model="LINEAR")  # the default formulation
+    assert res == {"FINISHED"}, res
+    skin = bpy.data.objects["Probe"]
+    bpy.context.view_layer.update()
+    M = len(skin.odeskin.curve.data.splines[0].points)
+
+    def reach(v):  # each vertex's distance from the nearest posed bone segment
+        mw = np.array(arm.matrix_world)
+        best = np.full(len(v), np.inf)
+        for n in names:
+            pb = arm.pose.bones[n]
+            h = mw[:3, :3] @ np.array(pb.head) + mw[:3, 3]
+            t = mw[:3, :3] @ np.array(pb.tail) + mw[:3, 3]
+            u = np.clip((v - h) @ (t - h) / ((t - h) @ (t - h)), 0.0, 1.0)
+            best = np.minimum(best, np.linalg.norm(v - h - u[:, None] * (t - h), axis=1))
+        return best
+
+    rest = scenes.skin_vertices(skin)
+    v0, r0 = metrics.closed_volume(rest.reshape(-1, M, 3)), reach(rest).max()
+    pb = arm.pose.bones[bone]
+    for deg in range(100, 151, 5):
+        pb.rotation_euler = (sign * math.radians(deg), 0.0, 0.0)
+        bpy.context.view_layer.update()
+        v = scenes.skin_vertices(skin)
+        assert np.all(np.isfinite(v))
+        ratio = metrics.closed_volume(v.reshape(-1, M, 3)) / v0
+        assert 0.85 <= ratio <= 1.15, (name, deg, ratio)
+        assert reach(v).max() <= 2.0 * r0, (name, deg, reach(v).max(), r0)
+
+
 RELEASE = ROOT / "tests" / "fixtures" / "release-0.1.0"
 
 
