@@ -43,7 +43,7 @@ from . import beam, forces
 
 MAX_TANGENT_SCALE = 3.0
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
-CONTACT_REACH = 3.0  # contact acts on skin within this many joint radii of the joint
+CONTACT_REACH = 5.0  # contact acts on skin within this many joint radii of the joint
 SECANT_ROWS = 24  # a joint's pressure is found on at most this many rows of its patch
 SLOPE_RANGE = (0.5, 2.0)  # the secant's slope against the free response's (see evaluate)
 
@@ -321,7 +321,17 @@ class Elbow:
             at = ~before & ~after & (S.row_patch == p)
             jr = np.flatnonzero(S.row_patch == p)
             radius = np.linalg.norm(Xr[jr] - centre[jr][:, None], axis=2).mean()
-            near = np.linalg.norm(centre - J[i], axis=1) <= CONTACT_REACH * radius
+            # skin that reaches further from its bone than the joint's radius meets the other
+            # side further from the joint: at a bend beta, a point h from the bone's line and
+            # d along it from the joint reaches the bisecting plane once d < h tan(beta / 2),
+            # so a row is also near if any of its points is within CONTACT_REACH of its own
+            # distance from the bone's line (a thick limb on a thin joint, a slanted ring)
+            axis = np.where((before | at)[:, None], self.dir_a[i], self.dir_b[i])  # (rows, 3)
+            rel = Xr - J[i]
+            along = np.einsum("rmi,ri->rm", rel, axis)
+            lateral = np.linalg.norm(rel - along[..., None] * axis[:, None], axis=2)
+            near = ((np.linalg.norm(centre - J[i], axis=1) <= CONTACT_REACH * radius)
+                    | np.any(np.abs(along) <= CONTACT_REACH * lateral, axis=1))
             rows = np.flatnonzero(near & (before | after | at))
             sig = np.where(before[rows], 1.0, np.where(after[rows], -1.0, 0.0))
             dd = np.einsum("rmi,i->rm", Xr[rows] - J[i], n[i])
