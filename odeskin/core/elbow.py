@@ -18,7 +18,8 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   u^2 (1 - u)^2 / 24 bump, and p is chosen per joint each frame so that the closed volume
   between the patch's key rings stays at its rest value (two secant steps, with the joint's
   plane step below applied in each, on at most SECANT_ROWS rows of the patch).
-* Contact.  Near a joint (within 3 joint radii), skin of the parent side may not cross the
+* Contact.  Near a joint (within 5 joint radii, or, for skin that stands further from its
+  bone, within 5 times its own distance from the bone's line), skin of the parent side may not cross the
   plane that bisects the bent joint, nor skin of the child side (the crease on the inside of
   a bend), and no skin comes nearer a bone of the joint than half that bone's rest clearance.
   The plane is a soft wall: along its normal, each side is mapped by a strictly increasing
@@ -28,7 +29,12 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   rows too: from about 113 degrees the rigid inner sides of the two bones would meet.  The
   bones' keep-out follows the plane step, once the pressure is known: one push off each bone
   of the joint (pushing again, off the other bone, until both clear keeps every vertex clear
-  at 120 degrees on the bench limb but folds the crease twice as often).
+  at 120 degrees on the bench limb but folds the crease twice as often).  A push that carries
+  skin past its side's wall (near the joint, where the bones meet on the plane) is undone
+  along the plane's normal, down to the wall.  Last, along every line of the skin, each
+  side's rows are put in order along the plane's normal (a row nearer the joint no further
+  from the plane than the rows beyond it, the rows at the joint between the two sides): the
+  inner side squeezed against the wall otherwise folds over itself in the crease.
 
 With a model that has a pose shape, the tangent lengthening, the pressure and the contact fade
 out as the joint's ratio goes from 0 to 1, so the rest, final and adjacent shapes come back exactly.
@@ -43,7 +49,7 @@ from . import beam, forces
 
 MAX_TANGENT_SCALE = 3.0
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
-CONTACT_REACH = 5.0  # contact acts on skin within this many joint radii of the joint
+CONTACT_REACH = 5.0  # contact acts on skin within this many joint radii of the joint (see above)
 SECANT_ROWS = 24  # a joint's pressure is found on at most this many rows of its patch
 SLOPE_RANGE = (0.5, 2.0)  # the secant's slope against the free response's (see evaluate)
 
@@ -228,6 +234,29 @@ class Elbow:
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
 
+    def _order(self, X, f):
+        """Each side's rows in order along the plane's normal, in place: along every line of
+        the skin, a row nearer the joint is no further from the plane than the rows beyond it
+        (a fold of the inner side, squeezed against the wall, would otherwise cross itself).
+        Vertices move along the normal towards the plane, never past their wall."""
+        for i, s in enumerate(f["sides"]):
+            Y = X[:, s.rows]
+            n = f["n"][i]
+            dist = (n @ Y.reshape(3, -1)).reshape(Y.shape[1:])
+            # the rows at the joint close both sequences: parent side, joint, child side
+            two = s.two if s.two is not None else np.zeros(len(dist), bool)
+            par = (s.sig[:, 0] > 0) | two
+            chi = (s.sig[:, 0] < 0) | two
+            want = dist.copy()
+            if par.sum() > 1:
+                want[par] = np.maximum.accumulate(want[par], axis=0)
+            if chi.sum() > 1:
+                want[chi] = np.minimum.accumulate(want[chi][::-1], axis=0)[::-1]
+            if np.any(want != dist):
+                Y += n[:, None, None] * (want - dist)
+                if not isinstance(s.rows, slice):
+                    X[:, s.rows] = Y
+
     def _keep_out(self, X, Mrel, f):
         """No skin nearer a bone of a joint than BONE_CLEARANCE of its rest clearance.
 
@@ -284,6 +313,16 @@ class Elbow:
         e = Zf[:, close] - h[:, None] - ab[:, None] * u[close]  # from the nearest point
         dist = np.sqrt((e * e).sum(axis=0))
         Zf[:, close] += e * (f["fade"][i] * np.maximum(need / np.maximum(dist, 1e-300) - 1.0, 0.0))
+        # a push near the joint, where the bones meet on the bisecting plane, may carry skin
+        # past its side's wall: it is brought back onto the wall, along the plane's normal
+        # (rows at the joint, drawn towards the plane from both sides, have no wall)
+        n, wall = f["n"][i], s.wall[rows].reshape(-1)[close] * f["scale"][i]
+        sig = np.broadcast_to(s.sig[rows], (len(rows), Z.shape[2])).reshape(-1)[close]
+        past = sig * (n @ Zf[:, close] - n @ f["J"][i]) - wall
+        if s.two is not None:
+            past[np.broadcast_to(s.two[rows][:, None], (len(rows), Z.shape[2])).reshape(-1)[close]] = 0.0
+        if past.max() > 0.0:
+            Zf[:, close] -= np.outer(n, sig * np.maximum(past, 0.0))
         Y[:, rows] = Zf.reshape(Z.shape)
         return True
 
@@ -571,5 +610,6 @@ class Elbow:
         self.pressure = p * lscale / D
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)
+        self._order(XA, f)
         out[A] = XA[:, :, :-1].transpose(1, 2, 0)
         return out

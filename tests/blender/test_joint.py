@@ -86,9 +86,7 @@ def test_skin_beyond_the_joint_rides_rigidly_on_its_bone(bent_limb, deg):
         assert np.all(vs[far[:, None] & contact] <= 1e-4)
 
 
-@pytest.mark.parametrize("deg", [90, pytest.param(120, marks=pytest.mark.xfail(
-    strict=True, reason="target not met at 120 degrees: 26 crossing pairs remain, where the ODE surface "
-                        "folds within one side of the crease before contact (the FEM reference: 0)"))])
+@pytest.mark.parametrize("deg", [90, 120, 150])
 def test_no_faces_cross_at_the_bent_joint(bent_limb, deg):
     rest, bend = bent_limb
     v, _, _ = bend(deg)
