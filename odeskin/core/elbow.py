@@ -51,6 +51,7 @@ MAX_TANGENT_SCALE = 3.0
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
 CONTACT_REACH = 5.0  # contact acts on skin within this many joint radii of the joint (see above)
 SECANT_ROWS = 24  # a joint's pressure is found on at most this many rows of its patch
+ORDER_STEP = 1e-3  # the least step along the plane's normal between rows put in order, in wall widths
 SLOPE_RANGE = (0.5, 2.0)  # the secant's slope against the free response's (see evaluate)
 
 _P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
@@ -107,6 +108,7 @@ class _Side:
     carrier: np.ndarray = None  # (R,): the bone carrying each row rigidly, -1 for none
     groups: tuple = ()    # (bone, rows it carries, their rest centres (3, n), rest radii (n,))
     wall_min: np.ndarray = None  # (R,): each row's lowest wall
+    order: tuple = ()     # the rows' order along the plane's normal (Elbow._order_steps)
 
     def subset(self, idx):
         """The side's constants for its rows idx (for the plane step on part of it)."""
@@ -234,26 +236,43 @@ class Elbow:
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
 
+    @staticmethod
+    def _order_steps(sig, rest, step):
+        """The order each side keeps along the plane's normal, from its rest distances rest
+        (R, M + 1) from the rest plane: the least step from row to row is `step`, or the rest
+        step where that is smaller (or the rows stood out of order at rest, as they may by a
+        joint bent at rest), so the rest pose is already in order.  Returns the parent
+        sequence (rows, cumulative steps), the child sequence (rows, steps summed to its far
+        end) and the steps of the whole side, all for an unscaled armature."""
+        par = np.flatnonzero(sig >= 0)  # the rows at the joint close both sequences
+        chi = np.flatnonzero(sig <= 0)
+        ramp = lambda d: np.concatenate([np.zeros((1, d.shape[1])), np.cumsum(np.minimum(step, np.diff(d, axis=0)), axis=0)])
+        kp = ramp(rest[par])
+        kc = ramp(rest[chi])
+        return (par, kp), (chi, kc[-1] - kc), ramp(rest)
+
     def _order(self, X, f):
         """Each side's rows in order along the plane's normal, in place: along every line of
-        the skin, a row nearer the joint is no further from the plane than the rows beyond it
-        (a fold of the inner side, squeezed against the wall, would otherwise cross itself).
-        Vertices move along the normal towards the plane, never past their wall."""
+        the skin, a row nearer the joint is nearer the plane than the rows beyond it, by a
+        small step (a fold of the inner side, squeezed against the wall, would otherwise
+        cross itself); on the parent side and the child side the rows nearer the joint move,
+        towards the plane, then across the joint the child side gives way.  The order is the
+        rest's (see _order_steps), so the rest pose does not move."""
         for i, s in enumerate(f["sides"]):
             Y = X[:, s.rows]
-            n = f["n"][i]
+            n, sc = f["n"][i], f["scale"][i]
             dist = (n @ Y.reshape(3, -1)).reshape(Y.shape[1:])
-            # the rows at the joint close both sequences: parent side, joint, child side
-            two = s.two if s.two is not None else np.zeros(len(dist), bool)
-            par = (s.sig[:, 0] > 0) | two
-            chi = (s.sig[:, 0] < 0) | two
+            (par, kp), (chi, kc), kg = s.order
             want = dist.copy()
-            if par.sum() > 1:
-                want[par] = np.maximum.accumulate(want[par], axis=0)
-            if chi.sum() > 1:
-                want[chi] = np.minimum.accumulate(want[chi][::-1], axis=0)[::-1]
-            if np.any(want != dist):
-                Y += n[:, None, None] * (want - dist)
+            if len(par) > 1:
+                want[par] = np.maximum.accumulate(want[par] - sc * kp, axis=0) + sc * kp
+            if len(chi) > 1:
+                want[chi] = np.minimum.accumulate((want[chi] + sc * kc)[::-1], axis=0)[::-1] - sc * kc
+            want = np.maximum.accumulate(want - sc * kg, axis=0) + sc * kg
+            move = want - dist
+            move[np.abs(move) <= 1e-9 * s.width * sc] = 0.0  # rounding, not a fold
+            if np.any(move):
+                Y += n[:, None, None] * (f["fade"][i] * move)
                 if not isinstance(s.rows, slice):
                     X[:, s.rows] = Y
 
@@ -377,12 +396,12 @@ class Elbow:
             # each side stays a small gap short of the plane, so the two sides of a crease
             # touch without crossing; a vertex nearer the plane at rest keeps a width's room
             wall = np.where(sig[:, None] == 0, dd, np.maximum(-gap, sig[:, None] * dd + width))
-            sides.append((rows, sig, wall))
+            sides.append((rows, sig, wall, dd))
         active = np.zeros(nr, bool)
         active[self.jrows] = True
         for (r0, r1) in self.seg:
             active[r0:r1 + 1] = True
-        for rows, _, _ in sides:
+        for rows, _, _, _ in sides:
             active[rows] = True
         A = np.flatnonzero(active)
         local = np.full(nr, -1)
@@ -396,13 +415,15 @@ class Elbow:
 
         XrA = _cm(Xr[A])
         out_sides = []
-        for i, (rows, sig, wall) in enumerate(sides):
+        for i, (rows, sig, wall, dd) in enumerate(sides):
             clearance = np.array([_segment_distance(Xr, bones[i, k, 0], bones[i, k, 1])[0].min()
                                   for k in range(2)])
             two = sig == 0
             wall_w = np.concatenate([wall, wall[:, :1]], axis=1)
             out_sides.append(_Side(as_index(rows), np.where(two, 1.0, sig)[:, None],
                                    two if np.any(two) else None, wall_w, width, clearance))
+            out_sides[-1].order = self._order_steps(sig, np.concatenate([dd, dd[:, :1]], axis=1),
+                                                    ORDER_STEP * width)
         segs = [as_index(np.arange(r0, r1 + 1)) for (r0, r1) in self.seg]
         # each joint's pressure is found on at most SECANT_ROWS rows of its segment (both key
         # rows kept), with its own plane step on them
@@ -431,7 +452,7 @@ class Elbow:
         # the rigid rows: each run of rows that one transform carries, into the output or the
         # active rows; and for a model without a pose shape the joint patches' bases
         kind = np.where(rowj >= 0, -1 - rowj, L.patch_parent[S.row_patch])  # bone, or -1 - joint
-        for i, (rows, _, _) in enumerate(sides):
+        for i, (rows, _, _, _) in enumerate(sides):
             s = out_sides[i]
             s.carrier = np.where(kind[rows] >= 0, kind[rows], -1)
             groups = []

@@ -97,6 +97,31 @@ def test_rest_pose_reproduces_rest_rings(form, n_bones):
 
 
 @pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("rest_bend", [0.6, 1.2])
+def test_a_limb_bent_at_rest_reproduces_its_rest_rings(form, rest_bend):
+    """A limb modelled bent (a horse's hock): its rings near the joint turn part of the way
+    with the child bone, over less than the limb's radius, so at rest they already stand
+    across the plane that bisects the joint and out of order along its normal on the inner
+    side; the rest pose still gives the rest rings exactly."""
+    rings, h, t, m = limb(2, n_rings=25)
+    pose = limbs.bend_pose(m, h, [0.0, rest_bend])
+    J = h[1]
+    share = np.clip((rings.mean(axis=1)[:, 2] - J[2]) / 0.12 + 0.5, 0.0, 1.0)  # 0 -> 1 over 0.12 m
+    share = share * share * (3 - 2 * share)
+    bent = np.empty_like(rings)
+    for k, w in enumerate(share):
+        R = tf.exp_rotation(np.array([rest_bend * w, 0.0, 0.0]))
+        bent[k] = (rings[k] - J) @ R.T + J
+    heads, tails = h.copy(), t.copy()
+    tails[1] = (pose[1] @ np.linalg.inv(m[1]) @ np.append(t[1], 1.0))[:3]
+    rig = Rig(bent, heads, tails, pose, D_bind=1.0, formulation=form)
+    for sub in (1, 3):
+        ev = Evaluator(rig, sub)
+        out = ev.evaluate(pose)
+        assert np.abs(out[ev.sampling.ring_rows] - bent).max() <= 1e-9 * rig.size
+
+
+@pytest.mark.parametrize("form", FORMS)
 def test_interpolation_hits_rest_and_final_and_moves_continuously(form):
     rings, h, t, m = limb(2)
     rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
