@@ -80,20 +80,19 @@ def _cm(X):
 
 def _volume(Y, origin):
     """Closed volume of tube segments Y (..., 3, rows, M + 1) (wrapped rings) with their two
-    end rings capped by fans from their centroids."""
-    Y = Y - origin[:, None, None]
-    a, a2, b, b2 = Y[..., :-1, :-1], Y[..., :-1, 1:], Y[..., 1:, :-1], Y[..., 1:, 1:]
-    U = a2 - b  # each quad (a, a2, b2, b) as the triangles (a, a2, b2), (a, b2, b)
-    ux, uy, uz = U[..., 0, :, :], U[..., 1, :, :], U[..., 2, :, :]
-    vx, vy, vz = b2[..., 0, :, :], b2[..., 1, :, :], b2[..., 2, :, :]
-    side = (np.einsum("...rm,...rm->...", a[..., 0, :, :], uy * vz - uz * vy)
-            + np.einsum("...rm,...rm->...", a[..., 1, :, :], uz * vx - ux * vz)
-            + np.einsum("...rm,...rm->...", a[..., 2, :, :], ux * vy - uy * vx))
-    R = Y[..., [0, -1], :]  # (..., 3, 2, M + 1)
-    S = (np.einsum("...ikm,...ikm->...ik", R[..., _P1, :, :-1], R[..., _P2, :, 1:])
-         - np.einsum("...ikm,...ikm->...ik", R[..., _P2, :, :-1], R[..., _P1, :, 1:]))
-    caps = np.einsum("...ik,...ik->...k", R[..., :-1].mean(axis=-1), S)
-    return (side + caps[..., 1] - caps[..., 0]) / 6.0
+    end rings capped by fans from their centroids: the caps are rows of the tube too (each
+    end ring joined to a row that is its centroid throughout), so the whole is one sum of
+    a . ((a2 - b) x b2) over the quads (a, a2, b2, b), each as two triangles."""
+    shape = Y.shape[:-2] + (Y.shape[-2] + 2, Y.shape[-1])
+    E = np.empty(shape)
+    np.subtract(Y, origin[:, None, None], out=E[..., 1:-1, :])
+    E[..., 0, :] = E[..., 1, :-1].mean(axis=-1, keepdims=True)
+    E[..., -1, :] = E[..., -2, :-1].mean(axis=-1, keepdims=True)
+    a, a2, b, b2 = E[..., :-1, :-1], E[..., :-1, 1:], E[..., 1:, :-1], E[..., 1:, 1:]
+    U = a2 - b
+    C = U[..., _P1, :, :] * b2[..., _P2, :, :]
+    C -= U[..., _P2, :, :] * b2[..., _P1, :, :]
+    return np.einsum("...ijk,...ijk->...", a, C) / 6.0
 
 
 @dataclass
@@ -194,7 +193,7 @@ class Elbow:
         # increasing map onto (wall - a, wall); strictly monotone along n, so a side that
         # did not pass through itself does not after
         tt = np.maximum(t, -a)
-        g = -a * a / (tt + 2 * a) - tt  # the soft wall minus the identity
+        g = -a * a / (tt + 2 * a) - tt
         if s.two is not None:  # rows at the joint: a * t / (a + |t|), towards the plane
             t2 = t[s.two]
             g[s.two] = a * t2 / (a + np.abs(t2)) - t2
@@ -219,19 +218,14 @@ class Elbow:
                 test[rows] |= s.sig[rows, 0] * dc + stretch * rho - s.wall_min[rows] * f["scale"][i] > -a
             moved = np.zeros(len(test), bool)
             idx = np.flatnonzero(test)
-            if len(idx):
-                whole = 2 * len(idx) > len(test)
-                Z = Y if whole else Y[:, idx]
-                t = s if whole else s.subset(idx)
+            if len(idx):  # the rows from the first tested to the last (the plane step is the
+                lo, hi = int(idx[0]), int(idx[-1]) + 1  # identity on the others among them)
+                Z = Y[:, lo:hi]
+                t = s if hi - lo == len(test) else s.subset(slice(lo, hi))
                 dist = (n[i] @ Z.reshape(3, -1)).reshape(Z.shape[1:]) - Jn
                 g = self._soft(t, dist, f["scale"][i], f["fade"][i])
-                hit = np.abs(g).max(axis=1) > 1e-12 * a
-                if whole:
-                    Y += n[i][:, None, None] * g
-                    moved = hit
-                else:
-                    Y[:, idx] = Z + n[i][:, None, None] * g
-                    moved[idx] = hit
+                Z += n[i][:, None, None] * g
+                moved[lo:hi] = np.abs(g).max(axis=1) > 1e-12 * a
             f["hit"].append(moved)
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
@@ -241,15 +235,19 @@ class Elbow:
         """The order each side keeps along the plane's normal, from its rest distances rest
         (R, M + 1) from the rest plane: the least step from row to row is `step`, or the rest
         step where that is smaller (or the rows stood out of order at rest, as they may by a
-        joint bent at rest), so the rest pose is already in order.  Returns the parent
-        sequence (rows, cumulative steps), the child sequence (rows, steps summed to its far
-        end) and the steps of the whole side, all for an unscaled armature."""
-        par = np.flatnonzero(sig >= 0)  # the rows at the joint close both sequences
-        chi = np.flatnonzero(sig <= 0)
-        ramp = lambda d: np.concatenate([np.zeros((1, d.shape[1])), np.cumsum(np.minimum(step, np.diff(d, axis=0)), axis=0)])
-        kp = ramp(rest[par])
-        kc = ramp(rest[chi])
-        return (par, kp), (chi, kc[-1] - kc), ramp(rest)
+        joint bent at rest), so the rest pose is already in order.  The side's rows are its
+        parent side, its rows at the joint, then its child side; returns the end of the
+        parent sequence (the rows at the joint close it) with its cumulative steps, the start
+        of the child sequence (from the rows at the joint) with its steps summed to its far
+        end, and the cumulative steps of the whole side, all for an unscaled armature."""
+        pe = int(np.count_nonzero(sig >= 0))
+        cs = len(sig) - int(np.count_nonzero(sig <= 0))
+
+        def ramp(d):
+            return np.concatenate([np.zeros((1, d.shape[1])),
+                                   np.cumsum(np.minimum(step, np.diff(d, axis=0)), axis=0)])
+        kc = ramp(rest[cs:])
+        return (pe, ramp(rest[:pe])), (cs, kc[-1] - kc), ramp(rest)
 
     def _order(self, X, f):
         """Each side's rows in order along the plane's normal, in place: along every line of
@@ -259,22 +257,44 @@ class Elbow:
         towards the plane, then across the joint the child side gives way.  The order is the
         rest's (see _order_steps), so the rest pose does not move."""
         for i, s in enumerate(f["sides"]):
-            Y = X[:, s.rows]
-            n, sc = f["n"][i], f["scale"][i]
-            dist = (n @ Y.reshape(3, -1)).reshape(Y.shape[1:])
-            (par, kp), (chi, kc), kg = s.order
-            want = dist.copy()
-            if len(par) > 1:
-                want[par] = np.maximum.accumulate(want[par] - sc * kp, axis=0) + sc * kp
-            if len(chi) > 1:
-                want[chi] = np.minimum.accumulate((want[chi] + sc * kc)[::-1], axis=0)[::-1] - sc * kc
-            want = np.maximum.accumulate(want - sc * kg, axis=0) + sc * kg
-            move = want - dist
-            move[np.abs(move) <= 1e-9 * s.width * sc] = 0.0  # rounding, not a fold
-            if np.any(move):
-                Y += n[:, None, None] * (f["fade"][i] * move)
-                if not isinstance(s.rows, slice):
-                    X[:, s.rows] = Y
+            idx = np.flatnonzero(f["free"][i])
+            if len(idx) and not self._order_rows(X, f, i, max(int(idx[0]) - 1, 0), int(idx[-1]) + 2):
+                self._order_rows(X, f, i, 0, len(f["free"][i]))
+
+    @staticmethod
+    def _order_rows(X, f, i, lo, hi):
+        """_order on side i's rows lo:hi.  Rows that are still a rigid copy of their rest keep
+        their order among themselves, so the rows from one before the first moved row to one
+        after the last are enough, unless the child side has to give way beyond them: then
+        nothing is moved and False returned."""
+        s = f["sides"][i]
+        R = len(f["free"][i])
+        hi = min(hi, R)
+        whole = X[:, s.rows]
+        Y = whole[:, lo:hi]
+        n, sc = f["n"][i], f["scale"][i]
+        dist = (n @ Y.reshape(3, -1)).reshape(Y.shape[1:])
+        (pe, kp), (cs, kc), kg = s.order
+        want = dist.copy()
+        a, b = lo, min(hi, pe)
+        if b - a > 1:
+            k = sc * kp[a:b]
+            want[:b - lo] = np.maximum.accumulate(want[:b - lo] - k, axis=0) + k
+        a, b = max(lo, cs), hi
+        if b - a > 1:
+            k = sc * kc[a - cs:b - cs]
+            want[a - lo:] = np.minimum.accumulate((want[a - lo:] + k)[::-1], axis=0)[::-1] - k
+        k = sc * kg[lo:hi]
+        want = np.maximum.accumulate(want - k, axis=0) + k
+        if hi < R and np.any(n @ whole[:, hi] - sc * kg[hi] < want[-1] - k[-1]):
+            return False
+        move = want - dist
+        move[np.abs(move) <= 1e-9 * s.width * sc] = 0.0  # rounding, not a fold
+        if np.any(move):
+            Y += n[:, None, None] * (f["fade"][i] * move)
+            if not isinstance(s.rows, slice):
+                X[:, s.rows] = whole
+        return True
 
     def _keep_out(self, X, Mrel, f):
         """No skin nearer a bone of a joint than BONE_CLEARANCE of its rest clearance.
@@ -283,6 +303,7 @@ class Elbow:
         shape: for the bone that carries it, its rest clearance, and for another bone a bound
         from its centre and radius, so only rows that bound does not clear are tested."""
         bones = f["bones"]
+        f["free"] = []
         for i, s in enumerate(f["sides"]):
             Y = X[:, s.rows]
             free = f["hit"][i] | (s.carrier < 0)  # rows no longer a rigid copy of their rest
@@ -291,6 +312,7 @@ class Elbow:
                 if len(rows) and self._push(Y, rows, s, i, k, bones, f):
                     free = free.copy()
                     free[rows] = True  # moved: tested in full for the other bone
+            f["free"].append(free)
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
 
@@ -620,12 +642,13 @@ class Elbow:
             dV = Vb - Va  # volume per unit p, no contact
             p1 = (target[i] - V0) / dV if abs(dV) > 1e-300 else 0.0
             V1 = _volume(pressed(p1, X0 + p1 * X1), J[i])
-            slope = (V1 - V0) / p1 if abs(V1 - V0) > 1e-14 * abs(target[i]) else dV
             # the contact can flatten (or, past a fold, reverse) the volume's response to p;
             # the secant's slope is kept within SLOPE_RANGE of the free response's, so that
-            # the step stays bounded rather than running off to a blown-up skin
-            if abs(dV) > 1e-300:
-                slope = dV * min(max(slope / dV, SLOPE_RANGE[0]), SLOPE_RANGE[1])
+            # the step stays bounded rather than running off to a blown-up skin (and p moves
+            # continuously with the pose: no branch on how small V1 - V0 is)
+            slope = dV
+            if p1 != 0.0 and abs(dV) > 1e-300:
+                slope = dV * min(max((V1 - V0) / (p1 * dV), SLOPE_RANGE[0]), SLOPE_RANGE[1])
             p[i] = (p1 + ((target[i] - V1) / slope if abs(slope) > 1e-300 else 0.0)) * fade[i]
             XA[:, sl] += p[i] * X1s[i]
         self.pressure = p * lscale / D
