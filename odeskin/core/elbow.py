@@ -108,6 +108,7 @@ class _Side:
     groups: tuple = ()    # (bone, rows it carries, their rest centres (3, n), rest radii (n,))
     wall_min: np.ndarray = None  # (R,): each row's lowest wall
     order: tuple = ()     # the rows' order along the plane's normal (Elbow._order_steps)
+    own: np.ndarray = None  # (R,) bool: the rows of the joint's own patch
 
     def subset(self, idx):
         """The side's constants for its rows idx (for the plane step on part of it)."""
@@ -257,9 +258,9 @@ class Elbow:
         towards the plane, then across the joint the child side gives way.  The order is the
         rest's (see _order_steps), so the rest pose does not move."""
         for i, s in enumerate(f["sides"]):
-            idx = np.flatnonzero(f["free"][i])
+            idx = np.flatnonzero(f["moved"][i])
             if len(idx) and not self._order_rows(X, f, i, max(int(idx[0]) - 1, 0), int(idx[-1]) + 2):
-                self._order_rows(X, f, i, 0, len(f["free"][i]))
+                self._order_rows(X, f, i, 0, len(f["moved"][i]))
 
     @staticmethod
     def _order_rows(X, f, i, lo, hi):
@@ -268,7 +269,7 @@ class Elbow:
         after the last are enough, unless the child side has to give way beyond them: then
         nothing is moved and False returned."""
         s = f["sides"][i]
-        R = len(f["free"][i])
+        R = len(f["moved"][i])
         hi = min(hi, R)
         whole = X[:, s.rows]
         Y = whole[:, lo:hi]
@@ -303,16 +304,18 @@ class Elbow:
         shape: for the bone that carries it, its rest clearance, and for another bone a bound
         from its centre and radius, so only rows that bound does not clear are tested."""
         bones = f["bones"]
-        f["free"] = []
+        f["moved"] = []  # per side: the rows this joint's patch, plane step and pushes moved
         for i, s in enumerate(f["sides"]):
             Y = X[:, s.rows]
             free = f["hit"][i] | (s.carrier < 0)  # rows no longer a rigid copy of their rest
+            moved = f["hit"][i] | s.own
             for k in range(2):
                 rows = self._near(s, i, k, Mrel, bones, f, free)
                 if len(rows) and self._push(Y, rows, s, i, k, bones, f):
                     free = free.copy()
                     free[rows] = True  # moved: tested in full for the other bone
-            f["free"].append(free)
+                    moved[rows] = True
+            f["moved"].append(moved)
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
 
@@ -477,6 +480,7 @@ class Elbow:
         for i, (rows, _, _, _) in enumerate(sides):
             s = out_sides[i]
             s.carrier = np.where(kind[rows] >= 0, kind[rows], -1)
+            s.own = kind[rows] == -1 - i  # the rows of this joint's own patch
             groups = []
             for b in np.unique(s.carrier[s.carrier >= 0]):
                 mine = np.flatnonzero(s.carrier == b)
