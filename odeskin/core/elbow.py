@@ -386,7 +386,9 @@ class Elbow:
         _, J, n, bones, _ = self._state(eye, np.ones(len(jp)))
         centre = Xr.mean(axis=1)
         spacing = np.diff(S.row_s).min() * float(L.s[-1])
-        gap, width = 0.1 * spacing, 0.5 * spacing
+        # the soft wall's width: room for the rows squeezed against it to stay apart (at half
+        # a row spacing they lay too close, and a coarse mesh driven by the skin crossed there)
+        gap, width = 0.1 * spacing, 1.0 * spacing
 
         def split(p):  # rows before and after the joint of patch p
             ju = L.joint_u[p]

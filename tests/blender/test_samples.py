@@ -205,6 +205,45 @@ def test_a_bend_past_the_targets_never_blows_the_skin_up(addon, name, curve, bon
         assert reach(v).max() <= 2.0 * r0, (name, deg, reach(v).max(), r0)
 
 
+@pytest.mark.parametrize("name, curve, bone, sign", [
+    ("fingers", "Middle.curves", "Middle.middle", -1.0),
+    ("horse_front_leg", "FrontLeg.rest", "cannon", 1.0),
+    ("horse_rear_leg", "RearLeg.rest", "cannon", -1.0),
+])
+def test_the_default_joint_on_a_sample_does_not_cross_itself(addon, name, curve, bone, sign):
+    """The default (Elbow, linear model) bound on each sample's joint, as the quality bench
+    binds it: no two faces of the skin cross at 90 and 120 degrees (the rear leg's hock is
+    bent 35 degrees at rest, so its 120 is 155 degrees between the bones)."""
+    import math
+    scene = _open(name)
+    src = next(s for s in _skins(scene) if s.odeskin.curve.name == curve)
+    arm = src.odeskin.armature
+    arm.animation_data_clear()
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "XYZ"
+        pb.rotation_euler = (0.0, 0.0, 0.0)
+    names = src.odeskin.bound_chain.split("\n")
+    res = bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(names), curve=curve, skin="Probe",
+                               subdivisions=2, model="LINEAR")
+    assert res == {"FINISHED"}, res
+    from mathutils.bvhtree import BVHTree
+    skin = bpy.data.objects["Probe"]
+    # the side's quads, each as the two triangles the quality bench counts with
+    from odeskin import live
+    from odeskin.core import grid as skin_grid
+    ev = live.evaluator(skin)
+    loops, _, _ = skin_grid.topology(ev.n_rows, ev.rig.rest_rings.shape[1], False, False)
+    q = loops.reshape(-1, 4)
+    tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]]).tolist()
+    for deg in (0, 90, 120):
+        arm.pose.bones[bone].rotation_euler = (sign * math.radians(deg), 0.0, 0.0)
+        bpy.context.view_layer.update()
+        v = scenes.skin_vertices(skin)
+        tree = BVHTree.FromPolygons([tuple(p) for p in v], tris, all_triangles=True)
+        crossing = sum(1 for i, j in tree.overlap(tree) if i < j and not set(tris[i]) & set(tris[j]))
+        assert crossing == 0, (name, deg, crossing)
+
+
 RELEASE = ROOT / "tests" / "fixtures" / "release-0.1.0"
 
 
