@@ -258,6 +258,8 @@ class Elbow:
         towards the plane, then across the joint the child side gives way.  The order is the
         rest's (see _order_steps), so the rest pose does not move."""
         for i, s in enumerate(f["sides"]):
+            if not f["touched"][i]:
+                continue  # out of contact: the joint's own rows as solved, which do not fold
             idx = np.flatnonzero(f["moved"][i])
             if len(idx) and not self._order_rows(X, f, i, max(int(idx[0]) - 1, 0), int(idx[-1]) + 2):
                 self._order_rows(X, f, i, 0, len(f["moved"][i]))
@@ -305,17 +307,21 @@ class Elbow:
         from its centre and radius, so only rows that bound does not clear are tested."""
         bones = f["bones"]
         f["moved"] = []  # per side: the rows this joint's patch, plane step and pushes moved
+        f["touched"] = []  # per side: whether its plane step or a push moved anything
         for i, s in enumerate(f["sides"]):
             Y = X[:, s.rows]
             free = f["hit"][i] | (s.carrier < 0)  # rows no longer a rigid copy of their rest
             moved = f["hit"][i] | s.own
+            touched = bool(f["hit"][i].any())
             for k in range(2):
                 rows = self._near(s, i, k, Mrel, bones, f, free)
                 if len(rows) and self._push(Y, rows, s, i, k, bones, f):
                     free = free.copy()
                     free[rows] = True  # moved: tested in full for the other bone
                     moved[rows] = True
+                    touched = True
             f["moved"].append(moved)
+            f["touched"].append(touched)
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
 
