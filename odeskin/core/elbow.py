@@ -51,6 +51,7 @@ MAX_TANGENT_SCALE = 3.0
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
 CONTACT_REACH = 5.0  # contact acts on skin within this many joint radii of the joint (see above)
 SECANT_ROWS = 24  # a joint's pressure is found on at most this many rows of its patch
+SECANT_COLUMNS = 32  # and on at most this many lines of the skin
 ORDER_STEP = 1e-3  # the least step along the plane's normal between rows put in order, in wall widths
 SLOPE_RANGE = (0.5, 2.0)  # the secant's slope against the free response's (see evaluate)
 
@@ -461,6 +462,9 @@ class Elbow:
         # each joint's pressure is found on at most SECANT_ROWS rows of its segment (both key
         # rows kept), with its own plane step on them
         subs, seg_sides = [], []
+        # and on at most SECANT_COLUMNS lines of the skin (every other one of 64, say): the
+        # pressure is one number per joint, its volume a smooth integral round the rings
+        cols = np.unique(np.round(np.linspace(0, M, min(M, SECANT_COLUMNS) + 1)).astype(int))
         for i, (r0, r1) in enumerate(self.seg):
             n_rows = r1 - r0 + 1
             sub = np.unique(np.round(np.linspace(0, n_rows - 1, min(n_rows, SECANT_ROWS))).astype(int))
@@ -473,14 +477,15 @@ class Elbow:
             two = s.two[k] if s.two is not None else None
             sl = slice(int(li[0]), int(li[-1]) + 1) if len(li) and np.all(np.diff(li) == 1) else li
             seg_sides.append(_Side(sl, s.sig[k], two if two is not None and np.any(two) else None,
-                                   s.wall[k], s.width, s.clearance))
-        volume = np.array([_volume(XrA[:, sl][:, subs[i]], J[i]) for i, sl in enumerate(segs)])
+                                   s.wall[k][:, cols], s.width, s.clearance))
+        cols = slice(None) if len(cols) == M + 1 else cols
+        volume = np.array([_volume(XrA[:, sl][:, subs[i]][..., cols], J[i]) for i, sl in enumerate(segs)])
         rowj = np.full(nr, -1)
         for i, p in enumerate(jp):
             rowj[S.row_patch == p] = i
         jpos = np.cumsum([0] + [r1 - r0 for (r0, r1) in self.seg])  # joint rows per joint
         d = dict(A=slice(int(A[0]), int(A[-1]) + 1) if np.all(np.diff(A) == 1) else A,
-                 sides=out_sides, segs=segs, subs=subs, seg_sides=seg_sides, volume=volume,
+                 sides=out_sides, segs=segs, subs=subs, seg_sides=seg_sides, volume=volume, cols=cols,
                  n_act=len(A), jspan=list(zip(jpos[:-1], jpos[1:])))
         # the rigid rows: each run of rows that one transform carries, into the output or the
         # active rows; and for a model without a pose shape the joint patches' bases
@@ -630,11 +635,11 @@ class Elbow:
         for i, sl in enumerate(d["segs"]):
             # joint i's pressure: the volume between its key rings with its own plane step
             # kept at rest, by two secant steps seeded with the chord of the free response
-            sub = d["subs"][i]
-            X0, X1 = XA[:, sl][:, sub], X1s[i][:, sub]
+            sub, cols = d["subs"][i], d["cols"]
+            X0, X1 = XA[:, sl][:, sub][..., cols], X1s[i][:, sub][..., cols]
             s = d["seg_sides"][i]
             Jn = n[i] @ J[i]
-            d0 = (n[i] @ X0[:, s.rows].reshape(3, -1)).reshape(-1, M + 1) - Jn
+            d0 = (n[i] @ X0[:, s.rows].reshape(3, -1)).reshape(-1, X0.shape[2]) - Jn
             d1 = (n[i] @ X1[:, s.rows].reshape(3, -1)).reshape(d0.shape)
 
             def pressed(q, X):  # X = X0 + q X1 with joint i's plane step, in place
