@@ -339,3 +339,56 @@ def test_rings_from_a_non_manifold_limb_say_so(human):
     if res == {"FINISHED"}:  # it stopped at the fin: every ring is beyond it, towards the tip
         assert np.all(((_curve_rings(scene.odeskin.curve) - mid) @ d) > 0.0)
     assert np.array_equal(_rest_coords(fin), before)
+
+
+def test_the_human_samples_elbow_bent_to_120_degrees_keeps_its_crease_clear(addon):
+    """The MakeHuman body as the human sample drives it, the left elbow bent to 120 degrees
+    from straight: no two faces of the arm cross (the Armature modifier alone, with the
+    MakeHuman weights, crosses 44 pairs there), and the arm's bones keep at least half their
+    rest distance from the surface."""
+    from conftest import ROOT
+    from mathutils import Quaternion
+
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    scene = bpy.context.scene
+    body, arm = bpy.data.objects["Human"], bpy.data.objects["HumanRig"]
+    if arm.animation_data:
+        arm.animation_data.action = None
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "QUATERNION"
+        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+    tris = mh.load().triangles()
+    w = mh.load().chain_weight(mh.ARM)
+    faces = [tuple(t) for t in tris[(w[tris] > 0.05).any(axis=1)]]
+
+    def surface():
+        bpy.context.view_layer.update()
+        scene.frame_set(1)
+        dg = bpy.context.evaluated_depsgraph_get()
+        me = body.evaluated_get(dg).to_mesh()
+        co = np.empty(len(me.vertices) * 3)
+        me.vertices.foreach_get("co", co)
+        body.evaluated_get(dg).to_mesh_clear()
+        mw = np.array(body.matrix_world)
+        V = co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
+        return BVHTree.FromPolygons([tuple(v) for v in V], faces, all_triangles=True)
+
+    def clearance(tree):
+        mw = arm.matrix_world
+        return min(tree.find_nearest(mw @ arm.pose.bones[n].head.lerp(arm.pose.bones[n].tail, s))[3]
+                   for n in mh.ARM for s in np.linspace(0.0, 1.0, 21))
+
+    rest = clearance(surface())
+    bones = arm.data.bones
+    up = (bones["upperarm02.L"].tail_local - bones["upperarm02.L"].head_local).normalized()
+    fore = (bones["lowerarm01.L"].tail_local - bones["lowerarm01.L"].head_local).normalized()
+    axis = up.cross(fore).normalized()
+    R = (arm.matrix_world.to_3x3() @ bones["lowerarm01.L"].matrix_local.to_3x3()).normalized()
+    arm.pose.bones["lowerarm01.L"].rotation_quaternion = Quaternion(
+        (R.inverted() @ axis).normalized(), np.radians(120.0) - up.angle(fore))
+    tree = surface()
+    pu, pf = arm.pose.bones["upperarm02.L"], arm.pose.bones["lowerarm01.L"]
+    assert abs(np.degrees((pu.tail - pu.head).angle(pf.tail - pf.head)) - 120.0) < 0.5
+    crossing = sum(1 for i, j in tree.overlap(tree) if i < j and not set(faces[i]) & set(faces[j]))
+    assert crossing == 0
+    assert clearance(tree) >= 0.5 * rest
