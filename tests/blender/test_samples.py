@@ -123,13 +123,16 @@ def _self_intersections(skin):
     return sum(1 for i, j in tree.overlap(tree) if i < j and not set(polys[i]) & set(polys[j]))
 
 
-@pytest.mark.parametrize("name, curve, bone, sign", [
+SAMPLE_JOINTS = [  # sample, its rest curves, the bone whose joint bends, the flexion's sign
     ("fingers", "Middle.curves", "Middle.middle", -1.0),
     ("horse_front_leg", "FrontLeg.rest", "cannon", 1.0),
     ("horse_rear_leg", "RearLeg.rest", "cannon", -1.0),
-])
-def test_sample_joint_bends_to_120_degrees_without_folding(addon, name, curve, bone, sign):
-    import math
+]
+
+
+def _at_rest(name, curve):
+    """The sample opened with its armature at rest and unanimated: the armature and the
+    sample's skin on `curve`."""
     scene = _open(name)
     skin = next(s for s in _skins(scene) if s.odeskin.curve.name == curve)
     arm = skin.odeskin.armature
@@ -138,6 +141,25 @@ def test_sample_joint_bends_to_120_degrees_without_folding(addon, name, curve, b
         pb.rotation_mode = "XYZ"
         pb.rotation_euler = (0.0, 0.0, 0.0)
     bpy.context.view_layer.update()
+    return arm, skin
+
+
+def _default_probe(name, curve):
+    """_at_rest, and a skin bound on the sample's curve with the defaults (Elbow, linear
+    model), as the quality bench binds it."""
+    arm, src = _at_rest(name, curve)
+    names = src.odeskin.bound_chain.split("\n")
+    res = bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(names), curve=curve, skin="Probe",
+                               subdivisions=2, model="LINEAR")
+    assert res == {"FINISHED"}, res
+    bpy.context.view_layer.update()
+    return arm, bpy.data.objects["Probe"], names
+
+
+@pytest.mark.parametrize("name, curve, bone, sign", SAMPLE_JOINTS)
+def test_sample_joint_bends_to_120_degrees_without_folding(addon, name, curve, bone, sign):
+    import math
+    arm, skin = _at_rest(name, curve)
     assert _self_intersections(skin) == 0
     rest = scenes.skin_vertices(skin)
     pb = arm.pose.bones[bone]
@@ -152,11 +174,7 @@ def test_sample_joint_bends_to_120_degrees_without_folding(addon, name, curve, b
         assert _self_intersections(skin) == 0, (name, deg)
 
 
-@pytest.mark.parametrize("name, curve, bone, sign", [
-    ("fingers", "Middle.curves", "Middle.middle", -1.0),
-    ("horse_front_leg", "FrontLeg.rest", "cannon", 1.0),
-    ("horse_rear_leg", "RearLeg.rest", "cannon", -1.0),
-])
+@pytest.mark.parametrize("name, curve, bone, sign", SAMPLE_JOINTS)
 def test_a_bend_past_the_targets_never_blows_the_skin_up(addon, name, curve, bone, sign):
     """Past 120 degrees the contact flattens the joint's volume against its pressure; the
     pressure must stay bounded there: at every bend up to 150 degrees a skin bound on the
@@ -166,19 +184,7 @@ def test_a_bend_past_the_targets_never_blows_the_skin_up(addon, name, curve, bon
     +-2 % up to 120 degrees, is test_joint's.)"""
     import math
     from tests.kit import metrics
-    scene = _open(name)
-    skin = next(s for s in _skins(scene) if s.odeskin.curve.name == curve)
-    arm = skin.odeskin.armature
-    arm.animation_data_clear()
-    for pb in arm.pose.bones:
-        pb.rotation_mode = "XYZ"
-        pb.rotation_euler = (0.0, 0.0, 0.0)
-    names = skin.odeskin.bound_chain.split("\n")
-    res = bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(names), curve=curve, skin="Probe",
-                               subdivisions=2, model="LINEAR")  # the default formulation
-    assert res == {"FINISHED"}, res
-    skin = bpy.data.objects["Probe"]
-    bpy.context.view_layer.update()
+    arm, skin, names = _default_probe(name, curve)
     M = len(skin.odeskin.curve.data.splines[0].points)
 
     def reach(v):  # each vertex's distance from the nearest posed bone segment
@@ -205,29 +211,14 @@ def test_a_bend_past_the_targets_never_blows_the_skin_up(addon, name, curve, bon
         assert reach(v).max() <= 2.0 * r0, (name, deg, reach(v).max(), r0)
 
 
-@pytest.mark.parametrize("name, curve, bone, sign", [
-    ("fingers", "Middle.curves", "Middle.middle", -1.0),
-    ("horse_front_leg", "FrontLeg.rest", "cannon", 1.0),
-    ("horse_rear_leg", "RearLeg.rest", "cannon", -1.0),
-])
+@pytest.mark.parametrize("name, curve, bone, sign", SAMPLE_JOINTS)
 def test_the_default_joint_on_a_sample_does_not_cross_itself(addon, name, curve, bone, sign):
     """The default (Elbow, linear model) bound on each sample's joint, as the quality bench
     binds it: no two faces of the skin cross at 90 and 120 degrees (the rear leg's hock is
     bent 35 degrees at rest, so its 120 is 155 degrees between the bones)."""
     import math
-    scene = _open(name)
-    src = next(s for s in _skins(scene) if s.odeskin.curve.name == curve)
-    arm = src.odeskin.armature
-    arm.animation_data_clear()
-    for pb in arm.pose.bones:
-        pb.rotation_mode = "XYZ"
-        pb.rotation_euler = (0.0, 0.0, 0.0)
-    names = src.odeskin.bound_chain.split("\n")
-    res = bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(names), curve=curve, skin="Probe",
-                               subdivisions=2, model="LINEAR")
-    assert res == {"FINISHED"}, res
     from mathutils.bvhtree import BVHTree
-    skin = bpy.data.objects["Probe"]
+    arm, skin, _ = _default_probe(name, curve)
     # the side's quads, each as the two triangles the quality bench counts with
     from odeskin import live
     from odeskin.core import grid as skin_grid
