@@ -17,12 +17,14 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   radial direction, transformed like every other force): the ODE's answer to it is the beam's
   u^2 (1 - u)^2 / 24 bump, and p is chosen per joint each frame so that the closed volume
   between the patch's key rings stays at its rest value (two secant steps, with the joint's
-  plane step below applied in each, on at most SECANT_ROWS rows of the patch).
+  plane step below applied in each, on at most SECANT_ROWS rows and SECANT_COLUMNS lines of
+  the patch).
 * Contact.  Near a joint (within 5 joint radii, or, for skin that stands further from its
-  bone, within 5 times its own distance from the bone's line), skin of the parent side may not cross the
-  plane that bisects the bent joint, nor skin of the child side (the crease on the inside of
-  a bend), and no skin comes nearer a bone of the joint than half that bone's rest clearance.
-  The plane is a soft wall: along its normal, each side is mapped by a strictly increasing
+  bone, within 5 times its own distance from the bone's line), skin of the parent side may
+  not cross the plane that bisects the bent joint, nor skin of the child side (the crease on
+  the inside of a bend), and no skin comes nearer a bone of the joint than half that bone's
+  rest clearance.  The plane is a soft wall, one row spacing wide: along its normal, each
+  side is mapped by a strictly increasing
   function that is the identity up to a width short of the wall and approaches the wall past
   it, so a side that did not pass through itself still does not, the two sides keep a small
   gap, and skin nearer the plane at rest than the width keeps that room.  It acts on rigid
@@ -195,7 +197,7 @@ class Elbow:
         # increasing map onto (wall - a, wall); strictly monotone along n, so a side that
         # did not pass through itself does not after
         tt = np.maximum(t, -a)
-        g = -a * a / (tt + 2 * a) - tt
+        g = -a * a / (tt + 2 * a) - tt  # the soft wall minus the identity
         if s.two is not None:  # rows at the joint: a * t / (a + |t|), towards the plane
             t2 = t[s.two]
             g[s.two] = a * t2 / (a + np.abs(t2)) - t2
