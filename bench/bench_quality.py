@@ -305,7 +305,7 @@ def physics_table(physics):
     best = {a: min(v[a] for k, v in physics.items() if not k.startswith("odeskin") and a in v) for a in cols}
     rows = [[k] + [f"{v[a] * 1000:.2f}" for a in cols] for k, v in physics.items()]
     rows.append(["best of the others / 2 (the goal)"] + [f"{best[a] * 500:.2f}" for a in cols])
-    default = next((v for k, v in physics.items() if k.startswith("odeskin")), None)
+    default = physics.get(DEFAULT)
     if default is not None:
         rows.append(["odeskin's default / the best of the others"]
                     + [f"{default[a] / best[a]:.2f}" for a in cols])
