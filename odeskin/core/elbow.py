@@ -29,11 +29,19 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   it, so a side that did not pass through itself still does not, the two sides keep a small
   gap, and skin nearer the plane at rest than the width keeps that room.  It acts on rigid
   rows too: from about 113 degrees the rigid inner sides of the two bones would meet.  The
-  bones' keep-out follows the plane step, once the pressure is known: one push off each bone
-  of the joint (pushing again, off the other bone, until both clear keeps every vertex clear
-  at 120 degrees on the bench limb but folds the crease twice as often).  A push that carries
-  skin past its side's wall (near the joint, where the bones meet on the plane) is undone
-  along the plane's normal, down to the wall.  Last, along every line of the skin, each
+  wall gives, as flesh does: each ring of the joint's patch that it flattens gets the area
+  it lost back, as an outward offset (the lost area over the ring's perimeter) in the ring's
+  plane at its points 1.5 to 3 wall widths and more clear of the wall, so the flesh a crease
+  squeezes bulges beside it rather than into the joint (on the bench limb at 120 degrees the
+  cross-section at the joint goes from 124 % of rest without it to 103 %, the physical
+  reference's 77 %; the narrowest beside it from 83 % to 88 %).  The pressure is found with
+  this give.  The
+  bones' keep-out follows the plane step, once the pressure is known: a push off each bone
+  of the joint, then the skin a push moved is pushed off the other bone again, while any
+  moves (at most KEEP_OUT_PASSES times).  A push that carries skin past its side's wall (near
+  the joint, where the bones meet on the plane) is undone along the plane's normal, down to
+  the wall, so from about 115 degrees the crease may come nearer the bones than the keep-out.
+  Last, along every line of the skin, each
   side's rows are put in order along the plane's normal (a row nearer the joint no further
   from the plane than the rows beyond it, the rows at the joint between the two sides): the
   inner side squeezed against the wall otherwise folds over itself in the crease.
@@ -56,6 +64,8 @@ SECANT_ROWS = 24  # a joint's pressure is found on at most this many rows of its
 SECANT_COLUMNS = 32  # and on at most this many lines of the skin
 ORDER_STEP = 1e-3  # the least step along the plane's normal between rows put in order, in wall widths
 SLOPE_RANGE = (0.5, 2.0)  # the secant's slope against the free response's (see evaluate)
+KEEP_OUT_PASSES = 12  # at most this many pushes again off each bone of a joint
+RESTORE_CLEAR = 1.5  # the plane step's give acts from this many wall widths short of the wall
 
 _P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
 
@@ -204,6 +214,43 @@ class Elbow:
         g *= s.sig * fade
         return g
 
+    @staticmethod
+    def _restore(Y0, Y, s, dist, scale, rows=None):
+        """The plane step's give: each ring of Y (3, R, C + 1) (wrapped), pressed from Y0,
+        gets back the area the step took from it, as an outward offset of that area over the
+        ring's perimeter, in the ring's plane, at its points clear of the wall (the flesh a
+        crease squeezes bulges beside it).  dist: the signed distances from the plane after
+        the step.  Only what is lost is given back, only on the joint's own patch (rows:
+        which of Y's rows are; beyond its key rings the skin stays rigid), and the rows at
+        the joint, drawn to the plane from both sides, keep theirs."""
+        a = s.width * scale
+        t = s.sig * dist[:, :-1] - s.wall[:, :-1] * scale  # how far short of its wall
+        # nothing within RESTORE_CLEAR wall widths of the wall, all from twice as far
+        w = np.clip(-t / (RESTORE_CLEAR * a) - 1.0, 0.0, 1.0)
+        if s.two is not None:
+            w[s.two] = 0.0
+        if rows is not None:
+            w[~rows] = 0.0
+        P = Y[:, :, :-1]
+        Q = P - P.mean(axis=2, keepdims=True)
+        Qn = np.roll(Q, -1, axis=2)
+        Av = 0.5 * (Q[_P1] * Qn[_P2] - Q[_P2] * Qn[_P1]).sum(axis=2)  # (3, R) vector area
+        Q0 = Y0[:, :, :-1] - Y0[:, :, :-1].mean(axis=2, keepdims=True)
+        Q0n = np.roll(Q0, -1, axis=2)
+        Av0 = 0.5 * (Q0[_P1] * Q0n[_P2] - Q0[_P2] * Q0n[_P1]).sum(axis=2)
+        A1 = np.sqrt((Av * Av).sum(axis=0))
+        lost = np.sqrt((Av0 * Av0).sum(axis=0)) - A1
+        if not np.any(lost > 0.0):
+            return
+        E = Qn - Q
+        perimeter = np.sqrt((E * E).sum(axis=0)).sum(axis=1)
+        nu = Av / np.maximum(A1, 1e-300)
+        e = Q - (Q * nu[:, :, None]).sum(axis=0) * nu[:, :, None]  # outward in the ring's plane
+        e /= np.maximum(np.sqrt((e * e).sum(axis=0)), 1e-300)
+        delta = np.maximum(lost, 0.0) / np.maximum(perimeter, 1e-300)
+        P += e * (delta[:, None] * w)
+        Y[:, :, -1] = Y[:, :, 0]
+
     def _press(self, X, f):
         """The plane step of the contact on X (3, rows, M + 1), in place; records the rows of
         each side it moved in f["hit"].  A rigid row whose centre and radius keep it short of
@@ -228,7 +275,9 @@ class Elbow:
                 t = s if hi - lo == len(test) else s.subset(slice(lo, hi))
                 dist = (n[i] @ Z.reshape(3, -1)).reshape(Z.shape[1:]) - Jn
                 g = self._soft(t, dist, f["scale"][i], f["fade"][i])
+                Z0 = Z.copy()
                 Z += n[i][:, None, None] * g
+                self._restore(Z0, Z, t, dist + g, f["scale"][i], s.own[lo:hi])
                 moved[lo:hi] = np.abs(g).max(axis=1) > 1e-12 * a
             f["hit"].append(moved)
             if not isinstance(s.rows, slice):
@@ -316,13 +365,22 @@ class Elbow:
             free = f["hit"][i] | (s.carrier < 0)  # rows no longer a rigid copy of their rest
             moved = f["hit"][i] | s.own
             touched = bool(f["hit"][i].any())
+            last = [None, None]  # the rows each bone's push moved
             for k in range(2):
                 rows = self._near(s, i, k, Mrel, bones, f, free)
-                if len(rows) and self._push(Y, rows, s, i, k, bones, f):
+                last[k] = self._push(Y, rows, s, i, k, bones, f) if len(rows) else rows
+                if len(last[k]):
                     free = free.copy()
-                    free[rows] = True  # moved: tested in full for the other bone
-                    moved[rows] = True
+                    free[last[k]] = True  # moved: tested in full for the other bone
+                    moved[last[k]] = True
                     touched = True
+            # a push off one bone may bring skin nearer the other: the rows it moved are
+            # pushed off the other again, while any move
+            for _ in range(KEEP_OUT_PASSES):
+                if not len(last[1]):
+                    break
+                for k in range(2):
+                    last[k] = self._push(Y, last[1 - k], s, i, k, bones, f) if len(last[1 - k]) else last[1 - k]
             f["moved"].append(moved)
             f["touched"].append(touched)
             if not isinstance(s.rows, slice):
@@ -349,7 +407,7 @@ class Elbow:
     @staticmethod
     def _push(Y, rows, s, i, k, bones, f):
         """Push the vertices of Y's rows nearer bone k of joint i than its keep-out distance
-        out to it, radially from the bone; whether any moved."""
+        out to it, radially from the bone; the rows that moved."""
         need = BONE_CLEARANCE * s.clearance[k] * f["scale"][i]
         h, ab = bones[i, k, 0], bones[i, k, 1] - bones[i, k, 0]
         ab2 = max(float(ab @ ab), 1e-300)
@@ -361,7 +419,7 @@ class Elbow:
         u = np.clip(w / ab2, 0.0, 1.0)
         dd = np.einsum("ij,ij->j", Zf, Zf) - 2.0 * (h @ Zf) + h @ h - u * (2.0 * w - u * ab2)
         if dd.min() >= need * need:
-            return False
+            return rows[:0]
         close = np.flatnonzero(dd < need * need)
         e = Zf[:, close] - h[:, None] - ab[:, None] * u[close]  # from the nearest point
         dist = np.sqrt((e * e).sum(axis=0))
@@ -377,7 +435,7 @@ class Elbow:
         if past.max() > 0.0:
             Zf[:, close] -= np.outer(n, sig * np.maximum(past, 0.0))
         Y[:, rows] = Zf.reshape(Z.shape)
-        return True
+        return rows[np.unique(close // Z.shape[2])]
 
     # ------------------------------------------------------------ constants
     def _constants(self, D, fast):
@@ -646,10 +704,10 @@ class Elbow:
 
             def pressed(q, X):  # X = X0 + q X1 with joint i's plane step, in place
                 g = self._soft(s, d0 + q * d1, lscale[i], fade[i])
-                if isinstance(s.rows, slice):
-                    X[:, s.rows] += n[i][:, None, None] * g
-                else:
-                    X[:, s.rows] = X[:, s.rows] + n[i][:, None, None] * g
+                Y0 = X[:, s.rows]
+                Y = Y0 + n[i][:, None, None] * g
+                self._restore(Y0, Y, s, d0 + q * d1 + g, lscale[i])
+                X[:, s.rows] = Y
                 return X
 
             Z = np.empty((3,) + X0.shape)  # p = 0 with contact, and the free response at 0 and 1

@@ -564,7 +564,8 @@ def test_elbow_per_joint_basis_matches_the_full_solve(bends, sub, scale, D):
         assert np.allclose(fast._elbow.pressure, full._elbow.pressure, rtol=1e-7, atol=1e-12)
 
 
-LIMIT = "one push per bone: a crease vertex pushed off one bone can end nearer the other"
+LIMIT = ("from about 115 degrees the bones meet near the bisecting plane: the crease's wall holds skin "
+         "there nearer them than the keep-out")
 
 
 @pytest.mark.parametrize("degrees", [60, 90, 115, pytest.param(120, marks=pytest.mark.xfail(strict=True, reason=LIMIT)),
