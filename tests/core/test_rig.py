@@ -647,3 +647,43 @@ def test_several_poses_survive_storage_and_refuse_two_poses_at_one_bend():
         rig.set_pose_shapes([shapes[0], shapes[0]], "SEVERAL_POSES")
     with pytest.raises(RigError, match="takes one pose shape"):
         rig.set_pose_shapes(shapes, "INTERPOLATION")
+
+
+def _ring_area(P):
+    Q = P - P.mean(axis=0)
+    return 0.5 * np.linalg.norm(np.cross(Q, np.roll(Q, -1, axis=0)).sum(axis=0))
+
+
+def test_the_creases_wall_gives_back_beside_it_the_area_it_takes_from_a_ring():
+    """A ring flattened by the wall gets area back at its points clear of the wall only,
+    outward in its plane, and never more than it lost; a row outside the joint's patch and
+    a row at the joint are left as pressed."""
+    from odeskin.core import elbow
+
+    C, a = 48, 0.1
+    th = np.linspace(0.0, 2 * np.pi, C, endpoint=False)
+    ring = np.stack([np.cos(th), np.sin(th), np.zeros(C)], axis=1)  # unit circle; plane normal +y
+    wall = 0.5
+    pressed = ring.copy()
+    pressed[:, 1] = np.minimum(pressed[:, 1], wall)  # flattened against the wall
+    Y0 = np.repeat(elbow._cm(ring[None]), 3, axis=1)  # three rows (3, 3, C + 1)
+    Y = np.repeat(elbow._cm(pressed[None]), 3, axis=1)
+    side = elbow._Side(None, np.ones((3, 1)), np.array([False, False, True]),
+                       np.full((3, C + 1), wall / a) * a, a, np.ones(2))
+    side.wall = np.full((3, C + 1), wall)
+    dist = Y[1].copy()  # the signed distance from the plane y = 0 (n = +y)
+    before = Y.copy()
+    elbow.Elbow._restore(Y0, Y, side, dist, 1.0, np.array([True, False, True]))
+    A0, A1 = _ring_area(ring), _ring_area(pressed)
+    got = [_ring_area(Y[:, r, :-1].T) for r in range(3)]
+    assert A1 < got[0] <= A0 + 1e-12
+    assert got[1] == A1 and got[2] == A1  # not the joint's patch; the row at the joint
+    np.testing.assert_array_equal(Y[:, 1:], before[:, 1:])
+    move = (Y[:, 0, :-1] - before[:, 0, :-1]).T
+    near = pressed[:, 1] > wall - elbow.RESTORE_CLEAR * a  # within 1.5 widths of the wall
+    assert np.all(move[near] == 0.0) and np.any(move[~near] != 0.0)
+    radial = pressed - pressed.mean(axis=0)
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    along = (move * radial).sum(axis=1)
+    assert np.all(along >= 0.0)
+    np.testing.assert_allclose(move, along[:, None] * radial, atol=1e-15)  # outward, in the plane
