@@ -215,41 +215,56 @@ class Elbow:
         return g
 
     @staticmethod
-    def _restore(Y0, Y, s, dist, scale, rows=None):
-        """The plane step's give: each ring of Y (3, R, C + 1) (wrapped), pressed from Y0,
-        gets back the area the step took from it, as an outward offset of that area over the
-        ring's perimeter, in the ring's plane, at its points clear of the wall (the flesh a
-        crease squeezes bulges beside it).  dist: the signed distances from the plane after
-        the step.  Only what is lost is given back, only on the joint's own patch (rows:
-        which of Y's rows are; beyond its key rings the skin stays rigid), and the rows at
-        the joint, drawn to the plane from both sides, keep theirs."""
-        a = s.width * scale
-        t = s.sig * dist[:, :-1] - s.wall[:, :-1] * scale  # how far short of its wall
-        # nothing within RESTORE_CLEAR wall widths of the wall, all from twice as far
-        w = np.clip(-t / (RESTORE_CLEAR * a) - 1.0, 0.0, 1.0)
+    def _restore(Y0, Y, s, dist, g, scale, rows=None):
+        """The plane step's give: each ring of Y (3, R, C + 1) (wrapped), pressed from Y0 by
+        the step g (R, C + 1) along the plane's normal, gets back the area the step took from
+        it, as an outward offset of that area over the ring's perimeter, in the ring's plane,
+        at its points clear of the wall (the flesh a crease squeezes bulges beside it).
+        dist: the signed distances from the plane after the step.  Only what is lost is given
+        back, only on the joint's own patch (rows: which of Y's rows are; beyond its key rings
+        the skin stays rigid), and the rows at the joint, drawn to the plane from both sides,
+        keep theirs."""
+        take = g.any(axis=1)
         if s.two is not None:
-            w[s.two] = 0.0
+            take &= ~s.two
         if rows is not None:
-            w[~rows] = 0.0
-        P = Y[:, :, :-1]
-        Q = P - P.mean(axis=2, keepdims=True)
-        Qn = np.roll(Q, -1, axis=2)
-        Av = 0.5 * (Q[_P1] * Qn[_P2] - Q[_P2] * Qn[_P1]).sum(axis=2)  # (3, R) vector area
-        Q0 = Y0[:, :, :-1] - Y0[:, :, :-1].mean(axis=2, keepdims=True)
-        Q0n = np.roll(Q0, -1, axis=2)
-        Av0 = 0.5 * (Q0[_P1] * Q0n[_P2] - Q0[_P2] * Q0n[_P1]).sum(axis=2)
-        A1 = np.sqrt((Av * Av).sum(axis=0))
-        lost = np.sqrt((Av0 * Av0).sum(axis=0)) - A1
+            take &= rows
+        sel = np.flatnonzero(take)
+        if not len(sel):
+            return
+        at = slice(int(sel[0]), int(sel[-1]) + 1) if sel[-1] - sel[0] + 1 == len(sel) else sel
+        a = s.width * scale
+        # how far each point is short of its wall: nothing within RESTORE_CLEAR wall widths,
+        # all from twice as far
+        t = s.sig[at] * dist[at, :-1] - s.wall[at, :-1] * scale
+        w = np.clip(t * (-1.0 / (RESTORE_CLEAR * a)) - 1.0, 0.0, 1.0)
+        k, C = len(sel), Y.shape[2] - 1
+        # the area lost, on at most SECANT_ROWS of the rows (linear between them: it varies
+        # smoothly along the skin) and SECANT_COLUMNS points of each ring
+        sub = sel if k <= SECANT_ROWS else sel[np.unique(np.linspace(0, k - 1, SECANT_ROWS).astype(int))]
+        cs = C // SECANT_COLUMNS if C > SECANT_COLUMNS and C % (C // SECANT_COLUMNS) == 0 else 1
+        Z = np.concatenate([Y[:, sub, ::cs], Y0[:, sub, ::cs]], axis=1)
+        Q = Z - Z[:, :, :-1].sum(axis=2, keepdims=True) * (1.0 / (Z.shape[2] - 1))
+        qa, qb = Q[:, :, :-1], Q[:, :, 1:]
+        Av = (qa[_P1] * qb[_P2] - qa[_P2] * qb[_P1]).sum(axis=2)  # twice the vector areas
+        A = np.sqrt((Av * Av).sum(axis=0))
+        ks = len(sub)
+        lost = np.maximum(A[ks:] - A[:ks], 0.0)
         if not np.any(lost > 0.0):
             return
-        E = Qn - Q
-        perimeter = np.sqrt((E * E).sum(axis=0)).sum(axis=1)
-        nu = Av / np.maximum(A1, 1e-300)
-        e = Q - (Q * nu[:, :, None]).sum(axis=0) * nu[:, :, None]  # outward in the ring's plane
-        e /= np.maximum(np.sqrt((e * e).sum(axis=0)), 1e-300)
-        delta = np.maximum(lost, 0.0) / np.maximum(perimeter, 1e-300)
-        P += e * (delta[:, None] * w)
-        Y[:, :, -1] = Y[:, :, 0]
+        E = qb[:, :ks] - qa[:, :ks]
+        delta = 0.5 * lost / np.maximum(np.sqrt((E * E).sum(axis=0)).sum(axis=1), 1e-300)
+        if ks < k:
+            delta = np.interp(sel, sub, delta)
+        P = Y[:, at, :-1]
+        e = P - P.sum(axis=2, keepdims=True) * (1.0 / C)  # outward from the ring's centre
+        e *= (delta[:, None] * w) / np.sqrt(np.maximum((e * e).sum(axis=0), 1e-300))
+        P += e
+        if isinstance(at, slice):  # P is a view
+            Y[:, at, -1] = P[:, :, 0]
+        else:
+            Y[:, at, :-1] = P
+            Y[:, at, -1] = P[:, :, 0]
 
     def _press(self, X, f):
         """The plane step of the contact on X (3, rows, M + 1), in place; records the rows of
@@ -275,9 +290,12 @@ class Elbow:
                 t = s if hi - lo == len(test) else s.subset(slice(lo, hi))
                 dist = (n[i] @ Z.reshape(3, -1)).reshape(Z.shape[1:]) - Jn
                 g = self._soft(t, dist, f["scale"][i], f["fade"][i])
-                Z0 = Z.copy()
+                give = np.any(g) and np.any(s.own[lo:hi])
+                if give:
+                    Z0 = Z.copy()
                 Z += n[i][:, None, None] * g
-                self._restore(Z0, Z, t, dist + g, f["scale"][i], s.own[lo:hi])
+                if give:
+                    self._restore(Z0, Z, t, dist + g, g, f["scale"][i], s.own[lo:hi])
                 moved[lo:hi] = np.abs(g).max(axis=1) > 1e-12 * a
             f["hit"].append(moved)
             if not isinstance(s.rows, slice):
@@ -704,9 +722,11 @@ class Elbow:
 
             def pressed(q, X):  # X = X0 + q X1 with joint i's plane step, in place
                 g = self._soft(s, d0 + q * d1, lscale[i], fade[i])
+                if not np.any(g):
+                    return X
                 Y0 = X[:, s.rows]
                 Y = Y0 + n[i][:, None, None] * g
-                self._restore(Y0, Y, s, d0 + q * d1 + g, lscale[i])
+                self._restore(Y0, Y, s, d0 + q * d1 + g, g, lscale[i])
                 X[:, s.rows] = Y
                 return X
 
