@@ -215,9 +215,9 @@ class Elbow:
         return g
 
     @staticmethod
-    def _restore(Y0, Y, s, dist, g, scale, rows=None):
-        """The plane step's give: each ring of Y (3, R, C + 1) (wrapped), pressed from Y0 by
-        the step g (R, C + 1) along the plane's normal, gets back the area the step took from
+    def _restore(n, Y, s, dist, g, scale, rows=None):
+        """The plane step's give: each ring of Y (3, R, C + 1) (wrapped), pressed by the step
+        g (R, C + 1) along the plane's normal n, gets back the area the step took from
         it, as an outward offset of that area over the ring's perimeter, in the ring's plane,
         at its points clear of the wall (the flesh a crease squeezes bulges beside it).
         dist: the signed distances from the plane after the step.  Only what is lost is given
@@ -243,9 +243,9 @@ class Elbow:
         # smoothly along the skin) and SECANT_COLUMNS points of each ring
         sub = sel if k <= SECANT_ROWS else sel[np.unique(np.linspace(0, k - 1, SECANT_ROWS).astype(int))]
         cs = C // SECANT_COLUMNS if C > SECANT_COLUMNS and C % (C // SECANT_COLUMNS) == 0 else 1
-        Z = np.concatenate([Y[:, sub, ::cs], Y0[:, sub, ::cs]], axis=1)
-        Q = Z - Z[:, :, :-1].sum(axis=2, keepdims=True) * (1.0 / (Z.shape[2] - 1))
-        qa, qb = Q[:, :, :-1], Q[:, :, 1:]
+        Zs = Y[:, at if k <= SECANT_ROWS else sub, ::cs]
+        Z = np.concatenate([Zs, Zs - n[:, None, None] * g[sub, ::cs]], axis=1)  # and before
+        qa, qb = Z[:, :, :-1], Z[:, :, 1:]
         Av = (qa[_P1] * qb[_P2] - qa[_P2] * qb[_P1]).sum(axis=2)  # twice the vector areas
         A = np.sqrt((Av * Av).sum(axis=0))
         ks = len(sub)
@@ -290,12 +290,8 @@ class Elbow:
                 t = s if hi - lo == len(test) else s.subset(slice(lo, hi))
                 dist = (n[i] @ Z.reshape(3, -1)).reshape(Z.shape[1:]) - Jn
                 g = self._soft(t, dist, f["scale"][i], f["fade"][i])
-                give = np.any(g) and np.any(s.own[lo:hi])
-                if give:
-                    Z0 = Z.copy()
                 Z += n[i][:, None, None] * g
-                if give:
-                    self._restore(Z0, Z, t, dist + g, g, f["scale"][i], s.own[lo:hi])
+                self._restore(n[i], Z, t, dist + g, g, f["scale"][i], s.own[lo:hi])
                 moved[lo:hi] = np.abs(g).max(axis=1) > 1e-12 * a
             f["hit"].append(moved)
             if not isinstance(s.rows, slice):
@@ -724,9 +720,8 @@ class Elbow:
                 g = self._soft(s, d0 + q * d1, lscale[i], fade[i])
                 if not np.any(g):
                     return X
-                Y0 = X[:, s.rows]
-                Y = Y0 + n[i][:, None, None] * g
-                self._restore(Y0, Y, s, d0 + q * d1 + g, g, lscale[i])
+                Y = X[:, s.rows] + n[i][:, None, None] * g
+                self._restore(n[i], Y, s, d0 + q * d1 + g, g, lscale[i])
                 X[:, s.rows] = Y
                 return X
 

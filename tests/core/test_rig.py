@@ -673,7 +673,7 @@ def test_the_creases_wall_gives_back_beside_it_the_area_it_takes_from_a_ring():
     side.wall = np.full((3, C + 1), wall)
     dist = Y[1].copy()  # the signed distance from the plane y = 0 (n = +y)
     before = Y.copy()
-    elbow.Elbow._restore(Y0, Y, side, dist, Y[1] - Y0[1], 1.0, np.array([True, False, True]))
+    elbow.Elbow._restore(np.array([0.0, 1.0, 0.0]), Y, side, dist, Y[1] - Y0[1], 1.0, np.array([True, False, True]))
     A0, A1 = _ring_area(ring), _ring_area(pressed)
     got = [_ring_area(Y[:, r, :-1].T) for r in range(3)]
     assert A1 < got[0] <= A0 + 1e-12
