@@ -77,6 +77,19 @@ def direction(arm, name):
     return (b.tail_local - b.head_local).normalized()
 
 
+def turn_for(parent_dir, child_dir, axis, angle):
+    """The turn (degrees) about axis that leaves child_dir `angle` degrees from parent_dir
+    (bisection: the angle grows with the turn over the half turn searched)."""
+    lo, hi = -90.0, 180.0
+
+    def bent(t):
+        return np.degrees(parent_dir.angle(Quaternion(axis, np.radians(t)) @ child_dir))
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if bent(mid) < angle else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def bend(arm, parent, child, fallback):
     u, f = direction(arm, parent), direction(arm, child)
     k = u.cross(f)
@@ -94,10 +107,12 @@ def pose(arm, case, angle):
         k, rest = bend(arm, "upperarm02.L", "lowerarm01.L", (0, -1, 0))
         turn(arm, "lowerarm01.L", k, angle - rest)
     elif case == "knee":
-        thigh = direction(arm, "upperleg02.L")
+        # backwards about the thigh crossed with the body's front-to-back axis, by the turn
+        # that leaves the shin `angle` degrees from the thigh's line (the rest knee is bent a
+        # few degrees out of that plane, so the turn is not the angle less the rest bend)
+        thigh, shin = direction(arm, "upperleg02.L"), direction(arm, "lowerleg01.L")
         k = thigh.cross(Vector((0.0, 1.0, 0.0))).normalized()
-        rest = np.degrees(thigh.angle(direction(arm, "lowerleg01.L")))
-        turn(arm, "lowerleg01.L", k, -(angle - rest))
+        turn(arm, "lowerleg01.L", k, -turn_for(thigh, shin, -k, angle))
     elif case == "fingers":
         bones = arm.data.bones
         across = bones["finger2-1.L"].head_local - bones["finger5-1.L"].head_local

@@ -341,14 +341,19 @@ def test_rings_from_a_non_manifold_limb_say_so(human):
     assert np.array_equal(_rest_coords(fin), before)
 
 
-def test_the_human_samples_elbow_bent_to_120_degrees_keeps_its_crease_clear(addon):
+@pytest.mark.parametrize("joint", ["elbow", pytest.param("knee", marks=pytest.mark.xfail(
+    strict=True, reason="target not met at the knee: 3 pairs of the body's 17-23 mm triangles cross beside "
+                        "the crease (the skin itself has none there)"))])
+def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, joint):
     """The MakeHuman body as the human sample drives it, the left elbow bent to 120 degrees
-    from straight: no two faces of the arm cross (the Armature modifier alone, with the
-    MakeHuman weights, crosses 44 pairs there), and the arm's bones keep at least half their
-    rest distance from the surface."""
+    from straight or the left knee to 110: no two faces of the limb cross (the Armature
+    modifier alone, with the MakeHuman weights, crosses 44 and 28 pairs there), and the
+    limb's bones keep at least half their rest distance from the surface."""
     from conftest import ROOT
-    from mathutils import Quaternion
+    from mathutils import Quaternion, Vector
 
+    chain, parent, child, degrees = {"elbow": (mh.ARM, "upperarm02.L", "lowerarm01.L", 120.0),
+                                     "knee": (mh.LEG, "upperleg02.L", "lowerleg01.L", 110.0)}[joint]
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
     scene = bpy.context.scene
     body, arm = bpy.data.objects["Human"], bpy.data.objects["HumanRig"]
@@ -358,7 +363,7 @@ def test_the_human_samples_elbow_bent_to_120_degrees_keeps_its_crease_clear(addo
         pb.rotation_mode = "QUATERNION"
         pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
     tris = mh.load().triangles()
-    w = mh.load().chain_weight(mh.ARM)
+    w = mh.load().chain_weight(chain)
     faces = [tuple(t) for t in tris[(w[tris] > 0.05).any(axis=1)]]
 
     def surface():
@@ -376,19 +381,27 @@ def test_the_human_samples_elbow_bent_to_120_degrees_keeps_its_crease_clear(addo
     def clearance(tree):
         mw = arm.matrix_world
         return min(tree.find_nearest(mw @ arm.pose.bones[n].head.lerp(arm.pose.bones[n].tail, s))[3]
-                   for n in mh.ARM for s in np.linspace(0.0, 1.0, 21))
+                   for n in chain for s in np.linspace(0.0, 1.0, 21))
 
     rest = clearance(surface())
     bones = arm.data.bones
-    up = (bones["upperarm02.L"].tail_local - bones["upperarm02.L"].head_local).normalized()
-    fore = (bones["lowerarm01.L"].tail_local - bones["lowerarm01.L"].head_local).normalized()
-    axis = up.cross(fore).normalized()
-    R = (arm.matrix_world.to_3x3() @ bones["lowerarm01.L"].matrix_local.to_3x3()).normalized()
-    arm.pose.bones["lowerarm01.L"].rotation_quaternion = Quaternion(
-        (R.inverted() @ axis).normalized(), np.radians(120.0) - up.angle(fore))
+    up = (bones[parent].tail_local - bones[parent].head_local).normalized()
+    fore = (bones[child].tail_local - bones[child].head_local).normalized()
+    # the elbow bends forward about the cross product of its bones; the knee, nearly straight
+    # at rest (and bent a few degrees out of the plane it bends in), backwards about the thigh
+    # crossed with the body's front-to-back axis, by the turn that leaves it at the angle
+    axis = up.cross(fore).normalized() if joint == "elbow" else -up.cross(Vector((0.0, 1.0, 0.0))).normalized()
+    lo, hi = -90.0, 180.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        bent = np.degrees(up.angle(Quaternion(axis, np.radians(mid)) @ fore))
+        lo, hi = (mid, hi) if bent < degrees else (lo, mid)
+    R = (arm.matrix_world.to_3x3() @ bones[child].matrix_local.to_3x3()).normalized()
+    arm.pose.bones[child].rotation_quaternion = Quaternion(
+        (R.inverted() @ axis).normalized(), np.radians(0.5 * (lo + hi)))
     tree = surface()
-    pu, pf = arm.pose.bones["upperarm02.L"], arm.pose.bones["lowerarm01.L"]
-    assert abs(np.degrees((pu.tail - pu.head).angle(pf.tail - pf.head)) - 120.0) < 0.5
+    pu, pf = arm.pose.bones[parent], arm.pose.bones[child]
+    assert abs(np.degrees((pu.tail - pu.head).angle(pf.tail - pf.head)) - degrees) < 0.5
     crossing = sum(1 for i, j in tree.overlap(tree) if i < j and not set(faces[i]) & set(faces[j]))
     assert crossing == 0
     assert clearance(tree) >= 0.5 * rest
