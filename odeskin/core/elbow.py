@@ -30,8 +30,9 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   gap, and skin nearer the plane at rest than the width keeps that room.  It acts on rigid
   rows too: from about 113 degrees the rigid inner sides of the two bones would meet.  The
   wall gives, as flesh does: each ring of the joint's patch that it flattens gets the area
-  it lost back, as an outward offset (the lost area over the ring's perimeter) in the ring's
-  plane at its points 1.5 to 3 wall widths and more clear of the wall, so the flesh a crease
+  it lost back, as an offset (the lost area over the ring's perimeter) outward from the
+  ring's centre at its points 1.5 to 3 wall widths and more clear of the wall (rings the wall
+  moves by less than a tenth of its width keep what they lose), so the flesh a crease
   squeezes bulges beside it rather than into the joint (on the bench limb at 120 degrees the
   cross-section at the joint goes from 124 % of rest without it to 103 %, the physical
   reference's 77 %; the narrowest beside it from 83 % to 88 %).  The pressure is found with
@@ -65,9 +66,13 @@ SECANT_COLUMNS = 32  # and on at most this many lines of the skin
 ORDER_STEP = 1e-3  # the least step along the plane's normal between rows put in order, in wall widths
 SLOPE_RANGE = (0.5, 2.0)  # the secant's slope against the free response's (see evaluate)
 KEEP_OUT_PASSES = 12  # at most this many pushes again off each bone of a joint
+GIVE_ONSET = 0.1  # the give acts on rings the wall moves by more than this many wall widths
 RESTORE_CLEAR = 1.5  # the plane step's give acts from this many wall widths short of the wall
 
 _P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
+_LEVI = np.zeros((3, 3, 3))
+_LEVI[0, 1, 2] = _LEVI[1, 2, 0] = _LEVI[2, 0, 1] = 1.0
+_LEVI[0, 2, 1] = _LEVI[2, 1, 0] = _LEVI[1, 0, 2] = -1.0
 
 
 def _unit(v):
@@ -218,13 +223,18 @@ class Elbow:
     def _restore(n, Y, s, dist, g, scale, rows=None):
         """The plane step's give: each ring of Y (3, R, C + 1) (wrapped), pressed by the step
         g (R, C + 1) along the plane's normal n, gets back the area the step took from
-        it, as an outward offset of that area over the ring's perimeter, in the ring's plane,
-        at its points clear of the wall (the flesh a crease squeezes bulges beside it).
+        it, as an offset of that area over the ring's perimeter (as a scale about the ring's
+        centre: that offset over its mean radius) at its points clear of the wall (the flesh a
+        crease squeezes bulges beside it).
         dist: the signed distances from the plane after the step.  Only what is lost is given
         back, only on the joint's own patch (rows: which of Y's rows are; beyond its key rings
         the skin stays rigid), and the rows at the joint, drawn to the plane from both sides,
         keep theirs."""
-        take = g.any(axis=1)
+        a = s.width * scale
+        # a ring the step moves by less than GIVE_ONSET wall widths loses next to nothing:
+        # it is given nothing, and the give grows to all it lost by twice that
+        gm = np.abs(g).max(axis=1) * (1.0 / (GIVE_ONSET * a))
+        take = gm > 1.0
         if s.two is not None:
             take &= ~s.two
         if rows is not None:
@@ -233,7 +243,6 @@ class Elbow:
         if not len(sel):
             return
         at = slice(int(sel[0]), int(sel[-1]) + 1) if sel[-1] - sel[0] + 1 == len(sel) else sel
-        a = s.width * scale
         # how far each point is short of its wall: nothing within RESTORE_CLEAR wall widths,
         # all from twice as far
         t = s.sig[at] * dist[at, :-1] - s.wall[at, :-1] * scale
@@ -246,19 +255,23 @@ class Elbow:
         Zs = Y[:, at if k <= SECANT_ROWS else sub, ::cs]
         Z = np.concatenate([Zs, Zs - n[:, None, None] * g[sub, ::cs]], axis=1)  # and before
         qa, qb = Z[:, :, :-1], Z[:, :, 1:]
-        Av = (qa[_P1] * qb[_P2] - qa[_P2] * qb[_P1]).sum(axis=2)  # twice the vector areas
-        A = np.sqrt((Av * Av).sum(axis=0))
+        Av = np.einsum("ijk,jrm,krm->ir", _LEVI, qa, qb)  # twice the vector areas
+        A = np.sqrt(np.einsum("ir,ir->r", Av, Av))
         ks = len(sub)
-        lost = np.maximum(A[ks:] - A[:ks], 0.0)
+        lost = A[ks:] - A[:ks]
         if not np.any(lost > 0.0):
             return
         E = qb[:, :ks] - qa[:, :ks]
-        delta = 0.5 * lost / np.maximum(np.sqrt((E * E).sum(axis=0)).sum(axis=1), 1e-300)
+        perimeter = np.sqrt(np.einsum("irm,irm->rm", E, E)).sum(axis=1)
+        # the offset delta = lost area / perimeter, taken as a scale about the ring's centre
+        # by delta over the ring's mean radius (perimeter / 2 pi)
+        grow = np.maximum(lost, 0.0) * (np.pi / np.maximum(perimeter * perimeter, 1e-300)) \
+            * np.minimum(gm[sub] - 1.0, 1.0)
         if ks < k:
-            delta = np.interp(sel, sub, delta)
+            grow = np.interp(sel, sub, grow)
         P = Y[:, at, :-1]
         e = P - P.sum(axis=2, keepdims=True) * (1.0 / C)  # outward from the ring's centre
-        e *= (delta[:, None] * w) / np.sqrt(np.maximum((e * e).sum(axis=0), 1e-300))
+        e *= grow[:, None] * w
         P += e
         if isinstance(at, slice):  # P is a view
             Y[:, at, -1] = P[:, :, 0]
