@@ -29,15 +29,15 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   it, so a side that did not pass through itself still does not, the two sides keep a small
   gap, and skin nearer the plane at rest than the width keeps that room.  It acts on rigid
   rows too: from about 113 degrees the rigid inner sides of the two bones would meet.  The
-  wall gives, as flesh does: each ring of the joint's patch that it flattens gets the area
-  it lost back, as an offset (the lost area over the ring's perimeter) outward from the
-  ring's centre at its points 1.5 to 3 wall widths and more clear of the wall (rings the wall
-  moves by less than a tenth of its width keep what they lose), so the flesh a crease
-  squeezes bulges beside it rather than into the joint (on the bench limb at 120 degrees the
-  cross-section at the joint goes from 124 % of rest without it to 103 %, the physical
-  reference's 77 %; the narrowest beside it from 83 % to 88 %).  The pressure is found with
-  this give.  The
-  bones' keep-out follows the plane step, once the pressure is known: a push off each bone
+  wall gives, as flesh does: each ring that it flattens gets the area it lost back, as an
+  offset (the lost area over the ring's perimeter) outward from the ring's centre at its
+  points 1.5 to 3 wall widths and more clear of the wall (rings the wall moves by less than a
+  tenth of its width keep what they lose), so the flesh a crease squeezes bulges beside it
+  rather than piling up in the joint (on the bench limb at 120 degrees the cross-section at
+  the joint goes from 124 % of rest without it to 104 %, the physical reference's 77 %; the
+  narrowest beside it from 83 % to 90 %; the rigid rows the crease reaches, past the key
+  rings, bulge by up to 6 mm, 4 % of the radius, where the physical reference moves by up to
+  36 mm).  The pressure is found with this give.  The bones' keep-out follows the plane step, once the pressure is known: a push off each bone
   of the joint, then the skin a push moved is pushed off the other bone again, while any
   moves (at most KEEP_OUT_PASSES times).  A push that carries skin past its side's wall (near
   the joint, where the bones meet on the plane) is undone along the plane's normal, down to
@@ -220,16 +220,14 @@ class Elbow:
         return g
 
     @staticmethod
-    def _restore(n, Y, s, dist, g, scale, rows=None):
+    def _restore(n, Y, s, dist, g, scale):
         """The plane step's give: each ring of Y (3, R, C + 1) (wrapped), pressed by the step
         g (R, C + 1) along the plane's normal n, gets back the area the step took from
         it, as an offset of that area over the ring's perimeter (as a scale about the ring's
         centre: that offset over its mean radius) at its points clear of the wall (the flesh a
         crease squeezes bulges beside it).
         dist: the signed distances from the plane after the step.  Only what is lost is given
-        back, only on the joint's own patch (rows: which of Y's rows are; beyond its key rings
-        the skin stays rigid), and the rows at the joint, drawn to the plane from both sides,
-        keep theirs."""
+        back, and the rows at the joint, drawn to the plane from both sides, keep theirs."""
         a = s.width * scale
         # a ring the step moves by less than GIVE_ONSET wall widths loses next to nothing:
         # it is given nothing, and the give grows to all it lost by twice that
@@ -237,8 +235,6 @@ class Elbow:
         take = gm > 1.0
         if s.two is not None:
             take &= ~s.two
-        if rows is not None:
-            take &= rows
         sel = np.flatnonzero(take)
         if not len(sel):
             return
@@ -304,7 +300,7 @@ class Elbow:
                 dist = (n[i] @ Z.reshape(3, -1)).reshape(Z.shape[1:]) - Jn
                 g = self._soft(t, dist, f["scale"][i], f["fade"][i])
                 Z += n[i][:, None, None] * g
-                self._restore(n[i], Z, t, dist + g, g, f["scale"][i], s.own[lo:hi])
+                self._restore(n[i], Z, t, dist + g, g, f["scale"][i])
                 moved[lo:hi] = np.abs(g).max(axis=1) > 1e-12 * a
             f["hit"].append(moved)
             if not isinstance(s.rows, slice):
@@ -481,8 +477,10 @@ class Elbow:
         centre = Xr.mean(axis=1)
         spacing = np.diff(S.row_s).min() * float(L.s[-1])
         # the soft wall's width: room for the rows squeezed against it to stay apart (at half
-        # a row spacing they lay too close, and a coarse mesh driven by the skin crossed there)
-        gap, width = 0.1 * spacing, 1.0 * spacing
+        # a row spacing they lay too close, and a coarse mesh driven by the skin crossed there);
+        # the gap left between the two sides: at a tenth of a row spacing the MakeHuman body's
+        # 17-23 mm triangles still crossed beside the knee's crease at 110 degrees (3 pairs)
+        gap, width = 0.15 * spacing, 1.0 * spacing
 
         def split(p):  # rows before and after the joint of patch p
             ju = L.joint_u[p]

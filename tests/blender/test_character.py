@@ -341,9 +341,7 @@ def test_rings_from_a_non_manifold_limb_say_so(human):
     assert np.array_equal(_rest_coords(fin), before)
 
 
-@pytest.mark.parametrize("joint", ["elbow", pytest.param("knee", marks=pytest.mark.xfail(
-    strict=True, reason="target not met at the knee: 3 pairs of the body's 17-23 mm triangles cross beside "
-                        "the crease (the skin itself has none there)"))])
+@pytest.mark.parametrize("joint", ["elbow", "knee"])
 def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, joint):
     """The MakeHuman body as the human sample drives it, the left elbow bent to 120 degrees
     from straight or the left knee to 110: no two faces of the limb cross (the Armature

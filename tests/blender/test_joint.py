@@ -64,7 +64,9 @@ def test_skin_beyond_the_joint_rides_rigidly_on_its_bone(bent_limb, deg):
     """Rigid beyond 1.5 joint radii, except where the skin is in contact: from about 113
     degrees the two bones' rigid inner sides would pass through each other (a tube of radius
     r bent by beta meets itself r / tan((180 - beta) / 2) from the joint, 1.73 r at 120), and
-    contact moves that skin onto the plane bisecting the joint instead."""
+    contact moves that skin onto the plane bisecting the joint instead; the rest of those
+    rings gives back beside the crease the area the contact takes, a bulge of at most 5 % of
+    the radius (the physical reference moves that skin by up to 36 mm, 24 %)."""
     rest, bend = bent_limb
     v, _, rel = bend(deg)
     z = rest.mean(axis=1)[:, 2]
@@ -78,8 +80,13 @@ def test_skin_beyond_the_joint_rides_rigidly_on_its_bone(bent_limb, deg):
     contact = side > -0.05  # rigidly carried to within 50 mm of the plane (or past it)
     assert deg == 120 or not np.any(contact[far])  # no contact that far out at 90 degrees
     off = np.linalg.norm(v - rigid, axis=2)
-    ok = far[:, None] & ~contact
-    assert np.all(off[ok] <= 0.01 * np.broadcast_to(radius[:, None], off.shape)[ok]), off[ok].max()
+    r = np.broadcast_to(radius[:, None], off.shape)
+    reached = np.broadcast_to(contact.any(axis=1)[:, None], off.shape)  # rings the crease reaches
+    ok = far[:, None] & ~reached
+    assert np.all(off[ok] <= 0.01 * r[ok]), off[ok].max()
+    bulge = far[:, None] & reached & ~contact
+    assert deg == 120 or not np.any(bulge)
+    assert np.all(off[bulge] <= 0.05 * r[bulge]), off[bulge].max()
     assert off[~far].max() > 0.01  # the joint itself does bend
     if deg == 120:  # the skin in contact stays on its own side of the plane
         vs = np.where((z > 1.0)[:, None], -1.0, 1.0) * ((v - np.array([0.0, 0.0, 1.0])) @ n)

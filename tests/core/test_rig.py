@@ -656,8 +656,8 @@ def _ring_area(P):
 
 def test_the_creases_wall_gives_back_beside_it_the_area_it_takes_from_a_ring():
     """A ring flattened by the wall gets area back at its points clear of the wall only,
-    outward in its plane, and never more than it lost; a row outside the joint's patch and
-    a row at the joint are left as pressed."""
+    outward in its plane, and never more than it lost; a row the wall barely moved and a row
+    at the joint are left as they are."""
     from odeskin.core import elbow
 
     C, a = 48, 0.1
@@ -668,16 +668,20 @@ def test_the_creases_wall_gives_back_beside_it_the_area_it_takes_from_a_ring():
     pressed[:, 1] = np.minimum(pressed[:, 1], wall)  # flattened against the wall
     Y0 = np.repeat(elbow._cm(ring[None]), 3, axis=1)  # three rows (3, 3, C + 1)
     Y = np.repeat(elbow._cm(pressed[None]), 3, axis=1)
+    barely = ring.copy()
+    barely[:, 1] = np.minimum(barely[:, 1], 1.0 - 0.5 * elbow.GIVE_ONSET * a)  # moved by under
+    Y[:, 1] = elbow._cm(barely[None])[:, 0]  # GIVE_ONSET wall widths: given nothing
     side = elbow._Side(None, np.ones((3, 1)), np.array([False, False, True]),
                        np.full((3, C + 1), wall / a) * a, a, np.ones(2))
     side.wall = np.full((3, C + 1), wall)
     dist = Y[1].copy()  # the signed distance from the plane y = 0 (n = +y)
     before = Y.copy()
-    elbow.Elbow._restore(np.array([0.0, 1.0, 0.0]), Y, side, dist, Y[1] - Y0[1], 1.0, np.array([True, False, True]))
+    g = Y[1] - Y0[1]
+    elbow.Elbow._restore(np.array([0.0, 1.0, 0.0]), Y, side, dist, g, 1.0)
     A0, A1 = _ring_area(ring), _ring_area(pressed)
     got = [_ring_area(Y[:, r, :-1].T) for r in range(3)]
     assert A1 < got[0] <= A0 + 1e-12
-    assert got[1] == A1 and got[2] == A1  # not the joint's patch; the row at the joint
+    assert got[2] == A1  # the row at the joint
     np.testing.assert_array_equal(Y[:, 1:], before[:, 1:])
     move = (Y[:, 0, :-1] - before[:, 0, :-1]).T
     near = pressed[:, 1] > wall - elbow.RESTORE_CLEAR * a  # within 1.5 widths of the wall
