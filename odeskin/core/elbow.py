@@ -220,18 +220,19 @@ class Elbow:
         return g
 
     @staticmethod
-    def _restore(n, Y, s, dist, g, scale):
+    def _restore(n, Y, s, dist, g, scale, gmax=None):
         """The plane step's give: each ring of Y (3, R, C + 1) (wrapped), pressed by the step
         g (R, C + 1) along the plane's normal n, gets back the area the step took from
         it, as an offset of that area over the ring's perimeter (as a scale about the ring's
         centre: that offset over its mean radius) at its points clear of the wall (the flesh a
         crease squeezes bulges beside it).
         dist: the signed distances from the plane after the step.  Only what is lost is given
-        back, and the rows at the joint, drawn to the plane from both sides, keep theirs."""
+        back, and the rows at the joint, drawn to the plane from both sides, keep theirs.
+        gmax: each row's largest |g|, where known."""
         a = s.width * scale
         # a ring the step moves by less than GIVE_ONSET wall widths loses next to nothing:
         # it is given nothing, and the give grows to all it lost by twice that
-        gm = np.abs(g).max(axis=1) * (1.0 / (GIVE_ONSET * a))
+        gm = (np.abs(g).max(axis=1) if gmax is None else gmax) * (1.0 / (GIVE_ONSET * a))
         take = gm > 1.0
         if s.two is not None:
             take &= ~s.two
@@ -300,8 +301,9 @@ class Elbow:
                 dist = (n[i] @ Z.reshape(3, -1)).reshape(Z.shape[1:]) - Jn
                 g = self._soft(t, dist, f["scale"][i], f["fade"][i])
                 Z += n[i][:, None, None] * g
-                self._restore(n[i], Z, t, dist + g, g, f["scale"][i])
-                moved[lo:hi] = np.abs(g).max(axis=1) > 1e-12 * a
+                gmax = np.abs(g).max(axis=1)
+                self._restore(n[i], Z, t, dist + g, g, f["scale"][i], gmax)
+                moved[lo:hi] = gmax > 1e-12 * a
             f["hit"].append(moved)
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
@@ -436,7 +438,10 @@ class Elbow:
         ab2 = max(float(ab @ ab), 1e-300)
         # squared distances from the segment h + u ab, 0 <= u <= 1, as
         # |q|^2 - 2 u (ab . q) + u^2 |ab|^2 with q = x - h, by two products
-        Z = Y[:, rows]
+        if len(rows) > 1 and rows[-1] - rows[0] + 1 == len(rows):
+            Z = Y[:, rows[0]:rows[-1] + 1]  # a view: pushed in place
+        else:
+            Z = Y[:, rows]
         Zf = Z.reshape(3, -1)  # (a copy where Z is not contiguous)
         w = ab @ Zf - ab @ h
         u = np.clip(w / ab2, 0.0, 1.0)
@@ -457,7 +462,8 @@ class Elbow:
             past[np.broadcast_to(s.two[rows][:, None], (len(rows), Z.shape[2])).reshape(-1)[close]] = 0.0
         if past.max() > 0.0:
             Zf[:, close] -= np.outer(n, sig * np.maximum(past, 0.0))
-        Y[:, rows] = Zf.reshape(Z.shape)
+        if not np.may_share_memory(Zf, Y):
+            Y[:, rows] = Zf.reshape(Z.shape)
         return rows[np.unique(close // Z.shape[2])]
 
     # ------------------------------------------------------------ constants
