@@ -240,10 +240,6 @@ class Elbow:
         if not len(sel):
             return
         at = slice(int(sel[0]), int(sel[-1]) + 1) if sel[-1] - sel[0] + 1 == len(sel) else sel
-        # how far each point is short of its wall: nothing within RESTORE_CLEAR wall widths,
-        # all from twice as far
-        t = s.sig[at] * dist[at, :-1] - s.wall[at, :-1] * scale
-        w = np.clip(t * (-1.0 / (RESTORE_CLEAR * a)) - 1.0, 0.0, 1.0)
         k, C = len(sel), Y.shape[2] - 1
         # the area lost, on at most SECANT_ROWS of the rows (linear between them: it varies
         # smoothly along the skin) and SECANT_COLUMNS points of each ring
@@ -266,6 +262,10 @@ class Elbow:
             * np.minimum(gm[sub] - 1.0, 1.0)
         if ks < k:
             grow = np.interp(sel, sub, grow)
+        # how far each point is short of its wall: nothing within RESTORE_CLEAR wall widths,
+        # all from twice as far
+        t = s.sig[at] * dist[at, :-1] - s.wall[at, :-1] * scale
+        w = np.clip(t * (-1.0 / (RESTORE_CLEAR * a)) - 1.0, 0.0, 1.0)
         P = Y[:, at, :-1]
         e = P - P.sum(axis=2, keepdims=True) * (1.0 / C)  # outward from the ring's centre
         e *= grow[:, None] * w
