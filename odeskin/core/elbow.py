@@ -37,15 +37,15 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   the joint goes from 124 % of rest without it to 104 %, the physical reference's 77 %; the
   narrowest beside it from 83 % to 90 %; the rigid rows the crease reaches, past the key
   rings, bulge by up to 6 mm, 4 % of the radius, where the physical reference moves by up to
-  36 mm).  The pressure is found with this give.  The bones' keep-out follows the plane step, once the pressure is known: a push off each bone
-  of the joint, then the skin a push moved is pushed off the other bone again, while any
-  moves (at most KEEP_OUT_PASSES times).  A push that carries skin past its side's wall (near
-  the joint, where the bones meet on the plane) is undone along the plane's normal, down to
-  the wall, so from about 115 degrees the crease may come nearer the bones than the keep-out.
-  Last, along every line of the skin, each
-  side's rows are put in order along the plane's normal (a row nearer the joint no further
-  from the plane than the rows beyond it, the rows at the joint between the two sides): the
-  inner side squeezed against the wall otherwise folds over itself in the crease.
+  36 mm).  The pressure is found with this give.  The bones' keep-out follows the plane
+  step, once the pressure is known: a push off each bone of the joint, then the skin a push
+  moved is pushed off the other bone again, while any moves (at most KEEP_OUT_PASSES times).
+  A push that carries skin past its side's wall (near the joint, where the bones meet on the
+  plane) is undone along the plane's normal, down to the wall, so from about 115 degrees the
+  crease may come nearer the bones than the keep-out.  Last, along every line of the skin,
+  each side's rows are put in order along the plane's normal (a row nearer the joint no
+  further from the plane than the rows beyond it, the rows at the joint between the two
+  sides): the inner side squeezed against the wall otherwise folds over itself in the crease.
 
 With a model that has a pose shape, the tangent lengthening, the pressure and the contact fade
 out as the joint's ratio goes from 0 to 1, so the rest, final and adjacent shapes come back exactly.
