@@ -17,6 +17,7 @@ from common import (Evaluator, Rig, add_armature_modifier, bpy, falloff_weights,
 
 SUBDIVISIONS = (8, 32, 128)  # 17 rings x 64 points -> 8,256 / 32,832 / 131,136 vertices
 CROWD = (100, 1000, 10000)  # other objects in the scene for the last table
+ALTERNATE = 4  # rounds of odeskin and DQS taken in turn at the largest mesh (the closest pair)
 
 
 def animate(arm, names, frames):
@@ -207,6 +208,12 @@ def main(argv=None):
                      f"{ms['odeskin']:.3f}", f"{ms['odeskin'] / ms['lbs']:.2f}",
                      f"{ms['odeskin'] / ms['dqs']:.2f}"))
         print(f"  measured {nv:,} vertices", flush=True)
+    alternate = {"dqs": [], "odeskin": []}
+    for r in range(0 if a.crowd_only else ALTERNATE):
+        for kind in ("dqs", "odeskin") if r % 2 == 0 else ("odeskin", "dqs"):
+            scene, ob, arm, names = setup(SUBDIVISIONS[-1], kind, a.frames)
+            nv = len(ob.data.vertices)
+            alternate[kind].append(time_frames(scene, a.frames, a.repeat))
     crowd = []
     for n_other in CROWD:
         frames = a.frames if n_other <= 1000 else max(a.frames // 2, 10)
@@ -223,6 +230,14 @@ def main(argv=None):
         print(markdown(["vertices", "frame_set", "odeskin handlers", "of which: read bones",
                         "force model + solve", "mesh write", "rest of the handlers",
                         "outside the handlers (Blender)", "handler calls per frame"], parts))
+        o, d = np.array(alternate["odeskin"]), np.array(alternate["dqs"])
+        print(f"\n### odeskin and Armature DQS in turn, {nv:,} vertices, ms per frame ({ALTERNATE} "
+              f"rounds, each the best of {a.repeat} runs of {a.frames} frames)\n")
+        print(markdown(["deformer"] + [f"round {k + 1}" for k in range(ALTERNATE)] + ["best", "median"],
+                       [[name] + [f"{x:.3f}" for x in v] + [f"{v.min():.3f}", f"{np.median(v):.3f}"]
+                        for name, v in (("Armature DQS", d), ("odeskin", o))]
+                       + [["odeskin / DQS"] + [""] * ALTERNATE
+                          + [f"{o.min() / d.min():.2f}", f"{np.median(o) / np.median(d):.2f}"]]))
     print(f"\n### frame_set in a scene crowded with other objects (empties), {crowd[0][1]['vertices']:,} skin vertices, ms\n")
     table, extra = [], []
     for n_other, r in crowd:
