@@ -77,19 +77,6 @@ def direction(arm, name):
     return (b.tail_local - b.head_local).normalized()
 
 
-def turn_for(parent_dir, child_dir, axis, angle):
-    """The turn (degrees) about axis that leaves child_dir `angle` degrees from parent_dir
-    (bisection: the angle grows with the turn over the half turn searched)."""
-    lo, hi = -90.0, 180.0
-
-    def bent(t):
-        return np.degrees(parent_dir.angle(Quaternion(axis, np.radians(t)) @ child_dir))
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if bent(mid) < angle else (lo, mid)
-    return 0.5 * (lo + hi)
-
-
 def bend(arm, parent, child, fallback):
     u, f = direction(arm, parent), direction(arm, child)
     k = u.cross(f)
@@ -112,7 +99,7 @@ def pose(arm, case, angle):
         # few degrees out of that plane, so the turn is not the angle less the rest bend)
         thigh, shin = direction(arm, "upperleg02.L"), direction(arm, "lowerleg01.L")
         k = thigh.cross(Vector((0.0, 1.0, 0.0))).normalized()
-        turn(arm, "lowerleg01.L", k, -turn_for(thigh, shin, -k, angle))
+        turn(arm, "lowerleg01.L", k, -mh.turn_to_angle(thigh, shin, -k, angle))
     elif case == "fingers":
         bones = arm.data.bones
         across = bones["finger2-1.L"].head_local - bones["finger5-1.L"].head_local

@@ -79,6 +79,14 @@ def _unit(v):
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
 
 
+def _run(idx):
+    """Sorted unique indices as a slice where they are one contiguous run (a view, not a copy,
+    when indexing), else as they are."""
+    if len(idx) and idx[-1] - idx[0] + 1 == len(idx):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
 def _segment_distance(P, h, t):
     """Distance of points P (..., 3) from the segment h-t, and the nearest points on it."""
     ab = t - h
@@ -239,7 +247,7 @@ class Elbow:
         sel = np.flatnonzero(take)
         if not len(sel):
             return
-        at = slice(int(sel[0]), int(sel[-1]) + 1) if sel[-1] - sel[0] + 1 == len(sel) else sel
+        at = _run(sel)
         k, C = len(sel), Y.shape[2] - 1
         # the area lost, on at most SECANT_ROWS of the rows (linear between them: it varies
         # smoothly along the skin) and SECANT_COLUMNS points of each ring
@@ -438,10 +446,7 @@ class Elbow:
         ab2 = max(float(ab @ ab), 1e-300)
         # squared distances from the segment h + u ab, 0 <= u <= 1, as
         # |q|^2 - 2 u (ab . q) + u^2 |ab|^2 with q = x - h, by two products
-        if len(rows) > 1 and rows[-1] - rows[0] + 1 == len(rows):
-            Z = Y[:, rows[0]:rows[-1] + 1]  # a view: pushed in place
-        else:
-            Z = Y[:, rows]
+        Z = Y[:, _run(rows)]  # a view where the rows are one run: pushed in place
         Zf = Z.reshape(3, -1)  # (a copy where Z is not contiguous)
         w = ab @ Zf - ab @ h
         u = np.clip(w / ab2, 0.0, 1.0)
@@ -533,10 +538,7 @@ class Elbow:
         local[A] = np.arange(len(A))
 
         def as_index(g):  # global rows -> a slice of the active rows where contiguous
-            li = local[g]
-            if len(li) and np.all(np.diff(li) == 1):
-                return slice(int(li[0]), int(li[-1]) + 1)
-            return li
+            return _run(local[g])
 
         XrA = _cm(Xr[A])
         out_sides = []

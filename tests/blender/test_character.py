@@ -389,14 +389,9 @@ def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, j
     # at rest (and bent a few degrees out of the plane it bends in), backwards about the thigh
     # crossed with the body's front-to-back axis, by the turn that leaves it at the angle
     axis = up.cross(fore).normalized() if joint == "elbow" else -up.cross(Vector((0.0, 1.0, 0.0))).normalized()
-    lo, hi = -90.0, 180.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        bent = np.degrees(up.angle(Quaternion(axis, np.radians(mid)) @ fore))
-        lo, hi = (mid, hi) if bent < degrees else (lo, mid)
     R = (arm.matrix_world.to_3x3() @ bones[child].matrix_local.to_3x3()).normalized()
     arm.pose.bones[child].rotation_quaternion = Quaternion(
-        (R.inverted() @ axis).normalized(), np.radians(0.5 * (lo + hi)))
+        (R.inverted() @ axis).normalized(), np.radians(mh.turn_to_angle(up, fore, axis, degrees)))
     tree = surface()
     pu, pf = arm.pose.bones[parent], arm.pose.bones[child]
     assert abs(np.degrees((pu.tail - pu.head).angle(pf.tail - pf.head)) - degrees) < 0.5

@@ -91,3 +91,21 @@ def load() -> Body:
 ARM = ["upperarm01.L", "upperarm02.L", "lowerarm01.L", "lowerarm02.L"]
 LEG = ["upperleg01.L", "upperleg02.L", "lowerleg01.L", "lowerleg02.L"]
 FINGERS = [[f"finger{i}-{j}.L" for j in (1, 2, 3)] for i in range(1, 6)]
+
+
+def turn_to_angle(parent_dir, child_dir, axis, degrees) -> float:
+    """The turn (degrees) about the unit `axis` that leaves `child_dir` `degrees` from
+    `parent_dir` (a joint bent at rest out of the plane it bends in is not at its rest angle
+    plus the turn): bisection over -90..180 degrees, where the angle grows with the turn."""
+    u, f, k = (np.asarray(v, float) for v in (parent_dir, child_dir, axis))
+    u, f = u / np.linalg.norm(u), f / np.linalg.norm(f)
+
+    def bent(t):
+        c, s = np.cos(np.radians(t)), np.sin(np.radians(t))
+        g = f * c + np.cross(k, f) * s + k * (k @ f) * (1.0 - c)  # Rodrigues
+        return np.degrees(np.arccos(np.clip(u @ g, -1.0, 1.0)))
+    lo, hi = -90.0, 180.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if bent(mid) < degrees else (lo, mid)
+    return 0.5 * (lo + hi)
