@@ -736,11 +736,13 @@ class Elbow:
             d1 = (n[i] @ X1[:, s.rows].reshape(3, -1)).reshape(d0.shape)
 
             def pressed(q, X):  # X = X0 + q X1 with joint i's plane step, in place
-                g = self._soft(s, d0 + q * d1, lscale[i], fade[i])
+                dq = d0 + q * d1
+                g = self._soft(s, dq, lscale[i], fade[i])
                 if not np.any(g):
                     return X
                 Y = X[:, s.rows] + n[i][:, None, None] * g
-                self._restore(n[i], Y, s, d0 + q * d1 + g, g, lscale[i])
+                dq += g
+                self._restore(n[i], Y, s, dq, g, lscale[i])
                 X[:, s.rows] = Y
                 return X
 
