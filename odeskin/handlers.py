@@ -12,6 +12,7 @@ from bpy.app.handlers import persistent
 from . import adapter, live, predict, props, registry
 
 _busy = False
+_counted = False  # the frame handler before the evaluation counted the file's objects (registry)
 # time spent in the skin handlers since the caller last reset it (ms), and their calls
 stats = {"ms": 0.0, "calls": 0}
 
@@ -26,7 +27,8 @@ def _moved(ob, names) -> bool:
     return False
 
 
-def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=frozenset(), in_frame=False):
+def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=frozenset(), in_frame=False,
+         counted=False):
     """Rebuild the scene's live skins (only those whose armature is in `only_armatures`, or
     that moved with their object or a parent, when given)."""
     global _busy
@@ -34,7 +36,7 @@ def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=froze
         return
     _busy = True
     try:
-        for ob in registry.skins_in(scene, in_frame):
+        for ob in registry.skins_in(scene, in_frame, counted):
             try:
                 if not ob.odeskin.live:
                     continue
@@ -51,8 +53,6 @@ def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=froze
         print(f"odeskin: skipped a frame update: {e}")
     finally:
         _busy = False
-# time spent in the skin handlers since the caller last reset it (ms), and their calls
-stats = {"ms": 0.0, "calls": 0}
 
 
 def _confirmed(ob, scene, depsgraph) -> bool:
@@ -79,13 +79,15 @@ def _timed(fn):
 @_timed
 def on_frame_change_pre(scene, *_args):
     """Skins whose pose the action alone decides are written before the frame's evaluation."""
-    global _busy
+    global _busy, _counted
     if _busy or scene is None:
         return
     _busy = True
     try:
         predict.clear_frame()
-        for ob in registry.skins_in(scene, in_frame=True):
+        skins = registry.skins_in(scene, in_frame=True)
+        _counted = True
+        for ob in skins:
             try:
                 if ob.odeskin.live:
                     live.write_ahead(ob, scene)
@@ -100,7 +102,9 @@ def on_frame_change_pre(scene, *_args):
 @persistent
 @_timed
 def on_frame_change_post(scene, depsgraph=None):
-    _run(scene, depsgraph, written_ahead=True, in_frame=True)
+    global _counted
+    counted, _counted = _counted, False
+    _run(scene, depsgraph, written_ahead=True, in_frame=True, counted=counted)
 
 
 @persistent

@@ -59,10 +59,11 @@ def stiffness(settings) -> float:
 class _Live:
     """What a skin's frames need that only changes with a bind or a resolution change, and
     the pose it was written for ahead of the frame's evaluation (frame, subframe, pose)."""
-    __slots__ = ("key", "ev", "chain", "predictor", "pending", "recheck", "mismatch")
+    __slots__ = ("key", "ev", "chain", "predictor", "pending", "recheck", "mismatch", "tolerance")
 
     def __init__(self, key, ev, chain):
         self.key, self.ev, self.chain = key, ev, chain
+        self.tolerance = POSE_TOLERANCE * max(ev.rig.size, 1e-9)  # a prediction's allowed error
         self.predictor = None  # (armature name, Predictor), made on first use
         self.pending = None
         self.recheck = True
@@ -252,7 +253,7 @@ def confirm(skin, scene, depsgraph) -> bool:
     space = _space(skin, skin.evaluated_get(depsgraph).matrix_world)
     actual = adapter.pose_matrices(arm.evaluated_get(depsgraph), live.chain, space)
     off = np.abs(actual - predicted).max(axis=(1, 2))
-    if off.max() <= POSE_TOLERANCE * max(live.ev.rig.size, 1e-9):
+    if off.max() <= live.tolerance:
         return True
     bone = live.chain[int(np.argmax(off))]
     live.mismatch = (f"the action's pose of bone '{bone}' differed from Blender's evaluation "

@@ -69,7 +69,7 @@ def _list(scene):
 COUNT_EVERY_FRAME = 3000
 
 
-def skins_in(scene, in_frame: bool = False):
+def skins_in(scene, in_frame: bool = False, counted: bool = False):
     """The bound skins of a scene, without visiting every object of the file each frame.
 
     The list is redone after a bind, unbind, undo or load, when a listed skin is deleted or
@@ -78,8 +78,11 @@ def skins_in(scene, in_frame: bool = False):
     added or removed. Counting the file's objects visits
     every one of them (about 0.2-0.8 ms at 10,000), so the frame handlers (`in_frame`) count
     only in files of up to COUNT_EVERY_FRAME objects; in larger ones a skin a script adds is
-    noticed at the next depsgraph update (view_layer.update(), or any edit in the UI)."""
-    if (not in_frame or _index["count"] <= COUNT_EVERY_FRAME) and _index["count"] != len(bpy.data.objects):
+    noticed at the next depsgraph update (view_layer.update(), or any edit in the UI).
+    counted: the objects were counted already in this frame (by the handler before its
+    evaluation), so the handler after it does not count them again."""
+    if not counted and (not in_frame or _index["count"] <= COUNT_EVERY_FRAME) \
+            and _index["count"] != len(bpy.data.objects):
         forget_skins()
     for attempt in (0, 1):
         if attempt:
