@@ -112,8 +112,9 @@ def _volume(Y, origin):
     shape = Y.shape[:-2] + (Y.shape[-2] + 2, Y.shape[-1])
     E = np.empty(shape)
     np.subtract(Y, origin[:, None, None], out=E[..., 1:-1, :])
-    E[..., 0, :] = E[..., 1, :-1].mean(axis=-1, keepdims=True)
-    E[..., -1, :] = E[..., -2, :-1].mean(axis=-1, keepdims=True)
+    m = 1.0 / (Y.shape[-1] - 1)
+    E[..., 0, :] = E[..., 1, :-1].sum(axis=-1, keepdims=True) * m
+    E[..., -1, :] = E[..., -2, :-1].sum(axis=-1, keepdims=True) * m
     a, a2, b, b2 = E[..., :-1, :-1], E[..., :-1, 1:], E[..., 1:, :-1], E[..., 1:, 1:]
     U = a2 - b
     C = U[..., _P1, :, :] * b2[..., _P2, :, :]
@@ -205,7 +206,7 @@ class Elbow:
         J = np.matmul(R[:, 0], self._joint[..., None])[..., 0] + t[:, 0]
         # the joint's bend beta: the child's direction against the parent's, in the parent's frame
         cosb = (self.dir_b * np.linalg.solve(R[:, 0], dirs[:, 1:2].transpose(0, 2, 1))[..., 0]).sum(axis=1)
-        half = np.sqrt(np.clip(0.5 * (1.0 + cosb), 1e-18, 1.0))  # cos(beta / 2)
+        half = np.sqrt(np.minimum(np.maximum(0.5 * (1.0 + cosb), 1e-18), 1.0))  # cos(beta / 2)
         sc = 1.0 + fade * (np.minimum(1.0 / half, MAX_TANGENT_SCALE) - 1.0)
         vscale = np.abs(np.linalg.det(R[:, 0]))
         return sc, J, n, bones, vscale
@@ -244,7 +245,7 @@ class Elbow:
         take = gm > 1.0
         if s.two is not None:
             take &= ~s.two
-        sel = np.flatnonzero(take)
+        sel = take.nonzero()[0]
         if not len(sel):
             return
         at = _run(sel)
@@ -256,11 +257,12 @@ class Elbow:
         Zs = Y[:, at if k <= SECANT_ROWS else sub, ::cs]
         Z = np.concatenate([Zs, Zs - n[:, None, None] * g[sub, ::cs]], axis=1)  # and before
         qa, qb = Z[:, :, :-1], Z[:, :, 1:]
-        Av = np.einsum("ijk,jrm,krm->ir", _LEVI, qa, qb)  # twice the vector areas
+        S = np.matmul(qa.transpose(1, 0, 2), qb.transpose(1, 2, 0))  # (rows, 3, 3): sum qa_j qb_k
+        Av = (S[:, _P1, _P2] - S[:, _P2, _P1]).T  # twice the vector areas (sum of qa x qb)
         A = np.sqrt(np.einsum("ir,ir->r", Av, Av))
         ks = len(sub)
         lost = A[ks:] - A[:ks]
-        if not np.any(lost > 0.0):
+        if not (lost > 0.0).any():
             return
         E = qb[:, :ks] - qa[:, :ks]
         perimeter = np.sqrt(np.einsum("irm,irm->rm", E, E)).sum(axis=1)
@@ -273,7 +275,7 @@ class Elbow:
         # how far each point is short of its wall: nothing within RESTORE_CLEAR wall widths,
         # all from twice as far
         t = s.sig[at] * dist[at, :-1] - s.wall[at, :-1] * scale
-        w = np.clip(t * (-1.0 / (RESTORE_CLEAR * a)) - 1.0, 0.0, 1.0)
+        w = np.minimum(np.maximum(t * (-1.0 / (RESTORE_CLEAR * a)) - 1.0, 0.0), 1.0)
         P = Y[:, at, :-1]
         e = P - P.sum(axis=2, keepdims=True) * (1.0 / C)  # outward from the ring's centre
         e *= grow[:, None] * w
@@ -297,11 +299,11 @@ class Elbow:
             test = s.carrier < 0
             for b, rows, c0, rho in s.groups:
                 R = Mrel[b, :3, :3]
-                stretch = np.sqrt(np.abs(R.T @ R).sum(axis=1).max())  # >= R's largest stretch
+                stretch = f["stretch"][b]
                 dc = (n[i] @ R) @ c0 + (n[i] @ Mrel[b, :3, 3] - Jn)
                 test[rows] |= s.sig[rows, 0] * dc + stretch * rho - s.wall_min[rows] * f["scale"][i] > -a
             moved = np.zeros(len(test), bool)
-            idx = np.flatnonzero(test)
+            idx = test.nonzero()[0]
             if len(idx):  # the rows from the first tested to the last (the plane step is the
                 lo, hi = int(idx[0]), int(idx[-1]) + 1  # identity on the others among them)
                 Z = Y[:, lo:hi]
@@ -345,7 +347,7 @@ class Elbow:
         for i, s in enumerate(f["sides"]):
             if not f["touched"][i]:
                 continue  # out of contact: the joint's own rows as solved, which do not fold
-            idx = np.flatnonzero(f["moved"][i])
+            idx = f["moved"][i].nonzero()[0]
             if len(idx) and not self._order_rows(X, f, i, max(int(idx[0]) - 1, 0), int(idx[-1]) + 2):
                 self._order_rows(X, f, i, 0, len(f["moved"][i]))
 
@@ -374,11 +376,11 @@ class Elbow:
             want[a - lo:] = np.minimum.accumulate((want[a - lo:] + k)[::-1], axis=0)[::-1] - k
         k = sc * kg[lo:hi]
         want = np.maximum.accumulate(want - k, axis=0) + k
-        if hi < R and np.any(n @ whole[:, hi] - sc * kg[hi] < want[-1] - k[-1]):
+        if hi < R and (n @ whole[:, hi] - sc * kg[hi] < want[-1] - k[-1]).any():
             return False
         move = want - dist
         move[np.abs(move) <= 1e-9 * s.width * sc] = 0.0  # rounding, not a fold
-        if np.any(move):
+        if move.any():
             Y += n[:, None, None] * (f["fade"][i] * move)
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = whole
@@ -431,11 +433,11 @@ class Elbow:
             if b == self._jbones[i, k]:
                 continue  # it carries these rows: they keep their rest clearance
             R = Mrel[b, :3, :3]
-            stretch = np.sqrt(np.abs(R.T @ R).sum(axis=1).max())  # >= R's largest stretch
+            stretch = f["stretch"][b]
             qc = R @ c0 + (Mrel[b, :3, 3] - h)[:, None]
-            ec = qc - ab[:, None] * np.clip((ab @ qc) / ab2, 0.0, 1.0)
+            ec = qc - ab[:, None] * np.minimum(np.maximum((ab @ qc) * (1.0 / ab2), 0.0), 1.0)
             test[rows] |= np.sqrt((ec * ec).sum(axis=0)) - stretch * rho < need
-        return np.flatnonzero(test)
+        return test.nonzero()[0]
 
     @staticmethod
     def _push(Y, rows, s, i, k, bones, f):
@@ -449,11 +451,11 @@ class Elbow:
         Z = Y[:, _run(rows)]  # a view where the rows are one run: pushed in place
         Zf = Z.reshape(3, -1)  # (a copy where Z is not contiguous)
         w = ab @ Zf - ab @ h
-        u = np.clip(w / ab2, 0.0, 1.0)
+        u = np.minimum(np.maximum(w / ab2, 0.0), 1.0)
         dd = np.einsum("ij,ij->j", Zf, Zf) - 2.0 * (h @ Zf) + h @ h - u * (2.0 * w - u * ab2)
         if dd.min() >= need * need:
             return rows[:0]
-        close = np.flatnonzero(dd < need * need)
+        close = (dd < need * need).nonzero()[0]
         e = Zf[:, close] - h[:, None] - ab[:, None] * u[close]  # from the nearest point
         dist = np.sqrt((e * e).sum(axis=0))
         Zf[:, close] += e * (f["fade"][i] * np.maximum(need / np.maximum(dist, 1e-300) - 1.0, 0.0))
@@ -722,7 +724,12 @@ class Elbow:
             XA = _cm(X0[A])
         lscale = np.cbrt(vscale)
         X1s = self._response(Fm, D, d, lscale)  # p is then the same for a scaled armature
-        f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade, Mrel=Mrel)
+        R3 = Mrel[:, :3, :3]
+        # per bone, a bound on its largest stretch (the square root of the largest row sum of
+        # |R^T R|), for the tests of rigid rows
+        stretch = np.sqrt(np.abs(np.matmul(R3.transpose(0, 2, 1), R3)).sum(axis=2).max(axis=1))
+        f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade, Mrel=Mrel,
+                 stretch=stretch)
         target = d["volume"] * vscale
         p = np.zeros(len(jp))
         for i, sl in enumerate(d["segs"]):
@@ -738,7 +745,7 @@ class Elbow:
             def pressed(q, X):  # X = X0 + q X1 with joint i's plane step, in place
                 dq = d0 + q * d1
                 g = self._soft(s, dq, lscale[i], fade[i])
-                if not np.any(g):
+                if not g.any():
                     return X
                 Y = X[:, s.rows] + n[i][:, None, None] * g
                 dq += g
