@@ -52,7 +52,7 @@ out as the joint's ratio goes from 0 to 1, so the rest, final and adjacent shape
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -136,12 +136,19 @@ class _Side:
     wall_min: np.ndarray = None  # (R,): each row's lowest wall
     order: tuple = ()     # the rows' order along the plane's normal (Elbow._order_steps)
     own: np.ndarray = None  # (R,) bool: the rows of the joint's own patch
+    parts: dict = field(default_factory=dict, repr=False)  # subset()'s, by rows
 
-    def subset(self, idx):
-        """The side's constants for its rows idx (for the plane step on part of it)."""
-        two = self.two[idx] if self.two is not None else None
-        return _Side(None, self.sig[idx], two if two is not None and two.any() else None,
-                     self.wall[idx], self.width, self.clearance)
+    def subset(self, lo, hi):
+        """The side's constants for its rows lo:hi (for the plane step on part of it), kept
+        for the next frames (the rows in contact change little from frame to frame)."""
+        part = self.parts.get((lo, hi))
+        if part is None:
+            if len(self.parts) > 64:
+                self.parts.clear()
+            two = self.two[lo:hi] if self.two is not None else None
+            part = self.parts[(lo, hi)] = _Side(None, self.sig[lo:hi], two if two is not None and two.any() else None,
+                                                self.wall[lo:hi], self.width, self.clearance)
+        return part
 
 
 class Elbow:
@@ -307,7 +314,7 @@ class Elbow:
             if len(idx):  # the rows from the first tested to the last (the plane step is the
                 lo, hi = int(idx[0]), int(idx[-1]) + 1  # identity on the others among them)
                 Z = Y[:, lo:hi]
-                t = s if hi - lo == len(test) else s.subset(slice(lo, hi))
+                t = s if hi - lo == len(test) else s.subset(lo, hi)
                 dist = (n[i] @ Z.reshape(3, -1)).reshape(Z.shape[1:]) - Jn
                 g = self._soft(t, dist, f["scale"][i], f["fade"][i])
                 Z += n[i][:, None, None] * g
