@@ -87,6 +87,20 @@ def _run(idx):
     return idx
 
 
+_SPREAD = {}
+
+
+def _spread(k):
+    """SECANT_ROWS indices spread evenly over range(k), both ends kept (made once per k)."""
+    key = (k, SECANT_ROWS)
+    idx = _SPREAD.get(key)
+    if idx is None:
+        if len(_SPREAD) > 256:
+            _SPREAD.clear()
+        idx = _SPREAD[key] = np.unique(np.linspace(0, k - 1, SECANT_ROWS).astype(int))
+    return idx
+
+
 def _segment_distance(P, h, t):
     """Distance of points P (..., 3) from the segment h-t, and the nearest points on it."""
     ab = t - h
@@ -259,7 +273,7 @@ class Elbow:
         k, C = len(sel), Y.shape[2] - 1
         # the area lost, on at most SECANT_ROWS of the rows (linear between them: it varies
         # smoothly along the skin) and SECANT_COLUMNS points of each ring
-        sub = sel if k <= SECANT_ROWS else sel[np.unique(np.linspace(0, k - 1, SECANT_ROWS).astype(int))]
+        sub = sel if k <= SECANT_ROWS else sel[_spread(k)]
         cs = C // SECANT_COLUMNS if C > SECANT_COLUMNS and C % (C // SECANT_COLUMNS) == 0 else 1
         Zs = Y[:, at if k <= SECANT_ROWS else sub, ::cs]
         Z = np.concatenate([Zs, Zs - n[:, None, None] * g[sub, ::cs]], axis=1)  # and before
@@ -457,9 +471,10 @@ class Elbow:
         # |q|^2 - 2 u (ab . q) + u^2 |ab|^2 with q = x - h, by two products
         Z = Y[:, _run(rows)]  # a view where the rows are one run: pushed in place
         Zf = Z.reshape(3, -1)  # (a copy where Z is not contiguous)
-        w = ab @ Zf - ab @ h
+        w, hz = np.stack([ab, h]) @ Zf  # one pass over the points for both products
+        w -= ab @ h
         u = np.minimum(np.maximum(w / ab2, 0.0), 1.0)
-        dd = np.einsum("ij,ij->j", Zf, Zf) - 2.0 * (h @ Zf) + h @ h - u * (2.0 * w - u * ab2)
+        dd = np.einsum("ij,ij->j", Zf, Zf) - 2.0 * hz + h @ h - u * (2.0 * w - u * ab2)
         if dd.min() >= need * need:
             return rows[:0]
         close = (dd < need * need).nonzero()[0]
@@ -782,5 +797,9 @@ class Elbow:
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)
         self._order(XA, f)
-        out[A] = XA[:, :, :-1].transpose(1, 2, 0)
+        oA = out[A]  # a coordinate at a time: twice as fast as one transposed copy
+        for c in range(3):
+            oA[:, :, c] = XA[c, :, :-1]
+        if not isinstance(A, slice):
+            out[A] = oA
         return out
