@@ -209,9 +209,9 @@ def main(argv=None):
     chosen, odelive.SINGLE_PASS_MIN_OBJECTS = odelive.SINGLE_PASS_MIN_OBJECTS, 0  # both paths
     best = {}
     for _ in range(3):  # the rows take turns, best of each
-        for row in ("arm", True, False):
-            for s in rigs:
-                s.odeskin.live = row != "arm"
+        for row in ("arm", "still", True, False):
+            for s in rigs:  # "still": the Surface Deforms follow skins that are not rebuilt
+                s.odeskin.live = row not in ("arm", "still")
                 s.odeskin.single_pass = row is True
             mode(body, "LBS" if row == "arm" else "odeskin")
             best[row] = min(best.get(row, np.inf), time_frames(scene, frames, repeat=1))
@@ -224,10 +224,12 @@ def main(argv=None):
             f"{len(frames)} frames; both paths forced, the rigs' own: {'; '.join(paths)})", "",
             markdown(["body vertices", "odeskin rigs", "Armature modifier alone",
                       "odeskin, one evaluation (every rig live, driving the mesh)", "ratio",
-                      "odeskin, written after the evaluation", "ratio"],
+                      "odeskin, written after the evaluation", "ratio",
+                      "the Surface Deforms alone (skins not rebuilt)", "ratio"],
                      [[f"{len(body.data.vertices):,}", len(rigs), f"{t_arm:.2f}",
                        f"{best[True]:.2f}", f"{best[True] / t_arm:.2f}",
-                       f"{best[False]:.2f}", f"{best[False] / t_arm:.2f}"]]), ""]
+                       f"{best[False]:.2f}", f"{best[False] / t_arm:.2f}",
+                       f"{best['still']:.2f}", f"{best['still'] / t_arm:.2f}"]]), ""]
     # --- the shape of the limbs
     if arm.animation_data:
         arm.animation_data.action = None
