@@ -320,3 +320,31 @@ def test_copied_and_deleted_skins_are_followed(rig, counted, monkeypatch):
     assert np.abs(scenes.skin_vertices(copy) - moved).max() > 1e-3
     scene.frame_set(1)
     assert np.abs(scenes.skin_vertices(copy) - rest).max() <= 1e-6
+
+
+def test_a_frame_change_counts_the_files_objects_once(rig, monkeypatch):
+    """Counting the file's objects visits every one of them: the frame handler before the
+    evaluation counts them, and the one after it, in the same frame, does not again."""
+    import importlib
+    import types
+    from conftest import MODULE
+    registry = importlib.import_module(f"{MODULE}.odeskin.registry")
+    arm, curve, names, skin = rig
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    counts = []
+
+    class Objects:  # bpy.data.objects, its len() counted
+        def __len__(self):
+            counts.append(1)
+            return len(bpy.data.objects)
+
+        def __iter__(self):
+            return iter(bpy.data.objects)
+
+    monkeypatch.setattr(registry, "bpy", types.SimpleNamespace(data=types.SimpleNamespace(objects=Objects())))
+    rest = scenes.skin_vertices(skin)
+    counts.clear()
+    scene.frame_set(14)
+    assert len(counts) == 1
+    assert np.abs(scenes.skin_vertices(skin) - rest).max() > 0.1  # and the skin followed
