@@ -564,6 +564,31 @@ def test_elbow_per_joint_basis_matches_the_full_solve(bends, sub, scale, D):
         assert np.allclose(fast._elbow.pressure, full._elbow.pressure, rtol=1e-7, atol=1e-12)
 
 
+def _bend_sweep(lo, hi, step):
+    """The bench limb's Elbow skin bent from lo to hi degrees in small steps: the largest
+    move of any vertex from one step to the next, and the median of those moves."""
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3)
+    ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
+    prev, moves = None, []
+    for deg in np.arange(lo, hi, step):
+        X = ev.evaluate(limbs.bend_pose(m, h, [0.0, np.radians(deg)]))
+        if prev is not None:
+            moves.append(np.abs(X - prev).max())
+        prev = X
+    return max(moves), float(np.median(moves))
+
+
+@pytest.mark.parametrize("lo, hi", [(0, 65), (65, 125), pytest.param(125, 145, marks=pytest.mark.xfail(
+    strict=True, reason="from about 130 degrees a push off one bone of the joint can carry a crease vertex "
+                        "onto or across the other bone, and the next push sends it out on the wrong side"))])
+def test_elbow_skin_moves_smoothly_as_the_joint_bends(lo, hi):
+    """Bent a quarter of a degree at a time, no vertex of the skin jumps: the largest move
+    from one step to the next stays within a few times the typical one (a vertex the contact
+    sent to the other side of a bone would move by a good part of the limb's radius)."""
+    largest, typical = _bend_sweep(lo, hi, 0.25)
+    assert largest <= 5.0 * typical
+
+
 LIMIT = ("from about 115 degrees the bones meet near the bisecting plane: the crease's wall holds skin "
          "there nearer them than the keep-out")
 
