@@ -70,9 +70,6 @@ GIVE_ONSET = 0.1  # the give acts on rings the wall moves by more than this many
 RESTORE_CLEAR = 1.5  # the plane step's give acts from this many wall widths short of the wall
 
 _P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
-_LEVI = np.zeros((3, 3, 3))
-_LEVI[0, 1, 2] = _LEVI[1, 2, 0] = _LEVI[2, 0, 1] = 1.0
-_LEVI[0, 2, 1] = _LEVI[2, 1, 0] = _LEVI[1, 0, 2] = -1.0
 
 
 def _unit(v):
@@ -471,7 +468,7 @@ class Elbow:
         # |q|^2 - 2 u (ab . q) + u^2 |ab|^2 with q = x - h, by two products
         Z = Y[:, _run(rows)]  # a view where the rows are one run: pushed in place
         Zf = Z.reshape(3, -1)  # (a copy where Z is not contiguous)
-        w, hz = np.stack([ab, h]) @ Zf  # one pass over the points for both products
+        w, hz = np.array((ab, h)) @ Zf  # one pass over the points for both products
         w -= ab @ h
         u = np.minimum(np.maximum(w / ab2, 0.0), 1.0)
         dd = np.einsum("ij,ij->j", Zf, Zf) - 2.0 * hz + h @ h - u * (2.0 * w - u * ab2)
