@@ -12,7 +12,6 @@ from bpy.app.handlers import persistent
 from . import adapter, live, predict, props, registry
 
 _busy = False
-_counted = False  # the frame handler before the evaluation counted the file's objects (registry)
 # time spent in the skin handlers since the caller last reset it (ms), and their calls
 stats = {"ms": 0.0, "calls": 0}
 
@@ -27,8 +26,7 @@ def _moved(ob, names) -> bool:
     return False
 
 
-def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=frozenset(), in_frame=False,
-         counted=False):
+def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=frozenset(), in_frame=False):
     """Rebuild the scene's live skins (only those whose armature is in `only_armatures`, or
     that moved with their object or a parent, when given)."""
     global _busy
@@ -36,7 +34,7 @@ def _run(scene, depsgraph, only_armatures=None, written_ahead=False, moved=froze
         return
     _busy = True
     try:
-        for ob in registry.skins_in(scene, in_frame, counted):
+        for ob in registry.skins_in(scene, in_frame):
             try:
                 if not ob.odeskin.live:
                     continue
@@ -79,15 +77,13 @@ def _timed(fn):
 @_timed
 def on_frame_change_pre(scene, *_args):
     """Skins whose pose the action alone decides are written before the frame's evaluation."""
-    global _busy, _counted
+    global _busy
     if _busy or scene is None:
         return
     _busy = True
     try:
         predict.clear_frame()
-        skins = registry.skins_in(scene, in_frame=True)
-        _counted = True
-        for ob in skins:
+        for ob in registry.skins_in(scene, in_frame=True):
             try:
                 if ob.odeskin.live:
                     live.write_ahead(ob, scene)
@@ -102,9 +98,12 @@ def on_frame_change_pre(scene, *_args):
 @persistent
 @_timed
 def on_frame_change_post(scene, depsgraph=None):
-    global _counted
-    counted, _counted = _counted, False
-    _run(scene, depsgraph, written_ahead=True, in_frame=True, counted=counted)
+    if not _busy:
+        try:
+            registry.collections_changed(depsgraph)  # a skin linked in since the last frame
+        except Exception:
+            registry.forget_skins()
+    _run(scene, depsgraph, written_ahead=True, in_frame=True)
 
 
 @persistent

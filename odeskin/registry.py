@@ -45,6 +45,13 @@ def _alive(skins):
     return out
 
 
+def collections_changed(depsgraph) -> None:
+    """After an evaluation: a collection changed in it (objects linked into the scene or out
+    of it), so the next skins_in() lists the skins again."""
+    if depsgraph is None or depsgraph.id_type_updated("COLLECTION"):
+        forget_skins()
+
+
 def object_count() -> int:
     """len(bpy.data.objects) when the skins were last listed (the file's size, near enough)."""
     return _index["count"] if _index["count"] >= 0 else len(bpy.data.objects)
@@ -64,25 +71,18 @@ def _list(scene):
     return found
 
 
-# Files up to this many objects are counted every frame (a few tens of microseconds); larger
-# ones only outside the frame handlers (the depsgraph's updates report new skins there).
-COUNT_EVERY_FRAME = 3000
-
-
-def skins_in(scene, in_frame: bool = False, counted: bool = False):
+def skins_in(scene, in_frame: bool = False):
     """The bound skins of a scene, without visiting every object of the file each frame.
 
     The list is redone after a bind, unbind, undo or load, when a listed skin is deleted or
     unbound, when the depsgraph reports a skin it does not hold (a copy, an append: see
-    notice_skins) or a collection changed (objects linked or unlinked), and when objects were
-    added or removed. Counting the file's objects visits
-    every one of them (about 0.2-0.8 ms at 10,000), so the frame handlers (`in_frame`) count
-    only in files of up to COUNT_EVERY_FRAME objects; in larger ones a skin a script adds is
-    noticed at the next depsgraph update (view_layer.update(), or any edit in the UI).
-    counted: the objects were counted already in this frame (by the handler before its
-    evaluation), so the handler after it does not count them again."""
-    if not counted and (not in_frame or _index["count"] <= COUNT_EVERY_FRAME) \
-            and _index["count"] != len(bpy.data.objects):
+    notice_skins) or a collection changed (objects linked or unlinked: see
+    collections_changed), and, outside the frame handlers, when objects were added or
+    removed. Counting the file's objects visits every one of them (about 40 us at 1,000,
+    0.2-0.8 ms at 10,000), so the frame handlers (`in_frame`) do not count them: the frame's
+    evaluation says whether a collection changed, and a skin a script links into the scene
+    between two frames is found by the handler after that frame's evaluation."""
+    if not in_frame and _index["count"] != len(bpy.data.objects):
         forget_skins()
     for attempt in (0, 1):
         if attempt:

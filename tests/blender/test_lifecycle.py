@@ -284,15 +284,10 @@ def test_undo_after_bake_rebuild_and_unbind(rig):
         assert bpy.data.objects["LimbRings.skin"].odeskin.status.startswith("Bound")
 
 
-@pytest.mark.parametrize("counted", [True, False], ids=["file counted each frame", "large file"])
-def test_copied_and_deleted_skins_are_followed(rig, counted, monkeypatch):
-    """Also where the frame handlers do not count the file's objects (files of more than
-    registry.COUNT_EVERY_FRAME): the copy is noticed through the depsgraph's updates."""
-    import importlib
-    from conftest import MODULE
-    registry = importlib.import_module(f"{MODULE}.odeskin.registry")
-    if not counted:
-        monkeypatch.setattr(registry, "COUNT_EVERY_FRAME", 0)
+@pytest.mark.parametrize("update", [True, False], ids=["view layer updated", "frames only"])
+def test_copied_and_deleted_skins_are_followed(rig, update):
+    """A copy is found whether a depsgraph update reports it (update) or only the next frame's
+    evaluation does (a script that links the copy and sets the frame)."""
     arm, curve, names, skin = rig
     scene = bpy.context.scene
     scene.frame_set(1)
@@ -306,7 +301,8 @@ def test_copied_and_deleted_skins_are_followed(rig, counted, monkeypatch):
     copy.name = "SkinCopy"
     bpy.data.objects.remove(spare)
     scene.collection.objects.link(copy)
-    bpy.context.view_layer.update()
+    if update:
+        bpy.context.view_layer.update()
     scene.frame_set(14)
     moved = scenes.skin_vertices(skin)
     assert np.abs(moved - rest).max() > 0.1
@@ -322,9 +318,9 @@ def test_copied_and_deleted_skins_are_followed(rig, counted, monkeypatch):
     assert np.abs(scenes.skin_vertices(copy) - rest).max() <= 1e-6
 
 
-def test_a_frame_change_counts_the_files_objects_once(rig, monkeypatch):
-    """Counting the file's objects visits every one of them: the frame handler before the
-    evaluation counts them, and the one after it, in the same frame, does not again."""
+def test_a_frame_change_does_not_count_the_files_objects(rig, monkeypatch):
+    """Counting the file's objects visits every one of them (some 40 us at 1,000): the frame
+    handlers learn from the frame's evaluation whether a collection changed instead."""
     import importlib
     import types
     from conftest import MODULE
@@ -346,5 +342,5 @@ def test_a_frame_change_counts_the_files_objects_once(rig, monkeypatch):
     rest = scenes.skin_vertices(skin)
     counts.clear()
     scene.frame_set(14)
-    assert len(counts) == 1
+    assert len(counts) == 0
     assert np.abs(scenes.skin_vertices(skin) - rest).max() > 0.1  # and the skin followed
