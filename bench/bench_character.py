@@ -218,18 +218,35 @@ def main(argv=None):
     for s in rigs:
         s.odeskin.live, s.odeskin.single_pass = True, True
     odelive.SINGLE_PASS_MIN_OBJECTS = chosen
-    mode(body, "odeskin")
+    # the same rigs bound again with the paper's plain formulation (no contact, no pressure):
+    # what any ODE skin solved in the frame handler costs, rig by rig
+    for s in rigs:
+        st = s.odeskin
+        scene.odeskin.use_caps = st.use_caps
+        chain = [n for n in st.bound_chain.split("\n") if n]
+        assert bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(chain), curve=st.curve.name,
+                                    skin=s.name, subdivisions=st.subdivisions, model=st.model,
+                                    formulation="PLAIN") == {"FINISHED"}
+    for _ in range(3):
+        for row in ("arm", "plain"):
+            for s in rigs:
+                s.odeskin.live = row == "plain"
+            mode(body, "LBS" if row == "arm" else "odeskin")
+            best[row] = min(best.get(row, np.inf), time_frames(scene, frames, repeat=1))
+    scene, body, arm = open_human()  # the sample as saved, for the shapes below
     t_arm = best["arm"]
     out += ["#### Frame time of the whole character, ms (frame_set, best of 3 runs of the sample's "
             f"{len(frames)} frames; both paths forced, the rigs' own: {'; '.join(paths)})", "",
             markdown(["body vertices", "odeskin rigs", "Armature modifier alone",
                       "odeskin, one evaluation (every rig live, driving the mesh)", "ratio",
                       "odeskin, written after the evaluation", "ratio",
-                      "the Surface Deforms alone (skins not rebuilt)", "ratio"],
+                      "the Surface Deforms alone (skins not rebuilt)", "ratio",
+                      "the rigs bound with the paper's plain formulation", "ratio"],
                      [[f"{len(body.data.vertices):,}", len(rigs), f"{t_arm:.2f}",
                        f"{best[True]:.2f}", f"{best[True] / t_arm:.2f}",
                        f"{best[False]:.2f}", f"{best[False] / t_arm:.2f}",
-                       f"{best['still']:.2f}", f"{best['still'] / t_arm:.2f}"]]), ""]
+                       f"{best['still']:.2f}", f"{best['still'] / t_arm:.2f}",
+                       f"{best['plain']:.2f}", f"{best['plain'] / t_arm:.2f}"]]), ""]
     # --- the shape of the limbs
     if arm.animation_data:
         arm.animation_data.action = None
