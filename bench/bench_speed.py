@@ -39,17 +39,15 @@ def time_frames(scene, frames, repeat):
     return best * 1000.0
 
 
-def median_frame(scene, frames, probe=None):
+def median_frame(scene, frames):
     """The median of each frame_set's own time over frames 1..frames, ms (a spike in one frame,
-    a collection or the machine, does not move it); probe() is called after each frame, untimed."""
+    a collection or the machine, does not move it)."""
     scene.frame_set(frames)
     ms = []
     for f in range(1, frames + 1):
         t0 = time.perf_counter()
         scene.frame_set(f)
         ms.append(time.perf_counter() - t0)
-        if probe is not None:
-            probe()
     return float(np.median(ms)) * 1000.0
 
 
@@ -166,21 +164,17 @@ def crowded(n_other, frames, repeat):
 
     from odeskin import live
     chosen, live.SINGLE_PASS_MIN_OBJECTS = live.SINGLE_PASS_MIN_OBJECTS, 0  # both paths at every size
-    best, own, solve = {}, {}, {}
+    best, own = {}, {}
     try:
         for _ in range(repeat):
             for row in CROWD_ROWS:
                 switch(row)
                 gc.collect()
                 handlers.stats.update(ms=0.0, calls=0)
-                skin = skins.get(row[0]) if isinstance(row, tuple) else None
-                solved = []  # the skin's own solve in each frame (live.timings)
-                ms = median_frame(scene, frames, (lambda: solved.append(live.timings[skin.name].solve))
-                                  if skin is not None else None)
+                ms = median_frame(scene, frames)
                 if ms < best.get(row, np.inf):
                     best[row] = ms
                     own[row] = handlers.stats["ms"] / (frames + 1)  # and the first frame's jump
-                    solve[row] = float(np.mean(solved)) if solved else 0.0
         for kind, skin in skins.items():
             skin.odeskin.live, skin.odeskin.single_pass = True, True
             assert not live.single_pass_reason(skin, scene), live.single_pass_reason(skin, scene)
@@ -190,7 +184,6 @@ def crowded(n_other, frames, repeat):
     out = dict(best, vertices=nv)
     for kind in skins:
         out[(kind, "own")] = own[(kind, True)]
-        out[(kind, "solve")] = solve[(kind, True)]
     return out
 
 
@@ -257,22 +250,21 @@ def main(argv=None):
         cells = [f"{n_other:,}", f"{lbs:.3f}"]
         for kind in ("odeskin", "joint_frame"):
             one, two, own = r[(kind, True)] - base, r[(kind, False)] - base, r[(kind, "own")]
-            cells += [f"{one:.3f}", f"{two:.3f}", f"{own:.3f}", f"{r[(kind, 'solve')]:.3f}",
-                      f"{one - own:.3f}", f"{one / lbs:.1f}" if lbs > 0.02 else "-"]
+            cells += [f"{one:.3f}", f"{two:.3f}", f"{own:.3f}", f"{one - own:.3f}",
+                      f"{one / lbs:.1f}" if lbs > 0.02 else "-"]
         cells += [f"{r['tag'] - base:.3f}", f"{r['key'] - base:.3f}"]
         extra.append(cells)
     print(markdown(["other objects", "no deformer", "Armature LBS", "Armature DQS",
                     "odeskin (Elbow), one evaluation", "odeskin (Elbow), after the evaluation",
                     "odeskin (Joint Frame), one evaluation", "odeskin (Joint Frame), after the evaluation",
                     "a handler that only tags the mesh", "a handler that writes a shape key"], table))
-    print("\n### the same frames: the cost over no deformer, ms (own: odeskin's handlers, and of "
-          "that its solve (odeskin.core); Blender: the rest of the extra, the part that could grow "
-          "with the scene)\n")
+    print("\n### the same frames: the cost over no deformer, ms (own: odeskin's handlers; "
+          "Blender: the rest of the extra, the part that could grow with the scene)\n")
     print(markdown(["other objects", "LBS extra",
-                    "Elbow extra, one evaluation", "Elbow extra, after", "Elbow own", "Elbow's solve",
-                    "Elbow: Blender", "Elbow extra / LBS extra",
+                    "Elbow extra, one evaluation", "Elbow extra, after", "Elbow own", "Elbow: Blender",
+                    "Elbow extra / LBS extra",
                     "Joint Frame extra, one evaluation", "Joint Frame extra, after", "Joint Frame own",
-                    "Joint Frame's solve", "Joint Frame: Blender", "Joint Frame extra / LBS extra",
+                    "Joint Frame: Blender", "Joint Frame extra / LBS extra",
                     "tag-only extra", "shape-key-write extra"], extra))
 
 
