@@ -208,13 +208,16 @@ def main(argv=None):
     paths = sorted({odelive.single_pass_reason(s, scene) or "one evaluation" for s in rigs})
     chosen, odelive.SINGLE_PASS_MIN_OBJECTS = odelive.SINGLE_PASS_MIN_OBJECTS, 0  # both paths
     best = {}
-    for _ in range(3):  # the rows take turns, best of each
-        for row in ("arm", "still", True, False):
-            for s in rigs:  # "still": the Surface Deforms follow skins that are not rebuilt
-                s.odeskin.live = row not in ("arm", "still")
-                s.odeskin.single_pass = row is True
-            mode(body, "LBS" if row == "arm" else "odeskin")
-            best[row] = min(best.get(row, np.inf), time_frames(scene, frames, repeat=1))
+
+    def take_turns(rows):  # the rows take turns, the best of 3 rounds of each
+        for _ in range(3):
+            for row in rows:
+                for s in rigs:  # "still": the Surface Deforms follow skins that are not rebuilt
+                    s.odeskin.live = row not in ("arm", "still")
+                    s.odeskin.single_pass = row is not False
+                mode(body, "LBS" if row == "arm" else "odeskin")
+                best[row] = min(best.get(row, np.inf), time_frames(scene, frames, repeat=1))
+    take_turns(("arm", "still", True, False))
     for s in rigs:
         s.odeskin.live, s.odeskin.single_pass = True, True
     odelive.SINGLE_PASS_MIN_OBJECTS = chosen
@@ -227,12 +230,7 @@ def main(argv=None):
         assert bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(chain), curve=st.curve.name,
                                     skin=s.name, subdivisions=st.subdivisions, model=st.model,
                                     formulation="PLAIN") == {"FINISHED"}
-    for _ in range(3):
-        for row in ("arm", "plain"):
-            for s in rigs:
-                s.odeskin.live = row == "plain"
-            mode(body, "LBS" if row == "arm" else "odeskin")
-            best[row] = min(best.get(row, np.inf), time_frames(scene, frames, repeat=1))
+    take_turns(("arm", "plain"))
     scene, body, arm = open_human()  # the sample as saved, for the shapes below
     t_arm = best["arm"]
     out += ["#### Frame time of the whole character, ms (frame_set, best of 3 runs of the sample's "
