@@ -58,6 +58,10 @@ def drive_mesh(context, skin, mesh_obj, fade_root: float = 1.5, fade_tip: float 
         last_armature = max((i for i, m in enumerate(mesh_obj.modifiers) if m.type == "ARMATURE"), default=-1)
         with context.temp_override(object=mesh_obj, active_object=mesh_obj):
             bpy.ops.object.modifier_move_to_index(modifier=name, index=last_armature + 1)
+    # an Elbow crease keeps room for the driven faces: its soft wall at least their edge length
+    room = edge_length(mesh_obj, co.reshape(-1, 3), w > 0.5)
+    if room > s.crease_room:
+        s.crease_room = room
     mod.target = skin
     mod.vertex_group = name
     mod.use_sparse_bind = True  # bind data only for the vertices the skin moves
@@ -65,6 +69,19 @@ def drive_mesh(context, skin, mesh_obj, fade_root: float = 1.5, fade_tip: float 
     skin.hide_set(True)  # the mesh shows the skin now
     skin.hide_render = True
     return mod
+
+
+def edge_length(mesh_obj, co, inside) -> float:
+    """Median world-space length of the mesh's edges with both ends inside (0 if none)."""
+    me = mesh_obj.data
+    ev = np.empty(len(me.edges) * 2, dtype=np.int32)
+    me.edges.foreach_get("vertices", ev)
+    ev = ev.reshape(-1, 2)
+    ev = ev[inside[ev[:, 0]] & inside[ev[:, 1]]]
+    if not len(ev):
+        return 0.0
+    mw = np.array(mesh_obj.matrix_world)[:3, :3]
+    return float(np.median(np.linalg.norm((co[ev[:, 0]] - co[ev[:, 1]]) @ mw.T, axis=1)))
 
 
 def _bind_at_rest(context, mesh_obj, mod, arm, skin):

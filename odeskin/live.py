@@ -75,6 +75,8 @@ def _live(skin) -> _Live:
     key = (s.bind_id, s.subdivisions)
     hit = _evaluators.get(skin.name)
     if hit is not None and hit.key == key:
+        if hit.ev.crease_room != s.crease_room:
+            hit.ev.crease_room = s.crease_room
         return hit
     arrays = adapter.load(skin)
     if arrays is None:
@@ -86,6 +88,7 @@ def _live(skin) -> _Live:
     chain = [n for n in s.bound_chain.split("\n") if n]
     if len(chain) != len(ev.rig.rest_pose):
         raise InputError("the stored bone chain does not match the rig data: bind again")
+    ev.crease_room = s.crease_room
     live = _evaluators[skin.name] = _Live(key, ev, chain)
     return live
 

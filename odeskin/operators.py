@@ -62,6 +62,9 @@ class ODESKIN_OT_bind(bpy.types.Operator):
                                description="Share of each patch over which the joint turns (1 = mid-bone to mid-bone)")
     joint_reach: FloatProperty(name="Joint Reach", min=0.5, max=4.0, default=1.5,
                                description="Elbow: how far either side of a joint the skin bends, in limb radii")
+    crease_room: FloatProperty(name="Crease Room", min=0.0, default=0.0, subtype="DISTANCE", unit="LENGTH",
+                               description="Elbow: the least width of the soft wall in a crease, in metres "
+                                           "(0 = the skin's ring spacing)")
     subdivisions: IntProperty(name="Resolution", min=1, max=512, default=4,
                               description="Skin rings per cross-section interval")
     skin: StringProperty(name="Skin Object", description="Name of the output mesh object (default: <curve>.skin)")
@@ -95,7 +98,7 @@ class ODESKIN_OT_bind(bpy.types.Operator):
                     raise InputError(f"more pose shapes: '{item}' is not 'Curves:frame' with an existing object")
                 p.more_pose_shapes.append((ob, int(frame)))
         for name in ("root_bone", "tip_bone", "bones", "model", "formulation", "pose_shape_key",
-                     "pose_frame", "extrapolation_limit", "blend_width", "joint_reach",
+                     "pose_frame", "extrapolation_limit", "blend_width", "joint_reach", "crease_room",
                      "subdivisions"):
             if self.properties.is_property_set(name):
                 setattr(p, name, getattr(self, name))

@@ -47,7 +47,7 @@ STIFFNESS_ITEMS = [
 SETTINGS = ("armature", "root_bone", "tip_bone", "bones", "curve", "model", "formulation", "pose_shape_curve",
             "pose_shape_key", "pose_frame", "extrapolation_limit", "stiffness_mode",
             "youngs_modulus", "thickness", "poisson_ratio", "rigidity", "subdivisions",
-            "blend_width", "joint_reach", "use_caps", "live", "single_pass", "show_forces")
+            "blend_width", "joint_reach", "crease_room", "use_caps", "live", "single_pass", "show_forces")
 
 
 def _is_armature(self, obj):
@@ -154,6 +154,12 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
                                description="Elbow: how far either side of a joint the skin bends, in "
                                            "limb radii at the joint; beyond it the skin rides rigidly "
                                            "on its bone. Used at bind")
+    crease_room: FloatProperty(name="Crease Room", default=0.0, min=0.0, soft_max=0.1, subtype="DISTANCE",
+                               unit="LENGTH", update=_live_update,
+                               description="Elbow: the least width of the soft wall that keeps the two "
+                                           "sides of a crease apart (0 = the skin's ring spacing). "
+                                           "Drive Mesh sets it to the driven mesh's edge length on the "
+                                           "limb, so that mesh's faces have room to follow the crease")
     use_caps: BoolProperty(name="End Caps", default=False,
                            description="Close both ends of the skin with a polygon",
                            update=_live_update)

@@ -53,6 +53,8 @@ def _settings_ui(layout, s, bound):
             box.prop(s, "extrapolation_limit")
     elbow = s.formulation == "ELBOW" or (s.formulation == "AUTO" and not (model and model.pose_shape))
     col.prop(s, "joint_reach" if elbow else "blend_width")
+    if elbow:
+        col.prop(s, "crease_room")
     col.separator()
     col.prop(s, "stiffness_mode")
     row = col.row(align=True)

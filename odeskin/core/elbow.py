@@ -199,6 +199,7 @@ class Elbow:
         self.w_slot = rig.joints.weights(L.slot_patch, L.slot_u)
         self._data = None  # (key, per-rigidity constants)
         self.pressure = np.zeros(len(jp))  # the last frame's pressure per joint (p / D)
+        self.room = 0.0  # the soft wall's least width (m): room for a coarser mesh the skin drives
         self.general = False  # force the general (pose-shape) path, for checking the fast one
         b = np.stack([L.patch_parent[jp], L.patch_child[jp]], axis=1)  # each joint's two bones
         self._jbones = b
@@ -494,7 +495,7 @@ class Elbow:
 
     # ------------------------------------------------------------ constants
     def _constants(self, D, fast):
-        key = (D, fast, self.rig.model, self.rig.revision)
+        key = (D, fast, self.rig.model, self.rig.revision, self.room)
         if self._data is not None and self._data[0] == key:
             return self._data[1]
         rig, L, S, ev = self.rig, self.rig.layout, self.ev.sampling, self.ev
@@ -509,10 +510,11 @@ class Elbow:
         centre = Xr.mean(axis=1)
         spacing = np.diff(S.row_s).min() * float(L.s[-1])
         # the soft wall's width: room for the rows squeezed against it to stay apart (at half
-        # a row spacing they lay too close, and a coarse mesh driven by the skin crossed there);
+        # a row spacing they lay too close, and a coarse mesh driven by the skin crossed there),
+        # and at least the crease room (room for the faces of a coarser mesh the skin drives);
         # the gap left between the two sides: at a tenth of a row spacing the MakeHuman body's
         # 17-23 mm triangles still crossed beside the knee's crease at 110 degrees (3 pairs)
-        gap, width = 0.15 * spacing, 1.0 * spacing
+        gap, width = 0.15 * spacing, max(1.0 * spacing, self.room)
 
         def split(p):  # rows before and after the joint of patch p
             ju = L.joint_u[p]
@@ -670,10 +672,10 @@ class Elbow:
             blocks.append(blk.reshape(7, -1))
         return (i, np.array(bones), slice(l0, l0 + r1 - r0), np.concatenate(blocks))
 
-    def _response(self, Fm, D, d, lscale):
-        """The ODE's answer to a unit pressure along the posed normals, per joint on its
-        segment rows (3, rows, M + 1), times lscale; Fm (joint slots, 3, 3) the slots' force
-        transforms."""
+    def _response(self, Fm, d, lscale):
+        """The ODE's answer to a pressure of D (whatever the rigidity D: the curves' answer is
+        the force over D) along the posed normals, per joint on its segment rows
+        (3, rows, M + 1), times lscale; Fm (joint slots, 3, 3) the slots' force transforms."""
         N = np.matmul(self._normal_j, np.swapaxes(Fm, -1, -2))
         N /= np.maximum(np.sqrt((N * N).sum(axis=2, keepdims=True)), 1e-300)
         Y = (self.Ag_j @ N.reshape(len(N), -1)).reshape(len(self.jrows), -1, 3)
@@ -682,7 +684,7 @@ class Elbow:
             X1 = np.zeros((3, j1 - j0 + 1, Y.shape[1] + 1))
             X1[:, :-1, :-1] = Y[j0:j1].transpose(2, 0, 1)
             X1[:, :-1, -1] = X1[:, :-1, 0]
-            X1 *= lscale[i] / D
+            X1 *= lscale[i]
             out.append(X1)
         return out
 
@@ -742,7 +744,7 @@ class Elbow:
             out[:] = X0
             XA = _cm(X0[A])
         lscale = np.cbrt(vscale)
-        X1s = self._response(Fm, D, d, lscale)  # p is then the same for a scaled armature
+        X1s = self._response(Fm, d, lscale)  # p is then the same for a scaled armature
         R3 = Mrel[:, :3, :3]
         # per bone, a bound on its largest stretch (the square root of the largest row sum of
         # |R^T R|), for the tests of rigid rows
@@ -790,7 +792,7 @@ class Elbow:
                 slope = dV * min(max((V1 - V0) / (p1 * dV), SLOPE_RANGE[0]), SLOPE_RANGE[1])
             p[i] = (p1 + ((target[i] - V1) / slope if abs(slope) > 1e-300 else 0.0)) * fade[i]
             XA[:, sl] += p[i] * X1s[i]
-        self.pressure = p * lscale / D
+        self.pressure = p * lscale
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)
         self._order(XA, f)

@@ -57,6 +57,17 @@ class Evaluator:
         self._elbow = elbow.Elbow(self) if rig.formulation == "ELBOW" else None
 
     @property
+    def crease_room(self) -> float:
+        """Elbow: the least width of the soft wall in a crease, in metres (0: set by the skin's
+        rows alone); room for the faces of a coarser mesh the skin drives to follow it."""
+        return self._elbow.room if self._elbow is not None else 0.0
+
+    @crease_room.setter
+    def crease_room(self, value: float) -> None:
+        if self._elbow is not None:
+            self._elbow.room = max(float(value), 0.0)
+
+    @property
     def n_rows(self) -> int:
         return len(self.sampling.row_u)
 

@@ -165,6 +165,12 @@ def test_the_character_mesh_follows_the_skin_inside_the_limb_and_its_armature_el
                 w[v.index] = g.weight
     inside, outside = w > 0.999, w == 0.0
     assert inside.sum() > 200 and outside.sum() > 10000
+    # the crease keeps room for the mesh's faces: the median length of its edges on the limb
+    mwo = np.array(ob.matrix_world)[:3, :3]
+    e = np.array([tuple(ed.vertices) for ed in ob.data.edges])
+    on = e[(w[e[:, 0]] > 0.5) & (w[e[:, 1]] > 0.5)]
+    room = np.median(np.linalg.norm((rest[on[:, 0]] - rest[on[:, 1]]) @ mwo.T, axis=1))
+    assert 0.005 < room and skin.odeskin.crease_room == pytest.approx(room, rel=1e-5)
     # at rest the mesh is as modelled
     scene.frame_set(scene.frame_current)
     height = np.ptp(rest[:, 2])

@@ -564,6 +564,21 @@ def test_elbow_per_joint_basis_matches_the_full_solve(bends, sub, scale, D):
         assert np.allclose(fast._elbow.pressure, full._elbow.pressure, rtol=1e-7, atol=1e-12)
 
 
+@pytest.mark.parametrize("D", [0.0916, 7.5])
+def test_elbow_skin_is_the_same_whatever_the_rigidity_it_is_bound_with(D):
+    """Bind reproduces the rings at any stiffness, and so must the elbow's bent joint: its
+    pressure is found per unit D (the secant's first step along the response to a pressure
+    of D), so a rig bound with another D gives the same skin, through the contact, to 150
+    degrees."""
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3)
+    a = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
+    b = Evaluator(Rig(rings, h, t, m, D_bind=D, formulation="ELBOW"), 2)
+    for deg in (30, 90, 120, 150):
+        pose = limbs.bend_pose(m, h, [0.0, np.radians(deg)])
+        assert np.abs(a.evaluate(pose) - b.evaluate(pose)).max() <= 1e-9 * a.rig.size
+        assert np.allclose(a._elbow.pressure, b._elbow.pressure, rtol=1e-9, atol=1e-12)
+
+
 def _bend_sweep(lo, hi, step):
     """The bench limb's Elbow skin bent from lo to hi degrees in small steps: the largest
     move of any vertex from one step to the next, and the median of those moves."""
@@ -716,3 +731,27 @@ def test_the_creases_wall_gives_back_beside_it_the_area_it_takes_from_a_ring():
     along = (move * radial).sum(axis=1)
     assert np.all(along >= 0.0)
     np.testing.assert_allclose(move, along[:, None] * radial, atol=1e-15)  # outward, in the plane
+
+
+def test_elbow_crease_room_widens_the_band_the_crease_keeps_clear():
+    """The soft wall is at least the crease room wide (room for a coarser mesh the skin drives
+    to follow the crease): with room the skin squeezed against the plane bisecting a 120 degree
+    bend lies further from it, on both sides, and without room as before."""
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3)
+    ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
+    pose = limbs.bend_pose(m, h, [0.0, np.radians(120.0)])
+    plain = ev.evaluate(pose)
+    M = pose[1] @ np.linalg.inv(m[1])
+    n = np.array([0.0, 0.0, 1.0]) + M[:3, 2]
+    n /= np.linalg.norm(n)
+    J = np.array([0.0, 0.0, 1.0])
+
+    def crease_band(X):  # the mean distance from the plane of the skin within 0.1 m of it
+        d = np.abs((X.reshape(-1, 3) - J) @ n)
+        return d[d < 0.1].mean()
+
+    ev.crease_room = 0.12
+    roomy = ev.evaluate(pose)
+    assert crease_band(roomy) > crease_band(plain) + 0.005
+    ev.crease_room = 0.0
+    assert np.abs(ev.evaluate(pose) - plain).max() <= 1e-12
