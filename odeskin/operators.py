@@ -5,7 +5,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from . import adapter, bake, drive, registry, rings, skin as skin_mod
-from .core import forces
+from .core import forces, patches
 from .errors import InputError
 from .props import FORMULATION_ITEMS, SETTINGS, model_items
 
@@ -60,11 +60,11 @@ class ODESKIN_OT_bind(bpy.types.Operator):
                                        description="Largest theta / theta_a of the extrapolation model (0 = none)")
     blend_width: FloatProperty(name="Blend Width", min=0.05, max=1.0, default=1.0,
                                description="Share of each patch over which the joint turns (1 = mid-bone to mid-bone)")
-    joint_reach: FloatProperty(name="Joint Reach", min=0.5, max=4.0, default=1.5,
+    joint_reach: FloatProperty(name="Joint Reach", min=0.5, max=4.0, default=patches.JOINT_REACH,
                                description="Elbow: how far either side of a joint the skin bends, in limb radii")
     crease_room: FloatProperty(name="Crease Room", min=0.0, default=0.0, subtype="DISTANCE", unit="LENGTH",
                                description="Elbow: the least width of the soft wall in a crease, in metres "
-                                           "(0 = the skin's ring spacing)")
+                                           "(0 = half the skin's ring spacing)")
     subdivisions: IntProperty(name="Resolution", min=1, max=512, default=4,
                               description="Skin rings per cross-section interval")
     skin: StringProperty(name="Skin Object", description="Name of the output mesh object (default: <curve>.skin)")

@@ -4,7 +4,7 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
                        PointerProperty, StringProperty)
 
 from . import display, live
-from .core import forces
+from .core import forces, patches
 
 _model_items = {"key": None, "items": []}  # kept alive: Blender holds their strings
 
@@ -150,14 +150,14 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
     blend_width: FloatProperty(name="Blend Width", default=1.0, min=0.05, max=1.0, subtype="FACTOR",
                                description="Joint Frame and Plain: share of each patch over which the "
                                            "joint turns (1 = mid-bone to mid-bone); used at bind")
-    joint_reach: FloatProperty(name="Joint Reach", default=1.5, min=0.5, max=4.0,
+    joint_reach: FloatProperty(name="Joint Reach", default=patches.JOINT_REACH, min=0.5, max=4.0,
                                description="Elbow: how far either side of a joint the skin bends, in "
                                            "limb radii at the joint; beyond it the skin rides rigidly "
                                            "on its bone. Used at bind")
     crease_room: FloatProperty(name="Crease Room", default=0.0, min=0.0, soft_max=0.1, subtype="DISTANCE",
                                unit="LENGTH", update=_live_update,
                                description="Elbow: the least width of the soft wall that keeps the two "
-                                           "sides of a crease apart (0 = the skin's ring spacing). "
+                                           "sides of a crease apart (0 = half the skin's ring spacing). "
                                            "Drive Mesh sets it to the driven mesh's edge length on the "
                                            "limb, so that mesh's faces have room to follow the crease")
     use_caps: BoolProperty(name="End Caps", default=False,

@@ -51,7 +51,7 @@ def bind(context, params, skin_name: str = "", progress=None):
     try:
         _log(progress, 0.3, "computing the rest force")
         rig = Rig(rings, heads, tails, mats, D_bind=D, formulation=resolve_formulation(params, model),
-                  blend_width=params.blend_width, joint_reach=getattr(params, "joint_reach", 1.5))
+                  blend_width=params.blend_width, joint_reach=getattr(params, "joint_reach", patches.JOINT_REACH))
         if model.pose_shape:
             _log(progress, 0.5, f"computing the {model.pose_shape} pose shape's force")
             shapes = [_read_pose_shape(context, params, model, curve, arm, chain)]

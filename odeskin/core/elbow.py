@@ -1,7 +1,7 @@
 """The elbow formulation: a joint that bends like a limb round its bones.
 
-The layout puts key rings 1.5 local radii either side of each joint (patches.plan with
-keys="JOINT"), so the skin beyond them rides rigidly on its bone (but for the contact below,
+The layout puts key rings 1.25 local radii (patches.JOINT_REACH) either side of each joint
+(patches.plan with keys="JOINT"), so the skin beyond them rides rigidly on its bone (but for the contact below,
 on the inside of a strong bend): every patch inside a bone is the rest patch moved by that
 bone (its key rings, tangents and force all move with it, and the ODE is covariant).  The
 patch across a joint is solved in world space like the paper's plain formulation (rigid key rings and tangents, forces transformed by
@@ -13,17 +13,24 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   1 / cos(beta / 2), beta the bend (the angle the child bone's direction turns through
   relative to its parent; twist does not count), which is the ratio of the distance from the
   joint to the corner of the bent limb's outline to the limb radius.  At most 3.
-* Pressure.  A uniform force p along each curve vertex's outward normal (the rest ring's
-  radial direction, transformed like every other force): the ODE's answer to it is the beam's
+* Pressure.  A force p w along each curve vertex's outward normal (the rest ring's radial
+  direction, transformed like every other force): the ODE's answer to it is the beam's
   u^2 (1 - u)^2 / 24 bump, and p is chosen per joint each frame so that the closed volume
   between the patch's key rings stays at its rest value (two secant steps, with the joint's
   plane step below applied in each, on at most SECANT_ROWS rows and SECANT_COLUMNS lines of
-  the patch).
+  the patch; where the target lies between the volumes the two steps are taken at, p stays
+  between their pressures).  The weight w = 1 + k (2 cos^2 a - 1), a the angle of the normal
+  from the direction across the bend (in the bend plane, normal to the bisecting plane),
+  k = PRESSURE_ACROSS: a bent limb's flesh is squeezed on the inside of the bend and stretched
+  round its outside, and the physical reference's joint widens far less on its sides than a
+  uniform pressure makes it (the horse rear leg's hock at 90 degrees: 16 % wider than at rest,
+  where a uniform pressure made it 54 % and this weight makes it 33 %).
 * Contact.  Near a joint (within 5 joint radii, or, for skin that stands further from its
   bone, within 5 times its own distance from the bone's line), skin of the parent side may
   not cross the plane that bisects the bent joint, nor skin of the child side (the crease on
   the inside of a bend), and no skin comes nearer a bone of the joint than half that bone's
-  rest clearance.  The plane is a soft wall, one row spacing wide: along its normal, each
+  rest clearance.  The plane is a soft wall, half a row spacing wide (or the crease room, the
+  edge length of a coarser mesh the skin drives, where that is wider): along its normal, each
   side is mapped by a strictly increasing
   function that is the identity up to a width short of the wall and approaches the wall past
   it, so a side that did not pass through itself still does not, the two sides keep a small
@@ -45,7 +52,9 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   crease may come nearer the bones than the keep-out.  Last, along every line of the skin,
   each side's rows are put in order along the plane's normal (a row nearer the joint no
   further from the plane than the rows beyond it, the rows at the joint between the two
-  sides): the inner side squeezed against the wall otherwise folds over itself in the crease.
+  sides), and the skin at the wall in order along the plane too (nearer the joint across the
+  bend as it comes nearer the joint along the limb): the inner side squeezed against the wall
+  otherwise folds over itself in the crease.
 
 With a model that has a pose shape, the tangent lengthening, the pressure and the contact fade
 out as the joint's ratio goes from 0 to 1, so the rest, final and adjacent shapes come back exactly.
@@ -68,6 +77,10 @@ SLOPE_RANGE = (0.5, 2.0)  # the secant's slope against the free response's (see 
 KEEP_OUT_PASSES = 12  # at most this many pushes again off each bone of a joint
 GIVE_ONSET = 0.1  # the give acts on rings the wall moves by more than this many wall widths
 RESTORE_CLEAR = 1.5  # the plane step's give acts from this many wall widths short of the wall
+WALL_WIDTH = 0.5  # the soft wall's width, in row spacings
+CREASE_GAP = 0.2  # the gap each side of a crease keeps short of the plane, in row spacings
+PRESSURE_ACROSS = 0.4  # the pressure's weight is 1 + this (2 cos^2 - 1) (see evaluate)
+ACROSS_ONSET = 30.0  # degrees of bend between the bones by which that weight is all in
 
 _P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
 
@@ -199,6 +212,7 @@ class Elbow:
         self.w_slot = rig.joints.weights(L.slot_patch, L.slot_u)
         self._data = None  # (key, per-rigidity constants)
         self.pressure = np.zeros(len(jp))  # the last frame's pressure per joint (p / D)
+        self.weight = np.ones((len(self.jslots), rig.rest_rings.shape[1]))  # and its weight per joint slot
         self.room = 0.0  # the soft wall's least width (m): room for a coarser mesh the skin drives
         self.general = False  # force the general (pose-shape) path, for checking the fast one
         b = np.stack([L.patch_parent[jp], L.patch_child[jp]], axis=1)  # each joint's two bones
@@ -210,6 +224,7 @@ class Elbow:
         sp = L.slot_patch[self.jslots]
         self._slot_bones = (L.patch_parent[sp], L.patch_child[sp])
         self._slot_w = self.w_slot[self.jslots][:, None, None]
+        self._slot_joint = np.searchsorted(jp, sp)  # each joint slot's joint
 
     # ------------------------------------------------------------ geometry
     def _state(self, Mrel, fade):
@@ -228,7 +243,15 @@ class Elbow:
         half = np.sqrt(np.minimum(np.maximum(0.5 * (1.0 + cosb), 1e-18), 1.0))  # cos(beta / 2)
         sc = 1.0 + fade * (np.minimum(1.0 / half, MAX_TANGENT_SCALE) - 1.0)
         vscale = np.abs(np.linalg.det(R[:, 0]))
-        return sc, J, n, bones, vscale
+        # across the bend: the unit direction in the bend plane normal to n (the inside and
+        # outside of the bend), with the share of the pressure's weight it carries, all in by
+        # ACROSS_ONSET degrees between the bones (the direction is not defined when straight)
+        du = dirs / np.maximum(np.sqrt((dirs * dirs).sum(axis=2, keepdims=True)), 1e-300)
+        o = du[:, 0] - du[:, 1]
+        o2 = (o * o).sum(axis=1)
+        o *= (PRESSURE_ACROSS * np.minimum(o2 / (2.0 - 2.0 * np.cos(np.radians(ACROSS_ONSET))), 1.0)
+              / np.maximum(np.sqrt(o2), 1e-300))[:, None]
+        return sc, J, n, bones, vscale, o
 
     @staticmethod
     def _soft(s, dist, scale, fade):
@@ -366,9 +389,50 @@ class Elbow:
         for i, s in enumerate(f["sides"]):
             if not f["touched"][i]:
                 continue  # out of contact: the joint's own rows as solved, which do not fold
+            self._order_across(X, f, i)
             idx = f["moved"][i].nonzero()[0]
             if len(idx) and not self._order_rows(X, f, i, max(int(idx[0]) - 1, 0), int(idx[-1]) + 2):
                 self._order_rows(X, f, i, 0, len(f["moved"][i]))
+
+    @staticmethod
+    def _order_across(X, f, i):
+        """The rows the plane step moved, in order along the plane itself: along every line,
+        each side's rows come nearer the joint across the bend (along e, the direction in the
+        plane that points into the crease) as they come nearer the joint along the limb, so a
+        line squeezed against the wall does not loop back over itself in the crease."""
+        e = f["e"][i]
+        if e is None:
+            return
+        s = f["sides"][i]
+        hit = f["hit"][i].nonzero()[0]
+        if not len(hit):
+            return
+        (pe, _), (cs, _), _ = s.order
+        whole = X[:, s.rows]
+        step = ORDER_STEP * s.width * f["scale"][i]
+        changed = False
+        for a, b, flip in ((max(int(hit[0]) - 1, 0), min(int(hit[-1]) + 1, pe), False),
+                           (max(int(hit[0]), cs), min(int(hit[-1]) + 2, len(s.sig)), True)):
+            if b - a < 2:
+                continue
+            Y = whole[:, a:b]
+            q = (e @ Y.reshape(3, -1)).reshape(Y.shape[1:])
+            if flip:
+                q = q[::-1]
+            k = step * np.arange(len(q))[:, None]
+            want = np.minimum.accumulate(q + k, axis=0) - k  # non-increasing towards the joint
+            move = want - q
+            if flip:
+                move = move[::-1]
+            # only skin at the wall (within its width of it) moves
+            t = s.sig[a:b] * (f["n"][i] @ Y.reshape(3, -1) - f["n"][i] @ f["J"][i]).reshape(Y.shape[1:]) \
+                - s.wall[a:b] * f["scale"][i]
+            move[t < -s.width * f["scale"][i]] = 0.0
+            if (move < 0.0).any():
+                Y += e[:, None, None] * (f["fade"][i] * move)
+                changed = True
+        if changed and not isinstance(s.rows, slice):
+            X[:, s.rows] = whole
 
     @staticmethod
     def _order_rows(X, f, i, lo, hi):
@@ -506,15 +570,14 @@ class Elbow:
         st = np.concatenate([rig.key_pos, Tr, rig.rest_force / D], axis=0)
         Xr = (self.W @ st.reshape(len(st), 3 * M)).reshape(nr, M, 3)  # the rest skin at D
         eye = np.broadcast_to(np.eye(4), rig.rest_pose.shape).copy()
-        _, J, n, bones, _ = self._state(eye, np.ones(len(jp)))
+        _, J, n, bones, _, _ = self._state(eye, np.ones(len(jp)))
         centre = Xr.mean(axis=1)
         spacing = np.diff(S.row_s).min() * float(L.s[-1])
-        # the soft wall's width: room for the rows squeezed against it to stay apart (at half
-        # a row spacing they lay too close, and a coarse mesh driven by the skin crossed there),
-        # and at least the crease room (room for the faces of a coarser mesh the skin drives);
+        # the soft wall's width: room for the rows squeezed against it to stay apart, and at
+        # least the crease room (room for the faces of a coarser mesh the skin drives);
         # the gap left between the two sides: at a tenth of a row spacing the MakeHuman body's
         # 17-23 mm triangles still crossed beside the knee's crease at 110 degrees (3 pairs)
-        gap, width = 0.15 * spacing, max(1.0 * spacing, self.room)
+        gap, width = CREASE_GAP * spacing, max(WALL_WIDTH * spacing, self.room)
 
         def split(p):  # rows before and after the joint of patch p
             ju = L.joint_u[p]
@@ -672,12 +735,21 @@ class Elbow:
             blocks.append(blk.reshape(7, -1))
         return (i, np.array(bones), slice(l0, l0 + r1 - r0), np.concatenate(blocks))
 
-    def _response(self, Fm, d, lscale):
+    def _response(self, Fm, d, lscale, across):
         """The ODE's answer to a pressure of D (whatever the rigidity D: the curves' answer is
         the force over D) along the posed normals, per joint on its segment rows
-        (3, rows, M + 1), times lscale; Fm (joint slots, 3, 3) the slots' force transforms."""
+        (3, rows, M + 1), times lscale; Fm (joint slots, 3, 3) the slots' force transforms;
+        across (joints, 3): the direction across each joint's bend times the share k of the
+        weight it carries: a normal at angle a from it is pressed by 1 + k (2 cos^2 a - 1)
+        (self.weight, kept for the force display)."""
         N = np.matmul(self._normal_j, np.swapaxes(Fm, -1, -2))
         N /= np.maximum(np.sqrt((N * N).sum(axis=2, keepdims=True)), 1e-300)
+        o = across[self._slot_joint]  # (slots, 3)
+        k = np.sqrt((o * o).sum(axis=1))
+        c = np.matmul(N, o[:, :, None])  # (slots, M, 1): k cos a
+        w = 1.0 + 2.0 * c * c / np.maximum(k, 1e-300)[:, None, None] - k[:, None, None]
+        N *= w
+        self.weight = w[..., 0]
         Y = (self.Ag_j @ N.reshape(len(N), -1)).reshape(len(self.jrows), -1, 3)
         out = []
         for i, (j0, j1) in enumerate(d["jspan"]):
@@ -704,7 +776,7 @@ class Elbow:
         nr = len(self.ev.sampling.row_u)
         fade = np.ones(len(jp)) if fade is None else fade
         if len(jp):
-            sc, J, n, bones, vscale = self._state(Mrel, fade)
+            sc, J, n, bones, vscale, across = self._state(Mrel, fade)
         fast = posed is None
         if fast:
             Ra, Rb = Mrel[self._slot_bones[0], :3, :3], Mrel[self._slot_bones[1], :3, :3]
@@ -744,13 +816,14 @@ class Elbow:
             out[:] = X0
             XA = _cm(X0[A])
         lscale = np.cbrt(vscale)
-        X1s = self._response(Fm, d, lscale)  # p is then the same for a scaled armature
+        X1s = self._response(Fm, d, lscale, across)  # p is then the same for a scaled armature
         R3 = Mrel[:, :3, :3]
         # per bone, a bound on its largest stretch (the square root of the largest row sum of
         # |R^T R|), for the tests of rigid rows
         stretch = np.sqrt(np.abs(np.matmul(R3.transpose(0, 2, 1), R3)).sum(axis=2).max(axis=1))
         f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade, Mrel=Mrel,
-                 stretch=stretch)
+                 stretch=stretch, e=[None if k < 1e-9 else -a / k for a, k in
+                                     zip(across, np.sqrt((across * across).sum(axis=1)))])
         target = d["volume"] * vscale
         p = np.zeros(len(jp))
         for i, sl in enumerate(d["segs"]):
@@ -790,7 +863,13 @@ class Elbow:
             slope = dV
             if p1 != 0.0 and abs(dV) > 1e-300:
                 slope = dV * min(max((V1 - V0) / (p1 * dV), SLOPE_RANGE[0]), SLOPE_RANGE[1])
-            p[i] = (p1 + ((target[i] - V1) / slope if abs(slope) > 1e-300 else 0.0)) * fade[i]
+            q = p1 + ((target[i] - V1) / slope if abs(slope) > 1e-300 else 0.0)
+            # where the target lies between V0 and V1 the root does too: between 0 and p1 (at a
+            # strong bend whose crease gives back more than the pressure adds, the bounded slope
+            # would step past 0, to a pressure that draws the elbow in)
+            if (target[i] - V0) * (target[i] - V1) < 0.0:
+                q = min(max(q, min(p1, 0.0)), max(p1, 0.0))
+            p[i] = q * fade[i]
             XA[:, sl] += p[i] * X1s[i]
         self.pressure = p * lscale
         self._press(XA, f)

@@ -186,13 +186,13 @@ class Evaluator:
         else:
             R = J.force_matrices(Mrel)
         F = tf.rotate(R, F_local)
-        if self._elbow is not None:  # the pressure of the last evaluated frame
+        if self._elbow is not None:  # the pressure of the last evaluated frame, with its weights
             E = self._elbow
-            p = np.zeros(len(L.slot_u))
             rows = np.isin(L.slot_patch, E.joint_patches)
             idx = np.searchsorted(E.joint_patches, L.slot_patch[rows])
-            p[rows] = E.pressure[idx] * rig.D_bind
-            F = F + p[:, None, None] * tf.rotate(R, E.normal)
+            p = np.zeros((len(L.slot_u), self.M))
+            p[rows] = (E.pressure[idx] * rig.D_bind)[:, None] * E.weight
+            F = F + p[:, :, None] * tf.rotate(R, E.normal)
         return F
 
     def row_forces(self, pose) -> np.ndarray:

@@ -1,11 +1,11 @@
 """Joints: bone motion from rest, the blend profile across each joint, and the joint frames.
 
 Formulations (how a patch's curves are carried by the skeleton):
-  ELBOW        (the add-on's default for the linear model) key rings 1.5 local radii either side of each
-               joint, so everything else rides rigidly on its bone; the joint's patch is
+  ELBOW        (the add-on's default for the linear model) key rings 1.25 local radii either side of
+               each joint, so everything else rides rigidly on its bone; the joint's patch is
                solved in world space like PLAIN, with the key tangents lengthened round the
-               bend, a pressure that keeps the joint's volume and contact on the inner side
-               (see elbow.py).
+               bend, a pressure (mostly across the bend) that keeps the joint's volume and
+               contact on the inner side (see elbow.py).
   JOINT_FRAME  (the add-on's default with a pose shape; Rig's default) the ODE is solved in a frame that turns about the joint with a smooth
                profile spanning the patch (mid-bone to mid-bone); the solved curves are
                carried by it.  Keeps the joint's volume and does not fold.

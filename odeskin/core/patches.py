@@ -92,6 +92,9 @@ def ring_radius(rings: np.ndarray) -> np.ndarray:
     return np.linalg.norm(rings - rings.mean(axis=1, keepdims=True), axis=2).mean(axis=1)
 
 
+JOINT_REACH = 1.25  # the elbow layout's key rings, in local radii either side of a joint (the default)
+
+
 def _joint_keys(rings, s, c, heads, reach: float, mid_ring):
     """Key rings `reach` local radii either side of each joint (the elbow layout), one per
     side, attached to the bone on that side; a bone too short for two gets its middle ring."""
@@ -128,7 +131,7 @@ def _joint_keys(rings, s, c, heads, reach: float, mid_ring):
 
 
 def plan(rings: np.ndarray, heads: np.ndarray, tails: np.ndarray, keys: str = "MID",
-         reach: float = 1.5) -> Layout:
+         reach: float = JOINT_REACH) -> Layout:
     """Lay out patches for rings (K, M, 3) on a bone chain (heads/tails (nb, 3)).
 
     keys="MID": a key ring near each bone's middle (each patch spans mid-bone to mid-bone).

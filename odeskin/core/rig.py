@@ -24,7 +24,7 @@ class Rig:
     D_bind: float               # flexural rigidity the force fields were computed with
     formulation: str = "JOINT_FRAME"
     blend_width: float = 1.0
-    joint_reach: float = 1.5    # ELBOW: key rings this many local radii either side of a joint
+    joint_reach: float = patches.JOINT_REACH  # ELBOW: key rings this many local radii either side of a joint
     profile_version: int = PROFILE  # blend profile version (see joints.profile())
     model: str = "LINEAR"       # an id of the force-model table (forces.py)
     limit: float = 0.0          # the model's Limit on theta / theta_s (0 = none)

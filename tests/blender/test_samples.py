@@ -214,8 +214,9 @@ def test_a_bend_past_the_targets_never_blows_the_skin_up(addon, name, curve, bon
 @pytest.mark.parametrize("name, curve, bone, sign", SAMPLE_JOINTS)
 def test_the_default_joint_on_a_sample_does_not_cross_itself(addon, name, curve, bone, sign):
     """The default (Elbow, linear model) bound on each sample's joint, as the quality bench
-    binds it: no two faces of the skin cross at 90 and 120 degrees (the rear leg's hock is
-    bent 35 degrees at rest, so its 120 is 155 degrees between the bones)."""
+    binds it: no two faces of the skin cross at 90 and 120 degrees, nor, on the rear leg,
+    anywhere from 110 to 124 (its hock is bent 35 degrees at rest, so its 120 is 155 degrees
+    between the bones, where the crease presses the inner skin flat against the plane)."""
     import math
     from mathutils.bvhtree import BVHTree
     arm, skin, _ = _default_probe(name, curve)
@@ -226,7 +227,7 @@ def test_the_default_joint_on_a_sample_does_not_cross_itself(addon, name, curve,
     loops, _, _ = skin_grid.topology(ev.n_rows, ev.rig.rest_rings.shape[1], False, False)
     q = loops.reshape(-1, 4)
     tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]]).tolist()
-    for deg in (0, 90, 120):
+    for deg in (0, 90, 120) + (tuple(range(110, 125, 2)) if name == "horse_rear_leg" else ()):
         arm.pose.bones[bone].rotation_euler = (sign * math.radians(deg), 0.0, 0.0)
         bpy.context.view_layer.update()
         v = scenes.skin_vertices(skin)

@@ -755,3 +755,56 @@ def test_elbow_crease_room_widens_the_band_the_crease_keeps_clear():
     assert crease_band(roomy) > crease_band(plain) + 0.005
     ev.crease_room = 0.0
     assert np.abs(ev.evaluate(pose) - plain).max() <= 1e-12
+
+
+def test_elbow_presses_across_the_bend_more_than_along_the_joints_axis():
+    """The joint's pressure weight is 1 + k (2 cos^2 a - 1), a the angle of a posed normal
+    from the direction across the bend (in the bend plane, normal to the bisecting plane): on
+    the ring at the joint, turned halfway, 1 + k on the inside and outside of the bend, 1 - k
+    on its sides, near 1 on average (0.97, 0.93, 0.87 at 60, 90, 120 degrees); towards the
+    key rings, whose normals lean out of the bisecting plane by up to half the bend, at most
+    1 + k cos(bend).  It comes in with the bend (all 1 on a straight limb)."""
+    from odeskin.core import elbow
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15)
+    ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
+    E, k = ev._elbow, elbow.PRESSURE_ACROSS
+    ev.evaluate(m)
+    assert np.abs(E.weight - 1.0).max() <= 1e-12
+    for deg in (60.0, 90.0, 120.0):
+        ev.evaluate(limbs.bend_pose(m, h, [0.0, np.radians(deg)]))  # about x: the bend plane is y-z
+        w_slot = E.w_slot[E.jslots]
+        mid = np.abs(w_slot - 0.5) < 1e-9  # the ring at the joint
+        assert mid.any()
+        radial = rings[E.rig.layout.slot_ring[E.jslots][mid]]
+        radial = radial - radial.mean(axis=1, keepdims=True)
+        cos = radial[..., 1] / np.linalg.norm(radial, axis=2)  # the across direction is +-y there
+        # (the normals turn by eq. 1's blend of the two bones' rotations, which keeps those
+        # in the bend plane and those along the joint's axis, and bends the others)
+        inout, sides = np.abs(np.abs(cos) - 1.0) < 1e-9, np.abs(cos) < 1e-9
+        assert inout.sum() == 2 * len(radial) and sides.sum() == 2 * len(radial)
+        assert np.abs(E.weight[mid][inout] - (1.0 + k)).max() <= 1e-9
+        assert np.abs(E.weight[mid][sides] - (1.0 - k)).max() <= 1e-9
+        assert np.abs(E.weight[mid].mean(axis=1) - 1.0).max() <= 0.15  # 0.97, 0.93, 0.87
+        ends = (w_slot < 1e-9) | (w_slot > 1 - 1e-9)
+        assert E.weight[ends].max() <= 1.0 + k * np.cos(np.radians(deg)) + 1e-9
+        assert E.weight.min() >= 1.0 - k - 1e-9
+
+
+def test_elbow_pressure_does_not_draw_a_strongly_bent_joint_in():
+    """Past about 130 degrees the MakeHuman arm's crease gives back more volume than the
+    pressure adds, and the secant's bounded slope stepped past 0 to a pressure that drew the
+    elbow in (to -98 at 154 degrees, the elbow's tip through the skin): the pressure that keeps
+    the volume lies between 0 and the secant's first step, and is kept there."""
+    from odeskin.core import slicing
+    from tests.kit import makehuman as mh
+    body = mh.load()
+    heads, tails = body.heads_tails(mh.ARM)
+    res = slicing.rings_from_mesh(body.verts, body.triangles(body.chain_weight(mh.ARM) >= 0.5), heads, tails, 24, 32)
+    mats = np.stack([limbs.bone_matrix(a, b) for a, b in zip(heads, tails)])
+    ev = Evaluator(Rig(res.rings, heads, tails, mats, D_bind=0.0916, formulation="ELBOW"), 3)
+    up, fore = tails[1] - heads[1], tails[2] - heads[2]
+    axis = np.cross(up, fore)
+    rest = np.degrees(np.arccos(up @ fore / np.linalg.norm(up) / np.linalg.norm(fore)))
+    for deg in range(90, 156, 8):
+        ev.evaluate(limbs.bend_pose(mats, heads, [0.0, 0.0, np.radians(deg - rest), 0.0], axis=axis))
+        assert ev._elbow.pressure[1] >= 0.0, deg
