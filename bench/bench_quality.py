@@ -88,6 +88,22 @@ def axis_deviation(g, arm, names):
     return float(best.max())
 
 
+def bone_clearance(g, arm, names, bone):
+    """Smallest distance from the joint's two posed bones (bone - 1 and bone) to the surface of
+    the ring grid g (rows, M, 3), the bones sampled at 101 points each."""
+    dg = bpy.context.evaluated_depsgraph_get()
+    a = arm.evaluated_get(dg)
+    mw = a.matrix_world
+    tree = BVHTree.FromPolygons([tuple(v) for v in g.reshape(-1, 3)], triangles(len(g), g.shape[1]).tolist(),
+                                all_triangles=True)
+    best = np.inf
+    for n in names[bone - 1:bone + 1]:
+        h, t = mw @ a.pose.bones[n].head, mw @ a.pose.bones[n].tail
+        for s in np.linspace(0.0, 1.0, 101):
+            best = min(best, tree.find_nearest(h.lerp(t, s))[3])
+    return float(best)
+
+
 def two_bone_limb():
     fresh()
     arm, names = make_armature(list(LENGTHS))
@@ -268,6 +284,9 @@ def quality(limb):
     blen = arm.data.bones[names[bone]].length
     jr = np.nonzero(np.linalg.norm(rest.mean(axis=1) - joint[:3], axis=1) <= 0.25 * blen)[0]
     vol0 = metrics.closed_volume(rest)
+    clear0 = bone_clearance(rest, arm, names, bone)
+    fem_clear0 = bone_clearance(rig.rest_rings, arm, names, bone)  # the FEM's rest: the rings
+    fem_clear = {}
     area0 = metrics.ring_areas(rest)
     radius = np.linalg.norm(rest - rest.mean(axis=1, keepdims=True), axis=2).mean(axis=1)
     poses = [(f"{b} deg bend", b, 0) for b in BENDS] + [("90 deg twist", 0, 90)]
@@ -281,9 +300,12 @@ def quality(limb):
             table[k][name] = (metrics.closed_volume(g) / vol0,
                               float(np.min(metrics.ring_areas(g)[jr] / area0[jr])),
                               intersecting_pairs(g.reshape(-1, 3), tris),
-                              axis_deviation(g, arm, names))
+                              axis_deviation(g, arm, names),
+                              bone_clearance(g, arm, names, bone) / clear0)
             if fem_ref is not None and tw == 0 and b in fem_ref:
                 physics[k][b] = surface_rms(g, fem_ref[b])
+        if fem_ref is not None and tw == 0 and b in fem_ref:
+            fem_clear[name] = bone_clearance(fem_ref[b], arm, names, bone) / fem_clear0
         print(f"  measured {limb['label']}: {name}", flush=True)
     rest_dev = {k: float(np.abs(ref[k][::SUB] - rig.rest_rings).max()) for k in objs}
     still = cor.deform(np.stack([np.eye(4)] * len(names))).reshape(rest.shape)
@@ -293,6 +315,7 @@ def quality(limb):
             f"skin radius {radius.min() * 1000:.0f}-{radius.max() * 1000:.0f} mm, "
             f"limb length {sum(arm.data.bones[n].length for n in names):.2f} m")
     limb["physics"] = physics
+    limb["fem_clear"] = fem_clear
     limb.update(cor=cor, flip=flip, n_rows=ev.n_rows, fem=fem_ref)
     return objs, table, poses, rest_dev, arm, names, info
 
@@ -373,8 +396,14 @@ def sculpted_table(results):
             "pose (mm)\n\n" + markdown(header, rows))
 
 
-def quality_tables(table, poses, rest_dev):
+FEM_ROW = "physical reference (FEM)"
+
+
+def quality_tables(table, poses, rest_dev, fem_clear=None):
     cols = [p[0] for p in poses]
+    clear = [[k] + [f"{table[k][c][4] * 100:.0f} %" for c in cols] for k in table]
+    if fem_clear:
+        clear.append([FEM_ROW] + [f"{fem_clear[c] * 100:.0f} %" if c in fem_clear else "-" for c in cols])
     vol = [[k] + [f"{(table[k][c][0] - 1) * 100:+.1f} %" for c in cols] for k in table]
     area = [[k] + [f"{table[k][c][1] * 100:.1f} %" for c in cols] for k in table]
     inter = [[k] + [str(table[k][c][2]) for c in cols] for k in table]
@@ -386,6 +415,9 @@ def quality_tables(table, poses, rest_dev):
             + "\n\n#### Intersecting triangle pairs\n\n" + markdown(["deformer"] + cols, inter)
             + "\n\n#### Largest distance of a ring centre from the bones (mm; 0 at rest)\n\n"
             + markdown(["deformer"] + cols, axis)
+            + "\n\n#### Smallest distance from the joint's bones to the skin (share of rest; "
+              "the target: at least 50 %)\n\n"
+            + markdown(["deformer"] + cols, clear)
             + "\n\n#### Largest deviation from the rest rings at the rest pose (m)\n\n"
             + markdown(["deformer", "max deviation"], dev))
 
@@ -770,14 +802,14 @@ def main(argv=None):
     pics = side_by_side(objs, arm, names, out, limb)
     print("\n### Joint quality, two-bone limb (" + info + ")\n")
     print(physics_table(limb["physics"]) + "\n")
-    print(quality_tables(table, poses, rest_dev))
+    print(quality_tables(table, poses, rest_dev, limb["fem_clear"]))
     sample_tables = {}
     for sample in SAMPLE_JOINTS:
         s_limb = sample_limb(sample)
         _, s_table, s_poses, s_dev, _, _, s_info = quality(s_limb)
         print(f"\n### Joint quality, {sample} sample, {SAMPLE_JOINTS[sample][1]} joint ({s_info})\n")
         print(physics_table(s_limb["physics"]) + "\n")
-        print(quality_tables(s_table, s_poses, s_dev))
+        print(quality_tables(s_table, s_poses, s_dev, s_limb["fem_clear"]))
         sample_tables[sample] = s_table
     sculpted = {name: sculpted_deviation(name) for name in SCULPTED}
     print("\n### Sculpted poses of the horse samples (each with its own model and animation)\n")
