@@ -399,7 +399,9 @@ class Elbow:
         """The rows the plane step moved, in order along the plane itself: along every line,
         each side's rows come nearer the joint across the bend (along e, the direction in the
         plane that points into the crease) as they come nearer the joint along the limb, so a
-        line squeezed against the wall does not loop back over itself in the crease."""
+        line squeezed against the wall does not loop back over itself in the crease.  Only
+        skin within a wall width of its wall moves, along e (so its distance from the plane,
+        and the order along the plane's normal, stay as they are)."""
         e = f["e"][i]
         if e is None:
             return
@@ -409,28 +411,27 @@ class Elbow:
             return
         (pe, _), (cs, _), _ = s.order
         whole = X[:, s.rows]
-        step = ORDER_STEP * s.width * f["scale"][i]
+        sc = f["scale"][i]
+        step = ORDER_STEP * s.width * sc
+        En = np.array((e, f["n"][i]))
         changed = False
         for a, b, flip in ((max(int(hit[0]) - 1, 0), min(int(hit[-1]) + 1, pe), False),
                            (max(int(hit[0]), cs), min(int(hit[-1]) + 2, len(s.sig)), True)):
             if b - a < 2:
                 continue
             Y = whole[:, a:b]
-            q = (e @ Y.reshape(3, -1)).reshape(Y.shape[1:])
-            if flip:
-                q = q[::-1]
+            qd = (En @ Y.reshape(3, -1)).reshape((2,) + Y.shape[1:])  # along e and along n
+            q = qd[0, ::-1] if flip else qd[0]
             k = step * np.arange(len(q))[:, None]
-            want = np.minimum.accumulate(q + k, axis=0) - k  # non-increasing towards the joint
-            move = want - q
+            move = np.minimum.accumulate(q + k, axis=0) - k - q  # non-increasing towards the joint
+            if not move.any():
+                continue
             if flip:
                 move = move[::-1]
-            # only skin at the wall (within its width of it) moves
-            t = s.sig[a:b] * (f["n"][i] @ Y.reshape(3, -1) - f["n"][i] @ f["J"][i]).reshape(Y.shape[1:]) \
-                - s.wall[a:b] * f["scale"][i]
-            move[t < -s.width * f["scale"][i]] = 0.0
-            if (move < 0.0).any():
-                Y += e[:, None, None] * (f["fade"][i] * move)
-                changed = True
+            t = s.sig[a:b] * (qd[1] - En[1] @ f["J"][i]) - s.wall[a:b] * sc  # how far past its wall
+            move[t < -s.width * sc] = 0.0
+            Y += e[:, None, None] * (f["fade"][i] * move)
+            changed = True
         if changed and not isinstance(s.rows, slice):
             X[:, s.rows] = whole
 
