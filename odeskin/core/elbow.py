@@ -422,8 +422,8 @@ class Elbow:
             Y = whole[:, a:b]
             qd = (En @ Y.reshape(3, -1)).reshape((2,) + Y.shape[1:])  # along e and along n
             q = qd[0, ::-1] if flip else qd[0]
-            k = step * np.arange(len(q))[:, None]
-            move = np.minimum.accumulate(q + k, axis=0) - k - q  # non-increasing towards the joint
+            qk = q + step * np.arange(len(q))[:, None]
+            move = np.minimum.accumulate(qk, axis=0) - qk  # non-increasing towards the joint (0 where it is)
             if not move.any():
                 continue
             if flip:
