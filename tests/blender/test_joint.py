@@ -108,7 +108,7 @@ def test_volume_stays_within_two_percent(bent_limb, deg):
 
 
 @pytest.mark.parametrize("deg", [30, 60, 90, pytest.param(120, marks=pytest.mark.xfail(
-    strict=True, reason="target not met at 120 degrees: 66 mm of the 75 mm asked, at the crease (the FEM "
+    strict=True, reason="target not met at 120 degrees: 64 mm of the 75 mm asked, at the crease (the FEM "
                         "reference itself keeps only 23 mm there)"))])
 def test_bones_stay_inside(bent_limb, deg):
     """At least half the rest clearance between each bone and the skin's surface."""
