@@ -96,6 +96,26 @@ def test_stiffness_changed_after_bind_takes_effect(limb, change):
     assert np.abs(got - before).max() > 1e-4  # the sculpt changed with D
 
 
+def test_crease_room_from_bind_or_set_later_widens_the_crease_live(limb):
+    """Crease Room, a bind argument and a live setting: the skin follows the core's skin
+    with that room at once, without binding again, and 0 gives the skin its own wall back."""
+    arm, curve, names = limb
+    skin = scenes.bind(*limb, crease_room=0.08)
+    s = skin.odeskin
+    assert s.crease_room == pytest.approx(0.08)
+    D_bind = flexural_rigidity(s.youngs_modulus, s.thickness, s.poisson_ratio)
+    bpy.context.scene.frame_set(10)
+    roomy = scenes.skin_vertices(skin)
+    ev = _core(arm, curve, names, D_bind)
+    pose = _pose(arm, names)
+    plain = ev.evaluate(pose).reshape(-1, 3)
+    ev.crease_room = 0.08
+    assert np.abs(roomy - ev.evaluate(pose).reshape(-1, 3)).max() <= 1e-5 * 2.3
+    assert np.abs(roomy - plain).max() > 1e-3  # the wider wall moved the crease
+    s.crease_room = 0.0
+    assert np.abs(scenes.skin_vertices(skin) - plain).max() <= 1e-5 * 2.3
+
+
 def test_parenting_survives_rebuild(limb):
     arm, curve, names = limb
     skin = scenes.bind(*limb)
