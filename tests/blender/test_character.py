@@ -412,22 +412,14 @@ def test_the_sliced_arm_bent_90_to_142_degrees_keeps_its_crease_nearly_clear():
     squeezed against the crease's wall is kept in order along the wall too, so its lines do not
     loop back over each other there.  At most 3 pairs of faces cross at any of these angles
     (at 94-98 degrees, beside the crease; without the order along the wall, up to 22)."""
-    from odeskin.core import Evaluator, Rig, grid as skin_grid, slicing
-    from tests.kit import limbs
-    body = mh.load()
-    heads, tails = body.heads_tails(mh.ARM)
-    res = slicing.rings_from_mesh(body.verts, body.triangles(body.chain_weight(mh.ARM) >= 0.5), heads, tails, 24, 32)
-    mats = np.stack([limbs.bone_matrix(a, b) for a, b in zip(heads, tails)])
-    ev = Evaluator(Rig(res.rings, heads, tails, mats, D_bind=0.0916, formulation="ELBOW"), 3)
-    up, fore = tails[1] - heads[1], tails[2] - heads[2]
-    rest = np.degrees(np.arccos(up @ fore / np.linalg.norm(up) / np.linalg.norm(fore)))
+    from odeskin.core import grid as skin_grid
+    ev, elbow = mh.sliced_arm()
     loops, _, _ = skin_grid.topology(ev.n_rows, 32, False, False)
     q = loops.reshape(-1, 4)
     tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]]).tolist()
     worst = 0
     for deg in range(90, 143, 4):
-        pose = limbs.bend_pose(mats, heads, [0.0, 0.0, np.radians(deg - rest), 0.0], axis=np.cross(up, fore))
-        X = ev.evaluate(pose).reshape(-1, 3)
+        X = ev.evaluate(elbow(deg)).reshape(-1, 3)
         tree = BVHTree.FromPolygons([tuple(p) for p in X], tris, all_triangles=True)
         worst = max(worst, sum(1 for i, j in tree.overlap(tree) if i < j and not set(tris[i]) & set(tris[j])))
     assert worst <= 3

@@ -795,16 +795,8 @@ def test_elbow_pressure_does_not_draw_a_strongly_bent_joint_in():
     pressure adds, and the secant's bounded slope stepped past 0 to a pressure that drew the
     elbow in (to -98 at 154 degrees, the elbow's tip through the skin): the pressure that keeps
     the volume lies between 0 and the secant's first step, and is kept there."""
-    from odeskin.core import slicing
     from tests.kit import makehuman as mh
-    body = mh.load()
-    heads, tails = body.heads_tails(mh.ARM)
-    res = slicing.rings_from_mesh(body.verts, body.triangles(body.chain_weight(mh.ARM) >= 0.5), heads, tails, 24, 32)
-    mats = np.stack([limbs.bone_matrix(a, b) for a, b in zip(heads, tails)])
-    ev = Evaluator(Rig(res.rings, heads, tails, mats, D_bind=0.0916, formulation="ELBOW"), 3)
-    up, fore = tails[1] - heads[1], tails[2] - heads[2]
-    axis = np.cross(up, fore)
-    rest = np.degrees(np.arccos(up @ fore / np.linalg.norm(up) / np.linalg.norm(fore)))
+    ev, elbow = mh.sliced_arm()
     for deg in range(90, 156, 8):
-        ev.evaluate(limbs.bend_pose(mats, heads, [0.0, 0.0, np.radians(deg - rest), 0.0], axis=axis))
+        ev.evaluate(elbow(deg))
         assert ev._elbow.pressure[1] >= 0.0, deg

@@ -109,3 +109,22 @@ def turn_to_angle(parent_dir, child_dir, axis, degrees) -> float:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if bent(mid) < degrees else (lo, mid)
     return 0.5 * (lo + hi)
+
+
+def sliced_arm(subdivisions: int = 3):
+    """The left arm as Rings from Mesh slices it (24 rings of 32 points) under the Elbow
+    formulation, bound with the panel's default material (D = 0.0916): its evaluator and
+    elbow(degrees), the pose with the elbow bent that many degrees between its bones."""
+    from odeskin.core import Evaluator, Rig, slicing
+    from tests.kit import limbs
+    body = load()
+    heads, tails = body.heads_tails(ARM)
+    res = slicing.rings_from_mesh(body.verts, body.triangles(body.chain_weight(ARM) >= 0.5), heads, tails, 24, 32)
+    mats = np.stack([limbs.bone_matrix(a, b) for a, b in zip(heads, tails)])
+    ev = Evaluator(Rig(res.rings, heads, tails, mats, D_bind=0.0916, formulation="ELBOW"), subdivisions)
+    up, fore = tails[1] - heads[1], tails[2] - heads[2]
+    rest = np.degrees(np.arccos(up @ fore / np.linalg.norm(up) / np.linalg.norm(fore)))
+
+    def elbow(degrees):
+        return limbs.bend_pose(mats, heads, [0.0, 0.0, np.radians(degrees - rest), 0.0], axis=np.cross(up, fore))
+    return ev, elbow
