@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from common import ROOT, bpy, enable_addon, markdown, run_main, world_vertices as evaluated  # noqa: F401
+from common import ROOT, bone_clearance, bpy, enable_addon, markdown, run_main, world_vertices as evaluated  # noqa: F401
 from mathutils import Quaternion, Vector
 from mathutils.bvhtree import BVHTree
 
@@ -121,18 +121,6 @@ def closed_volume(V, tris):
 def crossings(V, tris):
     tree = BVHTree.FromPolygons([tuple(v) for v in V], [tuple(t) for t in tris], all_triangles=True)
     return sum(1 for i, j in tree.overlap(tree) if i < j and not set(tris[i]) & set(tris[j]))
-
-
-def bone_clearance(arm, V, tris, names):
-    tree = BVHTree.FromPolygons([tuple(v) for v in V], [tuple(t) for t in tris], all_triangles=True)
-    mw = arm.matrix_world
-    best = np.inf
-    for n in names:
-        pb = arm.pose.bones[n]
-        h, t = mw @ pb.head, mw @ pb.tail
-        for s in np.linspace(0.0, 1.0, 21):
-            best = min(best, tree.find_nearest(h.lerp(t, s))[3])
-    return best
 
 
 def surface_points(V, tris, P):

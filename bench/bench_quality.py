@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import (ROOT, Evaluator, Rig, add_armature_modifier, auto_weights, bpy, limbs,
+from common import (ROOT, Evaluator, Rig, add_armature_modifier, auto_weights, bone_clearance, bpy, limbs,
                     falloff_weights, fresh, grid_mesh, make_armature, make_curve, markdown,
                     world_vertices)
 from odeskin.core import grid as skin_grid, transforms as tf
@@ -88,20 +88,12 @@ def axis_deviation(g, arm, names):
     return float(best.max())
 
 
-def bone_clearance(g, arm, names, bone):
+def joint_clearance(g, arm, names, bone):
     """Smallest distance from the joint's two posed bones (bone - 1 and bone) to the surface of
     the ring grid g (rows, M, 3), the bones sampled at 101 points each."""
-    dg = bpy.context.evaluated_depsgraph_get()
-    a = arm.evaluated_get(dg)
-    mw = a.matrix_world
-    tree = BVHTree.FromPolygons([tuple(v) for v in g.reshape(-1, 3)], triangles(len(g), g.shape[1]).tolist(),
-                                all_triangles=True)
-    best = np.inf
-    for n in names[bone - 1:bone + 1]:
-        h, t = mw @ a.pose.bones[n].head, mw @ a.pose.bones[n].tail
-        for s in np.linspace(0.0, 1.0, 101):
-            best = min(best, tree.find_nearest(h.lerp(t, s))[3])
-    return float(best)
+    a = arm.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    return float(bone_clearance(a, g.reshape(-1, 3), triangles(len(g), g.shape[1]),
+                                names[bone - 1:bone + 1], samples=101))
 
 
 def two_bone_limb():
@@ -284,8 +276,8 @@ def quality(limb):
     blen = arm.data.bones[names[bone]].length
     jr = np.nonzero(np.linalg.norm(rest.mean(axis=1) - joint[:3], axis=1) <= 0.25 * blen)[0]
     vol0 = metrics.closed_volume(rest)
-    clear0 = bone_clearance(rest, arm, names, bone)
-    fem_clear0 = bone_clearance(rig.rest_rings, arm, names, bone)  # the FEM's rest: the rings
+    clear0 = joint_clearance(rest, arm, names, bone)
+    fem_clear0 = joint_clearance(rig.rest_rings, arm, names, bone)  # the FEM's rest: the rings
     fem_clear = {}
     area0 = metrics.ring_areas(rest)
     radius = np.linalg.norm(rest - rest.mean(axis=1, keepdims=True), axis=2).mean(axis=1)
@@ -301,11 +293,11 @@ def quality(limb):
                               float(np.min(metrics.ring_areas(g)[jr] / area0[jr])),
                               intersecting_pairs(g.reshape(-1, 3), tris),
                               axis_deviation(g, arm, names),
-                              bone_clearance(g, arm, names, bone) / clear0)
+                              joint_clearance(g, arm, names, bone) / clear0)
             if fem_ref is not None and tw == 0 and b in fem_ref:
                 physics[k][b] = surface_rms(g, fem_ref[b])
         if fem_ref is not None and tw == 0 and b in fem_ref:
-            fem_clear[name] = bone_clearance(fem_ref[b], arm, names, bone) / fem_clear0
+            fem_clear[name] = joint_clearance(fem_ref[b], arm, names, bone) / fem_clear0
         print(f"  measured {limb['label']}: {name}", flush=True)
     rest_dev = {k: float(np.abs(ref[k][::SUB] - rig.rest_rings).max()) for k in objs}
     still = cor.deform(np.stack([np.eye(4)] * len(names))).reshape(rest.shape)

@@ -121,6 +121,22 @@ def world_vertices(ob):
     return co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
 
 
+def bone_clearance(arm, V, tris, names, samples=21):
+    """Smallest distance from the posed bones `names` of `arm` (an object or its evaluated
+    copy) to the surface of triangles `tris` over vertices V (world space), each bone sampled
+    at `samples` points."""
+    from mathutils.bvhtree import BVHTree
+    tree = BVHTree.FromPolygons([tuple(v) for v in V], [tuple(t) for t in tris], all_triangles=True)
+    mw = arm.matrix_world
+    best = np.inf
+    for n in names:
+        pb = arm.pose.bones[n]
+        h, t = mw @ pb.head, mw @ pb.tail
+        for s in np.linspace(0.0, 1.0, samples):
+            best = min(best, tree.find_nearest(h.lerp(t, s))[3])
+    return best
+
+
 def markdown(header, rows):
     out = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
     out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]

@@ -402,9 +402,10 @@ class Elbow:
         line squeezed against the wall does not loop back over itself in the crease.  Only
         skin within a wall width of its wall moves, along e (so its distance from the plane,
         and the order along the plane's normal, stay as they are)."""
-        e = f["e"][i]
-        if e is None:
-            return
+        k = float(np.sqrt(f["across"][i] @ f["across"][i]))
+        if k < 1e-9:
+            return  # straight: no direction across the bend
+        e = f["across"][i] * (-1.0 / k)
         s = f["sides"][i]
         hit = f["hit"][i].nonzero()[0]
         if not len(hit):
@@ -823,8 +824,7 @@ class Elbow:
         # |R^T R|), for the tests of rigid rows
         stretch = np.sqrt(np.abs(np.matmul(R3.transpose(0, 2, 1), R3)).sum(axis=2).max(axis=1))
         f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade, Mrel=Mrel,
-                 stretch=stretch, e=[None if k < 1e-9 else -a / k for a, k in
-                                     zip(across, np.sqrt((across * across).sum(axis=1)))])
+                 stretch=stretch, across=across)
         target = d["volume"] * vscale
         p = np.zeros(len(jp))
         for i, sl in enumerate(d["segs"]):
