@@ -4,7 +4,7 @@ from types import SimpleNamespace
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from . import adapter, bake, drive, registry, rings, skin as skin_mod
+from . import adapter, bake, compiled, drive, registry, rings, skin as skin_mod
 from .core import forces, patches
 from .errors import InputError
 from .props import FORMULATION_ITEMS, SETTINGS, model_items
@@ -362,6 +362,68 @@ class ODESKIN_OT_remove_pose_shape(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class ODESKIN_OT_compile(bpy.types.Operator):
+    """Fit the live skin, sampled over its joints' pose space, as corrective shape keys with native drivers under an Armature modifier: playback at the Armature modifier's speed, in files that play without odeskin"""
+    bl_idname = "odeskin.compile"
+    bl_label = "Compile ODE Skin"
+    bl_options = {"REGISTER", "UNDO"}
+
+    skin: StringProperty(name="Skin Object", description="Skin to compile (empty: every bound skin in the "
+                                                         "file; the panel passes the active skin)")
+    swing_limit: FloatProperty(name="Swing Limit", default=150.0, min=5.0, max=175.0,
+                               description="Largest bend of each joint the compiled data covers, in degrees "
+                                           "in every swing direction; a pose beyond it holds the shape at the limit")
+    twist_limit: FloatProperty(name="Twist Limit", default=90.0, min=0.0, max=180.0,
+                               description="Largest twist of each joint about its bone the compiled data covers, "
+                                           "in degrees either way (0: twist is not compiled)")
+    use_animation: BoolProperty(name="From Animation", default=False,
+                                description="Take each joint's range from the scene's frames instead "
+                                            "(narrower: a closer fit and fewer shape keys for that motion)")
+    samples: IntProperty(name="Samples", default=0, min=0, soft_max=5000,
+                         description="Poses the live skin is sampled at (0: eight per shape key, at least 200)")
+    swing_step: FloatProperty(name="Swing Step", default=compiled.DEFAULT_SWING_STEP, min=5.0, max=175.0,
+                              description="Degrees of bend between the shapes along each swing direction "
+                                          "(smaller: a closer fit, more shape keys)")
+    directions: IntProperty(name="Directions", default=compiled.DEFAULT_DIRECTIONS, min=1, max=16,
+                            description="Swing directions round each bone that get their own shapes "
+                                        "(1: one shape per bend, for hinges)")
+
+    @classmethod
+    def poll(cls, context):
+        return _scene_in_object_or_pose_mode(cls, context, "to compile")
+
+    def execute(self, context):
+        if self.skin:
+            ob = bpy.data.objects.get(self.skin)
+            if not registry.is_skin(ob):
+                self.report({"ERROR"}, f"odeskin: '{self.skin}' is not an ODE skin")
+                return {"CANCELLED"}
+            skins = [ob]
+        else:
+            skins = registry.all_skins()
+            if not skins:
+                self.report({"ERROR"}, "odeskin: no bound skin to compile")
+                return {"CANCELLED"}
+        step, end = _progress(context)
+        try:
+            res = compiled.compile_skins(context, skins, self.swing_limit, self.twist_limit,
+                                         self.use_animation, self.samples, progress=step,
+                                         swing_step=self.swing_step, directions=self.directions)
+        except InputError as e:
+            for ob in skins:
+                ob.odeskin.status = f"Error: {e}"
+            self.report({"ERROR"}, f"odeskin: {e}")
+            return {"CANCELLED"}
+        finally:
+            end()
+        text = (f"Compiled: {res['keys']} shape keys from {res['samples']} poses in {res['seconds']:.1f} s; "
+                f"fit error RMS {res['rms'] * 1000:.2f} mm, largest {res['max'] * 1000:.2f} mm")
+        for ob in skins:
+            ob.odeskin.status = text
+        self.report({"INFO"}, f"odeskin: {len(skins)} skin(s) {text}")
+        return {"FINISHED"}
+
+
 def _preset_items(self, context):
     from .props import STIFFNESS_PRESETS
     return [(k, v[0], v[1]) for k, v in STIFFNESS_PRESETS.items()]
@@ -389,5 +451,5 @@ class ODESKIN_OT_stiffness_preset(bpy.types.Operator):
 
 classes = (ODESKIN_OT_rings_from_mesh, ODESKIN_OT_bind, ODESKIN_OT_unbind, ODESKIN_OT_rebuild, ODESKIN_OT_bake,
            ODESKIN_OT_add_pose_shape, ODESKIN_OT_drive_mesh, ODESKIN_OT_remove_pose_shape,
-           ODESKIN_OT_stiffness_preset)
+           ODESKIN_OT_stiffness_preset, ODESKIN_OT_compile)
 register, unregister = bpy.utils.register_classes_factory(classes)

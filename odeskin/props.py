@@ -75,6 +75,18 @@ def _live_update(self, context):
     live.evaluate_safely(self.id_data, context.evaluated_depsgraph_get())
 
 
+def _playback_update(self, context):
+    from . import compiled
+    compiled.playback_update(self)
+
+
+PLAYBACK_ITEMS = [
+    ("LIVE", "Live", "Solve the ODE skin every frame (authoring; the reference the compiled data matches)"),
+    ("COMPILED", "Compiled", "Play the compiled corrective shape keys under an Armature modifier: "
+                             "native Blender data, no Python per frame, plays without odeskin"),
+]
+
+
 class ODESKIN_PG_pose_shape(bpy.types.PropertyGroup):
     """One more sculpted pose of the Several Poses model."""
     curve: PointerProperty(type=bpy.types.Object, poll=_is_curve, name="Pose Shape Curves",
@@ -177,6 +189,9 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
         description="Draw the sculpting forces as arrows along the curves in the viewport, and "
                     "write their magnitude to the skin's 'odeskin_force' colour attribute (blue: "
                     "none, red: the largest) for any render engine")
+    playback: EnumProperty(items=PLAYBACK_ITEMS, name="Playback", default="LIVE", update=_playback_update,
+                           description="Live: the ODE solve every frame. Compiled: the corrective shape keys "
+                                       "Compile made, played natively (Compile first)")
     # state written by the add-on
     is_bound: BoolProperty(name="Bound", default=False, options={"HIDDEN"},
                            description="This object is a skin made by odeskin")

@@ -60,7 +60,8 @@ def object_count() -> int:
 def _list(scene):
     objects = bpy.data.objects
     if _index["count"] < 0:
-        _index["skins"] = tuple(o for o in objects if o.library is None and is_skin(o))
+        _index["skins"] = tuple(o for o in objects if o.library is None and is_skin(o)
+                                and o.odeskin.playback != "COMPILED")  # compiled: nothing per frame
         _index["count"] = len(objects)
         _index["scenes"] = {}
     key = scene.as_pointer()
@@ -89,8 +90,13 @@ def skins_in(scene, in_frame: bool = False):
             forget_skins()
         found = _list(scene)
         try:
-            if all(is_skin(o) for o in found):
+            if all(is_skin(o) and o.odeskin.playback != "COMPILED" for o in found):
                 return list(found)
         except ReferenceError:  # a listed skin was deleted
             pass
-    return [o for o in _alive(found) if is_skin(o)]
+    return [o for o in _alive(found) if is_skin(o) and o.odeskin.playback != "COMPILED"]
+
+
+def all_skins():
+    """Every bound local skin of the file, compiled ones too (a walk over the objects)."""
+    return [o for o in bpy.data.objects if o.library is None and is_skin(o)]

@@ -94,6 +94,24 @@ def frame_path_text(ob, scene) -> str:
     return f"Per frame: after the frame's evaluation ({why})"
 
 
+def _playback_ui(layout, ob):
+    from . import compiled
+    box = layout.box()
+    box.row().prop(ob.odeskin, "playback", expand=True)
+    rec = compiled.info(ob)
+    if rec is None:
+        box.label(text="Not compiled: live solve every frame", icon="INFO")
+        box.operator("odeskin.compile", icon="SHAPEKEY_DATA").skin = ob.name
+        return
+    if compiled.is_stale(ob):
+        box.label(text="Compiled data is stale (settings, pose shapes or rings changed)", icon="ERROR")
+        box.operator("odeskin.compile", text="Recompile", icon="FILE_REFRESH").skin = ob.name
+    else:
+        box.label(text=f"Compiled on '{rec.get('target')}': {rec.get('keys')} keys, fit RMS "
+                       f"{rec.get('rms', 0) * 1000:.2f} mm", icon="CHECKMARK")
+        box.operator("odeskin.compile", text="Recompile", icon="SHAPEKEY_DATA").skin = ob.name
+
+
 class VIEW3D_PT_odeskin(bpy.types.Panel):
     bl_label = "ODE Skin"
     bl_idname = "VIEW3D_PT_odeskin"
@@ -122,6 +140,7 @@ class VIEW3D_PT_odeskin(bpy.types.Panel):
             row.operator("odeskin.add_pose_shape", icon="SCULPTMODE_HLT")
             row.operator("odeskin.bake", icon="SHAPEKEY_DATA")
             layout.operator("odeskin.drive_mesh", icon="MOD_MESHDEFORM")
+            _playback_ui(layout, ob)
         else:
             s = context.scene.odeskin
             layout.label(text="New skin")
