@@ -196,10 +196,10 @@ def _set_local(arm, child_names, R):
 
 
 # ----------------------------------------------------------------- ranges
-ANIMATION_ROOM = 1.1  # the range taken from an animation, with 10 % room past its extremes
 ANIMATION_STEP = np.radians(20.0)  # ring spacing in a range taken from an animation
 HINGE_SPREAD = np.radians(15.0)  # swing directions this close to the main one: a hinge, one direction
-STILL = np.radians(2.0)  # a joint that swings (or twists) less than this in the animation: not compiled
+STILL = np.radians(2.0)  # a joint that swings less than this in the animation: no swing keys
+STILL_TWIST = np.radians(5.0)  # twists smaller than this (a bend axis a little off the bone's X) are not compiled
 
 
 def animation_channels(context, arm, child_names) -> np.ndarray:
@@ -219,18 +219,19 @@ def animation_channels(context, arm, child_names) -> np.ndarray:
 
 def animation_range(ch: np.ndarray, base: cc.Basis) -> list:
     """Per joint the basis for the range its animation reaches (channels (F, J, 4)): swing and
-    twist to 10 % past their extremes in 20-degree rings, one swing direction for a hinge (every
-    bent frame within 15 degrees of the main direction), none for a joint that does not move."""
+    twist to their extremes (the last ring on the largest bend, so a held pose uses one key),
+    rings at most 20 degrees apart, one swing direction for a hinge (every bent frame within
+    15 degrees of the main direction), none for a joint that does not move."""
     out = []
     for j in range(ch.shape[1]):
         c = ch[:, j]
         w, t = c[:, 3], c[:, 2]
-        bends, twists = w.max() > STILL, np.abs(t).max() > STILL
+        bends, twists = w.max() > STILL, np.abs(t).max() > STILL_TWIST
         if not bends and not twists:
             out.append(None)
             continue
-        swing = float(np.clip(ANIMATION_ROOM * w.max(), STILL, base.swing_limit))
-        twist = float(min(ANIMATION_ROOM * np.abs(t).max(), base.twist_limit)) if twists else 0.0
+        swing = float(np.clip(w.max(), STILL, base.swing_limit))
+        twist = float(min(np.abs(t).max(), base.twist_limit)) if twists else 0.0
         phase, dirs = 0.0, base.directions
         if bends:
             phi = np.arctan2(np.sin(0.5 * c[:, 1]), np.sin(0.5 * c[:, 0]))
@@ -305,6 +306,7 @@ DEFAULT_DIRECTIONS = 8       # swing directions round the bone, 45 degrees apart
 # eight a key over-fit them (bench limb, held-out RMS 9.5 mm at two a key, 4.8 mm at eight)
 SAMPLES_PER_KEY = 8
 SAMPLES_MIN = 200
+CHECK_POSES = 12  # sampled poses kept on the skin with their fit error
 
 
 def compile_skins(context, skins, swing_limit=150.0, twist_limit=90.0, use_animation=False,
@@ -378,7 +380,9 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     R[0] = np.eye(3)
     saved = _save_pose(arm)
     frame = context.scene.frame_current
+    was_compiled = [sk for sk in t.skins if sk.odeskin.playback == "COMPILED"]
     _set_live(t, live_on=True)  # sample the live solve
+    ok = False
     was_busy = handlers._busy
     handlers._busy = True  # this loop evaluates the skins itself
     try:
@@ -415,7 +419,11 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
             Ls[i], Ms[i] = cc.lbs(rest, W, _motions(arm_eval, names, obj.matrix_world))
             if i % 10 == 0:
                 say(0.8 * i / n, f"'{obj.name}': pose {i + 1} of {n}")
+        ok = True
     finally:
+        if not ok:  # as it was: the skins compiled before stay compiled
+            for sk in was_compiled:
+                _switch(sk, obj, False)
         handlers._busy = was_busy
         _restore_pose(arm, saved)
         context.scene.frame_set(frame)
@@ -439,10 +447,15 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     keep = np.abs(B).max(axis=(1, 2)) > 1e-6 * max(size, 1e-9)
     say(0.9, f"'{obj.name}': writing {int(keep.sum())} shape keys")
     _write(context, t, arm, rest, W, names, B, keep)
+    # a few of the sampled poses, with what the fit left at each: the compiled skin is the live
+    # one there to that error (a check anyone can repeat: tests/blender/test_compiled.py)
+    checks = np.linspace(0, n - 1, min(n, CHECK_POSES)).round().astype(int)
     for skin in t.skins:
         skin[DATA_KEY] = {"target": obj.name, "signature": signature(skin), "keys": int(keep.sum()),
                           "rms": float(np.sqrt((err ** 2).mean())), "max": float(err.max()),
-                          "samples": n}
+                          "samples": n, "bones": "\n".join(children),
+                          "check_poses": R[checks].astype(np.float64).reshape(-1),
+                          "check_errors": err[checks].max(axis=1).astype(np.float64)}
     for skin in t.skins:
         set_playback(skin, "COMPILED")
     return {"keys": int(keep.sum()), "rms": float(np.sqrt((err ** 2).mean())), "max": float(err.max()),

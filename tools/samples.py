@@ -517,6 +517,11 @@ def human():
     label_frames(scene, [(1, "(a) rest"), (26, "(b) elbow 140, knee 120, fist"),
                          (27, "(c) leg"), (28, "(d) hand"), (30, "(e) arm")])
     scene.frame_set(1)
+    # shipped compiled: the live skins fitted as the body's corrective shape keys over the
+    # range the animation reaches, so the file plays at native speed and without odeskin
+    res = bpy.ops.odeskin.compile(use_animation=True)
+    assert res == {"FINISHED"}, res
+    scene.frame_set(1)
     return scene
 
 

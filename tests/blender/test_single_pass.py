@@ -44,6 +44,8 @@ def test_samples_scrub_the_same_with_one_evaluation_per_frame(any_file_size, nam
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
     scene = bpy.context.scene
     skins = _skins(scene)
+    for s in skins:  # the live path (human.blend ships compiled)
+        s.odeskin.playback = "LIVE"
     frames = list(range(scene.frame_start, scene.frame_end + 1)) + [scene.frame_start + 3, scene.frame_end]
     written = []
     write_ahead = live.write_ahead
