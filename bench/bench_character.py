@@ -37,6 +37,9 @@ def open_human():
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
     enable_addon()
     scene = bpy.context.scene
+    from odeskin import compiled
+    for s in skins(scene):  # the live solve alone (the sample ships compiled: bench_compiled measures that)
+        compiled.uncompile(s)
     return scene, bpy.data.objects["Human"], bpy.data.objects["HumanRig"]
 
 

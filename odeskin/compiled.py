@@ -328,7 +328,8 @@ def compile_skins(context, skins, swing_limit=150.0, twist_limit=90.0, use_anima
     sl, tl = np.radians(swing_limit), np.radians(twist_limit)
     base = cc.Basis(sl, min(np.radians(swing_step), sl), int(directions), 0.0, tl, max(tl, 1e-3))
     summary = {"keys": 0, "rms": 0.0, "max": 0.0, "samples": 0, "targets": len(targets)}
-    sq, count = 0.0, 0
+    sq = sqv = sql = 0.0
+    count = 0
     for ti, t in enumerate(targets):
         arms = {s.odeskin.armature.name for s in t.skins}
         if len(arms) != 1:
@@ -358,8 +359,12 @@ def compile_skins(context, skins, swing_limit=150.0, twist_limit=90.0, use_anima
         summary["samples"] += res["samples"]
         summary["max"] = max(summary["max"], res["max"])
         sq += res["rms"] ** 2 * res["n"]
+        sqv += res["validation_rms"] ** 2 * res["n"]
+        sql += res["lbs_rms"] ** 2 * res["n"]
         count += res["n"]
     summary["rms"] = float(np.sqrt(sq / max(count, 1)))
+    summary["validation_rms"] = float(np.sqrt(sqv / max(count, 1)))
+    summary["lbs_rms"] = float(np.sqrt(sql / max(count, 1)))
     summary["seconds"] = time.perf_counter() - t0
     return summary
 
@@ -433,8 +438,10 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     Wk = np.concatenate([b.weights(chans[:, j]) for j, b in enumerate(t.bases)], axis=1)
     say(0.85, f"'{obj.name}': fitting {Wk.shape[1]} shapes to {n} poses")
     B = np.zeros((Wk.shape[1], len(rest), 3))
+    ridge, valid, plain = 0.0, 0.0, 0.0
     if len(moved):
-        B[:, moved] = cc.fit(Wk, deltas[:, moved])
+        B[:, moved], ridge, valid, plain = cc.fit_validated(Wk, deltas[:, moved], Ms[:, moved],
+                                                            (P - Ls)[:, moved], seed=seed)
     # what the fit leaves, in posed space (M times the rest-space residual)
     resid = np.einsum("nvij,nvj->nvi", Ms, deltas - np.einsum("nk,kvi->nvi", Wk, B))
     err = np.linalg.norm(resid, axis=2)
@@ -454,12 +461,13 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
         skin[DATA_KEY] = {"target": obj.name, "signature": signature(skin), "keys": int(keep.sum()),
                           "rms": float(np.sqrt((err ** 2).mean())), "max": float(err.max()),
                           "samples": n, "bones": "\n".join(children),
+                          "validation_rms": valid, "lbs_rms": plain,
                           "check_poses": R[checks].astype(np.float64).reshape(-1),
                           "check_errors": err[checks].max(axis=1).astype(np.float64)}
     for skin in t.skins:
         set_playback(skin, "COMPILED")
     return {"keys": int(keep.sum()), "rms": float(np.sqrt((err ** 2).mean())), "max": float(err.max()),
-            "samples": n, "n": err.size}
+            "samples": n, "n": err.size, "ridge": ridge, "validation_rms": valid, "lbs_rms": plain}
 
 
 def _driven_region(obj, skins) -> np.ndarray:

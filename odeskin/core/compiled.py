@@ -226,14 +226,24 @@ def lbs(rest: np.ndarray, weights: np.ndarray, motions: np.ndarray):
     return posed, A[:, :, :3]
 
 
-def rest_delta(P: np.ndarray, L: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """delta = M^-1 (P - L) per point (math note section 7), (..., V, 3)."""
-    return np.linalg.solve(M, (P - L)[..., None])[..., 0]
+def rest_delta(P: np.ndarray, L: np.ndarray, M: np.ndarray, damping: float = 0.0) -> np.ndarray:
+    """delta = M^-1 (P - L) per point (math note section 7), (..., V, 3).
+
+    With `damping` d > 0, the damped least-squares inverse (M^T M + d^2 I)^-1 M^T: where linear
+    blending collapses a point (M near singular: bones blended across a large turn), no rest-
+    space shape can move it far, and the plain inverse asks for shapes metres long that the fit
+    cannot keep from leaking into other poses; the damped one leaves such points short instead.
+    """
+    r = (P - L)[..., None]
+    if damping <= 0:
+        return np.linalg.solve(M, r)[..., 0]
+    Mt = np.swapaxes(M, -1, -2)
+    return np.linalg.solve(Mt @ M + damping ** 2 * np.eye(3), Mt @ r)[..., 0]
 
 
 def fit(W: np.ndarray, deltas: np.ndarray, ridge: float = 1e-6) -> np.ndarray:
     """Least squares shapes B (K, V, 3) with W B ~ deltas, W (N, K) the keys' weights at the
-    samples and deltas (N, V, 3); a small ridge (relative to W's scale) keeps keys no sample
+    samples and deltas (N, V, 3); the ridge (relative to W's scale) keeps keys no sample
     reaches at zero rather than undetermined."""
     N, K = W.shape
     D = deltas.reshape(N, -1)
@@ -241,6 +251,38 @@ def fit(W: np.ndarray, deltas: np.ndarray, ridge: float = 1e-6) -> np.ndarray:
     lam = ridge * max(float(np.trace(G)) / max(K, 1), 1e-12)
     B = np.linalg.solve(G + lam * np.eye(K), W.T @ D)
     return B.reshape(K, *deltas.shape[1:])
+
+
+RIDGES = (1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0, 3.0, 10.0)
+
+
+def fit_validated(W, deltas, M, R, holdout: float = 0.2, seed: int = 0):
+    """fit() with the ridge chosen on poses it did not fit: a share `holdout` of the samples is
+    kept back, each ridge of RIDGES fitted on the rest and scored by the posed-space RMS it
+    leaves on the kept poses (M: the points' linear blend parts (N, V, 3, 3), R: their
+    residuals P - L (N, V, 3)); no shapes at all is a candidate too, so a pose space the basis
+    cannot follow is left to linear blending rather than made worse.  Returns (B, ridge,
+    validation RMS, the same with no shapes); B is refitted on every sample."""
+    N, K = W.shape
+    rng = np.random.default_rng(seed)
+    kept = np.zeros(N, bool)
+    kept[rng.choice(np.arange(1, N), max(1, int(holdout * N)), replace=False)] = True
+    fitw = ~kept
+    Gf = W[fitw].T @ W[fitw]
+    Rf = W[fitw].T @ deltas[fitw].reshape(fitw.sum(), -1)
+    scale = max(float(np.trace(Gf)) / max(K, 1), 1e-12)
+    Wk, Mk, Rk = W[kept], M[kept], R[kept]
+    none = float(np.sqrt(np.mean(np.sum(Rk ** 2, axis=-1))))
+    best = (np.inf, None)
+    for r in RIDGES:
+        B = np.linalg.solve(Gf + r * scale * np.eye(K), Rf).reshape(K, *deltas.shape[1:])
+        e = Rk - np.einsum("nvij,nvj->nvi", Mk, np.einsum("nk,kvi->nvi", Wk, B))
+        rms = float(np.sqrt(np.mean(np.sum(e ** 2, axis=-1))))
+        if rms < best[0]:
+            best = (rms, r)
+    if best[0] >= none:
+        return np.zeros((K,) + deltas.shape[1:]), np.inf, none, none
+    return fit(W, deltas, best[1]), best[1], best[0], none
 
 
 def sample_poses(n: int, n_joints: int, swing_limit: float, twist_limit: float, seed: int = 0,

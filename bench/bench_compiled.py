@@ -1,0 +1,341 @@
+"""Compiled playback (odeskin.compile): the live skin fitted as corrective shape keys with
+simple-expression drivers under an Armature modifier, measured in one process against the live
+solve and Blender's own deformers.
+
+    python bench/bench_compiled.py
+
+1. The human sample's frame (sample_blends/human.blend, its 30 frames, as shipped: compiled over
+   its animation's range): odeskin live (7 rigs solved per frame), odeskin compiled, the
+   Armature modifier alone (a copy of the body without shape keys or Surface Deforms) and the
+   Armature modifier with Corrective Smooth; the rows take turns, best and median of 5 rounds.
+2. The 8,256-vertex bench limb (17 rings x 64 points, Resolution 8), compiled with the defaults
+   (every swing direction to 150 degrees, twist +-90), against the same mesh under its
+   Armature modifier alone (linear blending with the weights compile derives from the patches),
+   animated through a tilted bend with twist; in turn.
+3. Compiled against live at held-out poses: seeded draws never sampled, every joint of a rig at
+   once, swing direction uniform, swing 0-140 degrees, twist uniform in +-90.  Each rig of the
+   human (arm, leg, middle finger) compiled alone with the defaults, and the bench limb: RMS and
+   largest vertex distance over the driven region (millimetres), the Armature modifier alone in
+   the same poses for scale, crossing face pairs of the region (compiled / live), and the
+   body's volume change from rest (compiled / live, % of the limb region's swept volume).
+   Also the shipped compile at the animation's own frames.
+4. What compiling costs: time, shape keys, and how much larger the (compressed) .blend gets.
+"""
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from common import (ROOT, bpy, enable_addon, fresh, limbs, make_armature, make_curve, markdown,
+                    run_main)
+from bench_character import closed_volume, crossings
+from mathutils import Quaternion
+
+from odeskin import compiled, live
+from odeskin.core import compiled as cc
+
+ROUNDS = 5
+HELD_OUT = 20
+RIGS = {"arm": "Human.Arm.rings.skin", "leg": "Human.Leg.rings.skin", "finger 3": "Human.Finger3.rings.skin"}
+
+
+def time_frames(scene, frames, repeat=2):
+    best = np.inf
+    for _ in range(repeat):
+        scene.frame_set(frames[-1])
+        t0 = time.perf_counter()
+        for f in frames:
+            scene.frame_set(f)
+        best = min(best, (time.perf_counter() - t0) / len(frames))
+    return best * 1000
+
+
+def take_turns(scene, frames, rows):
+    """rows: name -> set-up function; each round runs every row once, in turn."""
+    got = {n: [] for n in rows}
+    for _ in range(ROUNDS):
+        for name, setup in rows.items():
+            setup()
+            got[name].append(time_frames(scene, frames))
+    return {n: (min(v), float(np.median(v))) for n, v in got.items()}
+
+
+def body_co(ob, idx=None):
+    dg = bpy.context.evaluated_depsgraph_get()
+    e = ob.evaluated_get(dg)
+    me = e.to_mesh()
+    co = np.empty(len(me.vertices) * 3)
+    me.vertices.foreach_get("co", co)
+    e.to_mesh_clear()
+    co = co.reshape(-1, 3)
+    return co if idx is None else co[idx]
+
+
+def triangles(ob):
+    me = ob.data
+    me.calc_loop_triangles()
+    t = np.empty(len(me.loop_triangles) * 3, dtype=np.int64)
+    me.loop_triangles.foreach_get("vertices", t)
+    return t.reshape(-1, 3)
+
+
+def blend_size(path):
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), compress=True, copy=True)
+    return path.stat().st_size / 1e6
+
+
+# ---------------------------------------------------------------- 1. the human's frame
+def human_frame():
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    enable_addon()
+    scene = bpy.context.scene
+    body = bpy.data.objects["Human"]
+    rigs = [o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound]
+    plain = body.copy()
+    plain.data = body.data.copy()
+    plain.name = "Human.plain"
+    scene.collection.objects.link(plain)
+    plain.shape_key_clear()
+    for m in list(plain.modifiers):
+        if m.type == "SURFACE_DEFORM":
+            plain.modifiers.remove(m)
+    smooth = plain.copy()
+    smooth.name = "Human.smooth"
+    scene.collection.objects.link(smooth)
+    cs = smooth.modifiers.new("CorrectiveSmooth", "CORRECTIVE_SMOOTH")
+    cs.rest_source = "ORCO"
+    frames = list(range(scene.frame_start, scene.frame_end + 1))
+
+    def show(which, playback=None):
+        def setup():
+            for ob in (body, plain, smooth):
+                ob.hide_viewport = ob is not which
+            if playback is not None:
+                for s in rigs:
+                    s.odeskin.playback = playback
+            bpy.context.view_layer.update()
+        return setup
+    rows = {"odeskin live (7 rigs solved a frame)": show(body, "LIVE"),
+            "odeskin compiled (as shipped)": show(body, "COMPILED"),
+            "Armature modifier alone": show(plain),
+            "Armature + Corrective Smooth": show(smooth)}
+    res = take_turns(scene, frames, rows)
+    base = res["Armature modifier alone"]
+    keys = len(body.data.shape_keys.key_blocks) - 1
+    nz = []
+    show(body, "COMPILED")()
+    for f in frames:
+        scene.frame_set(f)
+        nz.append(sum(1 for kb in body.data.shape_keys.key_blocks[1:] if kb.value != 0 and not kb.mute))
+    table = [[n, f"{b:.3f}", f"{m:.3f}", f"{b / base[0]:.2f}x", f"{m / base[1]:.2f}x"] for n, (b, m) in res.items()]
+    out = [f"### The human sample's frame ({len(body.data.vertices):,} vertices, {len(frames)} frames, "
+           f"{ROUNDS} rounds in turn)", "",
+           markdown(["deformer", "best ms", "median ms", "best / Armature alone", "median / Armature alone"], table),
+           "", f"The compiled body has {keys} shape keys; {min(nz)}-{max(nz)} of them are not zero in a frame "
+               f"(mean {np.mean(nz):.1f}).", ""]
+    return out
+
+
+# ---------------------------------------------------------------- 2. the bench limb's frame
+def bench_limb():
+    scene = fresh()
+    arm, names = make_armature([1.0, 1.0])
+    rings, *_ = limbs.tube([1.0, 1.0], n_rings=17, n_points=64, radius=0.15, bulge=0.3)
+    curve = make_curve(rings)
+    assert bpy.ops.odeskin.bind(armature=arm.name, root_bone=names[0], curve=curve.name, subdivisions=8) == {"FINISHED"}
+    skin = bpy.data.objects[curve.name + ".skin"]
+    return scene, arm, names, skin
+
+
+def limb_frame():
+    scene, arm, names, skin = bench_limb()
+    pb = arm.pose.bones[names[1]]
+    pb.rotation_mode = "QUATERNION"
+    for f, (d, s, t) in ((1, (0, 0, 0)), (15, (0.5, 1.2, 0.4)), (30, (0.5, 2.1, 0.8))):
+        pb.rotation_quaternion = cc.quaternions(cc.from_swing_twist(d, s, t))
+        pb.keyframe_insert("rotation_quaternion", frame=f)
+    scene.frame_start, scene.frame_end = 1, 30
+    scene.frame_set(1)
+    t0 = time.perf_counter()
+    assert bpy.ops.odeskin.compile(skin=skin.name) == {"FINISHED"}
+    t_compile = time.perf_counter() - t0
+    lbs = skin.copy()
+    lbs.data = skin.data.copy()
+    lbs.name = "Limb.LBS"
+    scene.collection.objects.link(lbs)
+    lbs.shape_key_clear()
+    lbs.odeskin.is_bound = False
+    frames = list(range(1, 31))
+
+    def show(which):
+        def setup():
+            for ob in (skin, lbs):
+                ob.hide_viewport = ob is not which
+            bpy.context.view_layer.update()
+        return setup
+    res = take_turns(scene, frames, {"odeskin compiled": show(skin), "LBS (Armature modifier alone)": show(lbs)})
+    base = res["LBS (Armature modifier alone)"]
+    keys = len(skin.data.shape_keys.key_blocks) - 1
+    table = [[n, f"{b:.3f}", f"{m:.3f}", f"{b / base[0]:.2f}x", f"{m / base[1]:.2f}x"] for n, (b, m) in res.items()]
+    return [f"### The bench limb's frame ({len(skin.data.vertices):,} vertices, compiled with the defaults: "
+            f"{keys} shape keys, compiled in {t_compile:.1f} s)", "",
+            markdown(["deformer", "best ms", "median ms", "best / LBS", "median / LBS"], table), ""]
+
+
+# ---------------------------------------------------------------- 3. held-out poses
+def held_out_rows(scene, arm, skin, body, bones, region, tris, seed):
+    """RMS / largest distance compiled-live and LBS-live (m), crossings and volume changes."""
+    keys = [kb for kb in body.data.shape_keys.key_blocks if kb.name.startswith(f"{compiled.KEY_PREFIX}{skin.name}:")]
+    R = cc.sample_poses(HELD_OUT, len(bones), np.radians(140), np.radians(90), seed=seed)
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "QUATERNION"
+        pb.rotation_quaternion = (1, 0, 0, 0)
+    skin.odeskin.playback = "COMPILED"
+    bpy.context.view_layer.update()
+    vol_rest = closed_volume(body_co(body), tris)
+    e_c, e_l, x_c, x_l, v_c, v_l = [], [], [], [], [], []
+    rtris = tris[np.all(np.isin(tris, region), axis=1)]
+    for Ri in R:
+        for n, r in zip(bones, Ri):
+            arm.pose.bones[n].rotation_quaternion = cc.quaternions(r)
+        skin.odeskin.playback = "LIVE"
+        bpy.context.view_layer.update()
+        live.evaluate(skin, bpy.context.evaluated_depsgraph_get())
+        bpy.context.view_layer.update()
+        P = body_co(body)
+        skin.odeskin.playback = "COMPILED"
+        bpy.context.view_layer.update()
+        C = body_co(body)
+        for kb in keys:
+            kb.mute = True
+        bpy.context.view_layer.update()
+        L = body_co(body)
+        for kb in keys:
+            kb.mute = False
+        e_c.append(np.linalg.norm(C[region] - P[region], axis=1))
+        e_l.append(np.linalg.norm(L[region] - P[region], axis=1))
+        x_c.append(crossings(C, rtris))
+        x_l.append(crossings(P, rtris))
+        v_c.append(closed_volume(C, tris) - vol_rest)
+        v_l.append(closed_volume(P, tris) - vol_rest)
+    e_c, e_l = np.array(e_c), np.array(e_l)
+    return (np.sqrt((e_c ** 2).mean()), e_c.max(), np.sqrt((e_l ** 2).mean()), e_l.max(),
+            int(np.sum(np.array(x_c) > 0)), int(np.sum(np.array(x_l) > 0)), int(np.sum((np.array(x_c) > 0) & (np.array(x_l) == 0))),
+            np.abs(np.array(v_c) - np.array(v_l)).max(), np.abs(v_l).max())
+
+
+def held_out():
+    rows = []
+    costs = []
+    for label, name in RIGS.items():
+        bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+        enable_addon()
+        scene = bpy.context.scene
+        for s in [o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound]:
+            compiled.uncompile(s)
+        body = bpy.data.objects["Human"]
+        skin = bpy.data.objects[name]
+        arm = skin.odeskin.armature
+        with tempfile.TemporaryDirectory() as d:
+            before = blend_size(Path(d) / "a.blend")
+            t0 = time.perf_counter()
+            res = compiled.compile_skins(bpy.context, [skin])
+            t = time.perf_counter() - t0
+            after = blend_size(Path(d) / "b.blend")
+        costs.append([f"{label} alone, default range", f"{t:.1f}", res["keys"], res["samples"], f"{after - before:+.1f}"])
+        chain = [n for n in skin.odeskin.bound_chain.split("\n") if n]
+        region = compiled._driven_region(body, [skin])
+        tris = triangles(body)
+        r = held_out_rows(scene, arm, skin, body, chain[1:], region, tris, seed=4242)
+        rows.append([f"human {label}", f"{1000 * r[0]:.2f}", f"{1000 * r[1]:.1f}", f"{1000 * r[2]:.2f}", f"{1000 * r[3]:.1f}",
+                     f"{r[4]} / {r[5]} ({r[6]})", f"{1e6 * r[7]:.1f} ({1e6 * r[8]:.1f})"])
+    # the bench limb: the skin itself is the driven mesh
+    scene, arm, names, skin = bench_limb()
+    t0 = time.perf_counter()
+    res = compiled.compile_skins(bpy.context, [skin])
+    costs.append(["bench limb, default range", f"{time.perf_counter() - t0:.1f}", res["keys"], res["samples"], ""])
+    keys = [kb for kb in skin.data.shape_keys.key_blocks if kb.name.startswith(compiled.KEY_PREFIX)]
+    tris = triangles(skin)
+    e_c, e_l, x_c, x_l = [], [], [], []
+    for Ri in cc.sample_poses(HELD_OUT, 1, np.radians(140), np.radians(90), seed=4242):
+        arm.pose.bones[names[1]].rotation_mode = "QUATERNION"
+        arm.pose.bones[names[1]].rotation_quaternion = cc.quaternions(Ri[0])
+        skin.odeskin.playback = "LIVE"
+        bpy.context.view_layer.update()
+        P = body_co(skin)
+        skin.odeskin.playback = "COMPILED"
+        bpy.context.view_layer.update()
+        C = body_co(skin)
+        for kb in keys:
+            kb.mute = True
+        bpy.context.view_layer.update()
+        L = body_co(skin)
+        for kb in keys:
+            kb.mute = False
+        e_c.append(np.linalg.norm(C - P, axis=1))
+        e_l.append(np.linalg.norm(L - P, axis=1))
+        x_c.append(crossings(C, tris))
+        x_l.append(crossings(P, tris))
+    e_c, e_l = np.array(e_c), np.array(e_l)
+    xc, xl = np.array(x_c) > 0, np.array(x_l) > 0
+    rows.append(["bench limb (radius 150 mm)", f"{1000 * np.sqrt((e_c ** 2).mean()):.2f}", f"{1000 * e_c.max():.1f}",
+                 f"{1000 * np.sqrt((e_l ** 2).mean()):.2f}", f"{1000 * e_l.max():.1f}",
+                 f"{xc.sum()} / {xl.sum()} ({(xc & ~xl).sum()})", "-"])
+    return rows, costs
+
+
+def shipped():
+    """The sample as shipped, at its own frames, against its live skins; and what compiling it cost."""
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    enable_addon()
+    scene = bpy.context.scene
+    body = bpy.data.objects["Human"]
+    rigs = [o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound]
+    region = compiled._driven_region(body, rigs)
+    errs = []
+    for f in range(scene.frame_start, scene.frame_end + 1):
+        for s in rigs:
+            s.odeskin.playback = "LIVE"
+        scene.frame_set(f)
+        P = body_co(body, region)
+        for s in rigs:
+            s.odeskin.playback = "COMPILED"
+        scene.frame_set(f)
+        errs.append(np.linalg.norm(body_co(body, region) - P, axis=1))
+    e = np.array(errs)
+    for s in rigs:
+        compiled.uncompile(s)
+    with tempfile.TemporaryDirectory() as d:
+        before = blend_size(Path(d) / "a.blend")
+        t0 = time.perf_counter()
+        res = compiled.compile_skins(bpy.context, rigs, use_animation=True)
+        t = time.perf_counter() - t0
+        after = blend_size(Path(d) / "b.blend")
+    row = ["human sample at its 30 frames (compiled From Animation, as shipped)",
+           f"{1000 * np.sqrt((e ** 2).mean()):.2f}", f"{1000 * e.max():.1f}", "", "", "", ""]
+    cost = ["human, 7 rigs From Animation (as shipped)", f"{t:.1f}", res["keys"], res["samples"], f"{after - before:+.1f}"]
+    return row, cost
+
+
+def main(argv=None):
+    out = ["## Compiled playback", ""]
+    out += human_frame()
+    out += limb_frame()
+    rows, costs = held_out()
+    row, cost = shipped()
+    out += [f"### Compiled against live at {HELD_OUT} held-out poses (seed 4242; swing 0-140 degrees in any "
+            "direction, twist +-90, every joint of the rig at once)", "",
+            markdown(["rig", "compiled RMS mm", "compiled largest mm", "Armature alone RMS mm",
+                      "Armature alone largest mm", "poses with crossings: compiled / live (compiled only)",
+                      "body volume: compiled - live, largest cm3 (live change from rest)"], rows + [row]), "",
+            "### What compiling costs", "",
+            markdown(["compile", "seconds", "shape keys", "poses sampled", ".blend MB larger (compressed)"],
+                     [cost] + costs), ""]
+    print("\n".join(out))
+
+
+if __name__ == "__main__":
+    run_main(main)
