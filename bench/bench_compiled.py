@@ -23,6 +23,7 @@ solve and Blender's own deformers.
 """
 from __future__ import annotations
 
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -134,8 +135,8 @@ def human_frame():
     out = [f"### The human sample's frame ({len(body.data.vertices):,} vertices, {len(frames)} frames, "
            f"{ROUNDS} rounds in turn)", "",
            markdown(["deformer", "best ms", "median ms", "best / Armature alone", "median / Armature alone"], table),
-           "", f"The compiled body has {keys} shape keys; {min(nz)}-{max(nz)} of them are not zero in a frame "
-               f"(mean {np.mean(nz):.1f}).", ""]
+           "", markdown(["compiled body's shape keys", "not zero in a frame: fewest", "most", "mean"],
+                        [[keys, min(nz), max(nz), f"{np.mean(nz):.1f}"]]), ""]
     return out
 
 
@@ -320,8 +321,71 @@ def shipped():
     return row, cost
 
 
+def pictures():
+    """docs/compiled_human.png: the sample at its frame 24 (elbow 140, knee 120, a fist), the
+    elbow and the knee each as compiled (as shipped), live and with the Armature modifier alone,
+    the bones drawn inside the see-through body."""
+    import render_samples as rs
+    from mathutils import Vector
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    enable_addon()
+    scene = bpy.context.scene
+    body = bpy.data.objects["Human"]
+    arm = bpy.data.objects["HumanRig"]
+    rigs = [o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound]
+    for m in scene.timeline_markers:
+        m.camera = None
+    r = scene.render
+    r.resolution_x = r.resolution_y = 360
+    r.use_stamp = True
+    frame = 24
+    panels = []
+
+    def deformer(name):
+        for s in rigs:
+            s.odeskin.playback = "LIVE" if name == "live" else "COMPILED"
+        if name == "Armature alone":
+            for s in rigs:
+                s.odeskin.playback = "LIVE"
+            for m in body.modifiers:
+                if m.type == "SURFACE_DEFORM":
+                    m.show_viewport = m.show_render = False
+        scene.frame_set(frame)
+    from bench_character import bend
+    flex = bend(arm, "upperarm02.L", "lowerarm01.L", (0, -1, 0))[0]
+    flex = flex if flex.x > 0 else -flex  # from outside the body, along the elbow's axis
+    rows = []
+    for case, bone, back, scale in (("elbow 140", "lowerarm01.L", flex, 0.55),
+                                    ("knee 120", "lowerleg01.L", Vector((1.0, 0.2, 0.0)), 0.9)):
+        scene.frame_set(frame)
+        target = arm.matrix_world @ arm.pose.bones[bone].head
+        if case.startswith("elbow"):  # the elbow with the forearm and hand folded onto the arm
+            target = (target + arm.matrix_world @ arm.pose.bones["wrist.L"].head) / 2
+        cam = scene.camera
+        cam.data.type = "ORTHO"
+        cam.location = target + 2.0 * back.normalized()
+        cam.rotation_euler = (-back).to_track_quat("-Z", "Y").to_euler()
+        cam.data.ortho_scale = scale
+        for name in ("compiled", "live", "Armature alone"):
+            deformer(name)
+            r.stamp_note_text = f"{name}, {case}"
+            path = ROOT / "docs" / f"_panel_{case[:4]}_{name[:4]}.png"
+            rs.render_bones_panel(scene, frame, path)
+            panels.append(rs.read_png(path))
+            path.unlink()
+        rows.append(rs.join_panels(panels))
+        panels = []
+    gap = np.ones((6, rows[0].shape[1], 4), dtype=np.float32)
+    # write_png takes rows bottom first (Blender's pixel order): the elbow on top
+    rs.write_png(ROOT / "docs" / "compiled_human.png", np.concatenate([rows[1], gap, rows[0]], axis=0))
+    return ["wrote docs/compiled_human.png", ""]
+
+
 def main(argv=None):
     out = ["## Compiled playback", ""]
+    if argv and "--pictures" in argv:
+        print("\n".join(pictures()))
+        return
     out += human_frame()
     out += limb_frame()
     rows, costs = held_out()
@@ -334,8 +398,9 @@ def main(argv=None):
             "### What compiling costs", "",
             markdown(["compile", "seconds", "shape keys", "poses sampled", ".blend MB larger (compressed)"],
                      [cost] + costs), ""]
+    out += pictures()
     print("\n".join(out))
 
 
 if __name__ == "__main__":
-    run_main(main)
+    run_main(lambda: main(sys.argv[1:]))

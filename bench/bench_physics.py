@@ -26,7 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fem  # noqa: E402
-from common import ROOT, limbs, markdown  # noqa: E402
+from common import ROOT, limbs, markdown, sample_limb, surface_rms  # noqa: E402
 
 ANGLES = (30, 60, 90, 120)
 LIMB = dict(lengths=(1.0, 1.0), radius=0.15, bulge=0.3)
@@ -100,7 +100,6 @@ def bench_limb(n_points=32, n_rings=65, poisson=0.45):
 def sample_case(name):
     """A sample's rest rings and bones, read from its blend; the joint bent in Blender."""
     import bpy
-    from bench_quality import SAMPLE_JOINTS, sample_limb
     from odeskin import live
     limb = sample_limb(name)
     arm, names, bone, sign = limb["arm"], limb["names"], limb["bone"], limb["sign"]
@@ -135,23 +134,6 @@ def run_case(case, angles=ANGLES, contact=True):
     dt = time.perf_counter() - t0
     surf = np.stack([x[model.mesh.surface] for x in xs])
     return model, surf, reps, dt
-
-
-def surface_rms(A, B):
-    """RMS of nearest-point distances between two (rows, M) ring grids, both ways (the side
-    surfaces, quads split in two), with scipy's KD tree on 6x6 points per quad."""
-    from scipy.spatial import cKDTree
-
-    def dense(g, n=6):
-        a, b = g[:-1], g[1:]
-        a2, b2 = np.roll(a, -1, 1), np.roll(b, -1, 1)
-        pts = [((1 - u) * (1 - v)) * a + (u * (1 - v)) * a2 + ((1 - u) * v) * b + (u * v) * b2
-               for u in np.linspace(0, 1, n) for v in np.linspace(0, 1, n)]
-        return np.concatenate([p.reshape(-1, 3) for p in pts])
-
-    da, _ = cKDTree(dense(B)).query(A.reshape(-1, 3))
-    db, _ = cKDTree(dense(A)).query(B.reshape(-1, 3))
-    return float(np.sqrt(np.mean(np.concatenate([da, db]) ** 2)))
 
 
 SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from common import (ROOT, Evaluator, Rig, add_armature_modifier, auto_weights, bone_clearance, bpy, limbs,
+from common import (ROOT, SAMPLE_JOINTS, Evaluator, Rig, add_armature_modifier, auto_weights, bone_clearance, bpy, limbs,
+                    sample_limb, surface_rms,
                     falloff_weights, fresh, grid_mesh, make_armature, make_curve, markdown,
                     world_vertices)
 from odeskin.core import grid as skin_grid, transforms as tf
@@ -102,33 +103,6 @@ def two_bone_limb():
     rings, heads, tails, mats = rest_rings()
     curve = make_curve(rings)
     return dict(name="limb", label="two-bone limb", arm=arm, names=names, curve=curve, bone=1, sign=1.0)
-
-
-SAMPLE_JOINTS = {  # sample: (rest curves, bone whose joint bends, flexion sign)
-    "fingers": ("Middle.curves", "Middle.middle", -1.0),
-    "horse_front_leg": ("FrontLeg.rest", "cannon", 1.0),
-    "horse_rear_leg": ("RearLeg.rest", "cannon", -1.0),
-}
-
-
-def sample_limb(name):
-    from common import enable_addon
-    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
-    enable_addon()
-    curve_name, bone, sign = SAMPLE_JOINTS[name]
-    curve = bpy.data.objects[curve_name]
-    skin = next(o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound and o.odeskin.curve == curve)
-    arm = skin.odeskin.armature
-    names = skin.odeskin.bound_chain.split("\n")
-    for o in bpy.data.objects:
-        if o.type == "ARMATURE":
-            o.animation_data_clear()
-        if o.type == "MESH":
-            o.odeskin.live = False
-            o.hide_render = True
-    bpy.context.scene.frame_set(1)
-    return dict(name=name, label=f"{name} ({bone} joint)", arm=arm, names=names, curve=curve,
-                bone=names.index(bone), sign=sign)
 
 
 def armature_twins(rest, ev, Mp, flip, arm, names, W):
@@ -245,7 +219,6 @@ def fem_reference(name):
 
 def quality(limb):
     from odeskin import live
-    from bench_physics import surface_rms
     arm, names, curve = limb["arm"], limb["names"], limb["curve"]
     bone, sign = limb["bone"], limb["sign"]
     Mp = len(curve.data.splines[0].points)

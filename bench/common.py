@@ -141,3 +141,47 @@ def markdown(header, rows):
     out = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
     out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(out)
+
+
+# ------------------------------------------------ shared by the quality and physics benches
+SAMPLE_JOINTS = {  # sample: (rest curves, bone whose joint bends, flexion sign)
+    "fingers": ("Middle.curves", "Middle.middle", -1.0),
+    "horse_front_leg": ("FrontLeg.rest", "cannon", 1.0),
+    "horse_rear_leg": ("RearLeg.rest", "cannon", -1.0),
+}
+
+
+def sample_limb(name):
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
+    enable_addon()
+    curve_name, bone, sign = SAMPLE_JOINTS[name]
+    curve = bpy.data.objects[curve_name]
+    skin = next(o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound and o.odeskin.curve == curve)
+    arm = skin.odeskin.armature
+    names = skin.odeskin.bound_chain.split("\n")
+    for o in bpy.data.objects:
+        if o.type == "ARMATURE":
+            o.animation_data_clear()
+        if o.type == "MESH":
+            o.odeskin.live = False
+            o.hide_render = True
+    bpy.context.scene.frame_set(1)
+    return dict(name=name, label=f"{name} ({bone} joint)", arm=arm, names=names, curve=curve,
+                bone=names.index(bone), sign=sign)
+
+
+def surface_rms(A, B):
+    """RMS of nearest-point distances between two (rows, M) ring grids, both ways (the side
+    surfaces, quads split in two), with scipy's KD tree on 6x6 points per quad."""
+    from scipy.spatial import cKDTree
+
+    def dense(g, n=6):
+        a, b = g[:-1], g[1:]
+        a2, b2 = np.roll(a, -1, 1), np.roll(b, -1, 1)
+        pts = [((1 - u) * (1 - v)) * a + (u * (1 - v)) * a2 + ((1 - u) * v) * b + (u * v) * b2
+               for u in np.linspace(0, 1, n) for v in np.linspace(0, 1, n)]
+        return np.concatenate([p.reshape(-1, 3) for p in pts])
+
+    da, _ = cKDTree(dense(B)).query(A.reshape(-1, 3))
+    db, _ = cKDTree(dense(A)).query(B.reshape(-1, 3))
+    return float(np.sqrt(np.mean(np.concatenate([da, db]) ** 2)))

@@ -81,13 +81,17 @@ def _chain(skin):
     return [n for n in skin.odeskin.bound_chain.split("\n") if n]
 
 
-def _joints(skin, arm, character: bool):
+def _joints(skin, arm, root_joint: bool):
     """(parent, child) bone pairs whose rotation moves the skin's correctives: the chain's
-    joints, and for a driven character the root's own joint (its mesh blends into the skin there)."""
+    joints, and with `root_joint` the root bone's own joint with its parent.  That one is not the
+    skin's (its root ring rides on the root bone), but a driven character's mesh blends from its
+    own deformation into the skin's across it, so an animation that turns it (a finger's
+    knuckle) needs its shapes; compiled over the whole range, its large turns (a shoulder swung
+    150 degrees) only spoil the fit of the chain's own joints."""
     chain = _chain(skin)
     out = [(chain[i - 1], chain[i]) for i in range(1, len(chain))]
     root = arm.data.bones.get(chain[0])
-    if character and root is not None and root.parent is not None:
+    if root_joint and root is not None and root.parent is not None:
         out.insert(0, (root.parent.name, chain[0]))
     return out
 
@@ -307,6 +311,8 @@ DEFAULT_DIRECTIONS = 8       # swing directions round the bone, 45 degrees apart
 SAMPLES_PER_KEY = 8
 SAMPLES_MIN = 200
 CHECK_POSES = 12  # sampled poses kept on the skin with their fit error
+AT_REST = 0.25  # share of the sampled poses in which a joint is left straight
+OUTLIER = 5.0  # a pose whose live skin is this many times further from blending than the median is a failed solve
 
 
 def compile_skins(context, skins, swing_limit=150.0, twist_limit=90.0, use_animation=False,
@@ -327,7 +333,7 @@ def compile_skins(context, skins, swing_limit=150.0, twist_limit=90.0, use_anima
     # every skin of a target must share its armature (one pose sampling)
     sl, tl = np.radians(swing_limit), np.radians(twist_limit)
     base = cc.Basis(sl, min(np.radians(swing_step), sl), int(directions), 0.0, tl, max(tl, 1e-3))
-    summary = {"keys": 0, "rms": 0.0, "max": 0.0, "samples": 0, "targets": len(targets)}
+    summary = {"keys": 0, "rms": 0.0, "max": 0.0, "samples": 0, "failed": 0, "targets": len(targets)}
     sq = sqv = sql = 0.0
     count = 0
     for ti, t in enumerate(targets):
@@ -337,7 +343,7 @@ def compile_skins(context, skins, swing_limit=150.0, twist_limit=90.0, use_anima
         arm = t.skins[0].odeskin.armature
         seen = set()
         for skin in t.skins:
-            for p, c in _joints(skin, arm, t.character):
+            for p, c in _joints(skin, arm, t.character and use_animation):
                 if c not in seen:
                     seen.add(c)
                     t.joints.append((skin, p, c))
@@ -357,6 +363,7 @@ def compile_skins(context, skins, swing_limit=150.0, twist_limit=90.0, use_anima
                               lambda v, text: say((ti + v) / len(targets), text))
         summary["keys"] += res["keys"]
         summary["samples"] += res["samples"]
+        summary["failed"] += res["failed"]
         summary["max"] = max(summary["max"], res["max"])
         sq += res["rms"] ** 2 * res["n"]
         sqv += res["validation_rms"] ** 2 * res["n"]
@@ -379,10 +386,17 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     R = np.stack([cc.sample_poses(n, 1, b.swing_limit, b.twist_limit, seed + 1 + j,
                                   directions=None if b.directions > 1 else [b.direction_phase])[:, 0]
                   for j, b in enumerate(t.bases)], axis=1)
+    # each joint at rest in a share of the poses: a pose bends some joints and leaves others
+    # straight, and a fit that only saw every joint bent at once mixes their shapes up
+    rest_share = np.random.default_rng(seed).random(R.shape[:2]) < AT_REST
+    R[rest_share] = np.eye(3)
     if t.anim is not None:  # the animation's own poses among the samples
         idx = np.linspace(0, len(t.anim) - 1, min(len(t.anim), n // 3)).round().astype(int)
         R[1:1 + len(idx)] = _rotations_from_channels(t.anim[idx])
     R[0] = np.eye(3)
+    # the mesh's other live skins follow the pose too (a hand's fingers move with the arm)
+    others = [sk for sk in registry.all_skins() if sk not in t.skins and sk.odeskin.playback == "LIVE"
+              and t.character and obj in driven_meshes(sk)]
     saved = _save_pose(arm)
     frame = context.scene.frame_current
     was_compiled = [sk for sk in t.skins if sk.odeskin.playback == "COMPILED"]
@@ -415,7 +429,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
             deps = context.evaluated_depsgraph_get()
             arm_eval = arm.evaluated_get(deps)
             if t.character:
-                for skin in t.skins:
+                for skin in t.skins + others:
                     live.evaluate(skin, deps)
                 view_layer.update()
                 P[i] = _evaluated_positions(obj, deps)[region]
@@ -432,6 +446,14 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
         handlers._busy = was_busy
         _restore_pose(arm, saved)
         context.scene.frame_set(frame)
+    # poses where the live solve failed (its skin thrown far off the limb, many times further
+    # from linear blending than at a typical pose) are left out: the fit would spread such a
+    # failure over every pose near it
+    spread = np.sqrt(np.mean(np.sum((P - Ls) ** 2, axis=-1), axis=1))
+    good = spread <= OUTLIER * max(float(np.median(spread[1:])) if n > 1 else 0.0, 1e-9)
+    good[0] = True
+    failed = int((~good).sum())
+    P, Ls, Ms, R = P[good], Ls[good], Ms[good], R[good]
     deltas = cc.rest_delta(P, Ls, Ms)
     moved = np.flatnonzero(np.abs(deltas).max(axis=(0, 2)) > 1e-7)
     chans = np.stack([cc.swing_twist_channels(R[:, j]) for j in range(len(children))], axis=1)
@@ -456,18 +478,19 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     _write(context, t, arm, rest, W, names, B, keep)
     # a few of the sampled poses, with what the fit left at each: the compiled skin is the live
     # one there to that error (a check anyone can repeat: tests/blender/test_compiled.py)
-    checks = np.linspace(0, n - 1, min(n, CHECK_POSES)).round().astype(int)
+    checks = np.linspace(0, len(R) - 1, min(len(R), CHECK_POSES)).round().astype(int)
     for skin in t.skins:
         skin[DATA_KEY] = {"target": obj.name, "signature": signature(skin), "keys": int(keep.sum()),
                           "rms": float(np.sqrt((err ** 2).mean())), "max": float(err.max()),
-                          "samples": n, "bones": "\n".join(children),
+                          "samples": n, "failed": failed, "bones": "\n".join(children),
                           "validation_rms": valid, "lbs_rms": plain,
                           "check_poses": R[checks].astype(np.float64).reshape(-1),
                           "check_errors": err[checks].max(axis=1).astype(np.float64)}
     for skin in t.skins:
         set_playback(skin, "COMPILED")
     return {"keys": int(keep.sum()), "rms": float(np.sqrt((err ** 2).mean())), "max": float(err.max()),
-            "samples": n, "n": err.size, "ridge": ridge, "validation_rms": valid, "lbs_rms": plain}
+            "samples": n, "n": err.size, "ridge": ridge, "validation_rms": valid, "lbs_rms": plain,
+            "failed": failed}
 
 
 def _driven_region(obj, skins) -> np.ndarray:

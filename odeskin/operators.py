@@ -419,7 +419,9 @@ class ODESKIN_OT_compile(bpy.types.Operator):
         text = (f"Compiled: {res['keys']} shape keys from {res['samples']} poses in {res['seconds']:.1f} s; "
                 f"off the live skin by {res['rms'] * 1000:.2f} mm RMS ({res['max'] * 1000:.1f} mm at most) at "
                 f"the poses fitted, {res['validation_rms'] * 1000:.2f} mm RMS at poses kept back "
-                f"(blending alone: {res['lbs_rms'] * 1000:.2f} mm)")
+                f"(blending alone: {res['lbs_rms'] * 1000:.2f} mm)"
+                + (f"; {res['failed']} poses left out where the live solve threw the skin off the limb"
+                   if res["failed"] else ""))
         for ob in skins:
             ob.odeskin.status = text
         self.report({"INFO"}, f"odeskin: {len(skins)} skin(s) {text}")
