@@ -296,17 +296,22 @@ def shipped():
     body = bpy.data.objects["Human"]
     rigs = [o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound]
     region = compiled._driven_region(body, rigs)
-    errs = []
+    errs, plain = [], []
+    sds = [m for m in body.modifiers if m.type == "SURFACE_DEFORM"]
     for f in range(scene.frame_start, scene.frame_end + 1):
         for s in rigs:
             s.odeskin.playback = "LIVE"
         scene.frame_set(f)
         P = body_co(body, region)
+        for m in sds:  # the Armature modifier alone
+            m.show_viewport = False
+        bpy.context.view_layer.update()
+        plain.append(np.linalg.norm(body_co(body, region) - P, axis=1))
         for s in rigs:
             s.odeskin.playback = "COMPILED"
         scene.frame_set(f)
         errs.append(np.linalg.norm(body_co(body, region) - P, axis=1))
-    e = np.array(errs)
+    e, lb = np.array(errs), np.array(plain)
     for s in rigs:
         compiled.uncompile(s)
     with tempfile.TemporaryDirectory() as d:
@@ -316,7 +321,8 @@ def shipped():
         t = time.perf_counter() - t0
         after = blend_size(Path(d) / "b.blend")
     row = ["human sample at its 30 frames (compiled From Animation, as shipped)",
-           f"{1000 * np.sqrt((e ** 2).mean()):.2f}", f"{1000 * e.max():.1f}", "", "", "", ""]
+           f"{1000 * np.sqrt((e ** 2).mean()):.2f}", f"{1000 * e.max():.1f}",
+           f"{1000 * np.sqrt((lb ** 2).mean()):.2f}", f"{1000 * lb.max():.1f}", "", ""]
     cost = ["human, 7 rigs From Animation (as shipped)", f"{t:.1f}", res["keys"], res["samples"], f"{after - before:+.1f}"]
     return row, cost
 

@@ -1,4 +1,5 @@
-"""Copy the benchmark tables from bench/results/ into README.md (between markers).
+"""Copy the figures the README quotes from bench/results/ into it (between its markers), so no
+number in it is typed by hand.
 
     python tools/readme_tables.py
 """
@@ -8,36 +9,38 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 
 
-def section(text, start, end=None):
-    s = text.index(start)
-    e = text.index(end, s) if end else len(text)
-    return text[s:e].strip()
-
-
-def sample_physics(q):
-    """The samples' distance-to-FEM tables, each under its joint's name."""
+def rows(md: str, header_start: str) -> list[list[str]]:
+    """The rows of the first markdown table whose header starts with `header_start`."""
+    lines = md.splitlines()
+    i = next(k for k, l in enumerate(lines) if l.startswith("| " + header_start))
     out = []
-    for part in q.split("### Joint quality, ")[2:]:
-        title = part.split(" (", 1)[0]
-        out.append(f"#### {title}: RMS surface distance to the FEM reference, mm\n\n"
-                   + section(part, "| deformer", "#### Volume change"))
-    return "\n\n".join(out)
+    for line in lines[i + 2:]:
+        if not line.startswith("|"):
+            break
+        out.append([c.strip() for c in line.strip().strip("|").split("|")])
+    return out
+
+
+def summary() -> str:
+    """Three rows: the Armature modifier alone, odeskin compiled and odeskin live, on the human
+    sample (bench/results/compiled.md)."""
+    md = (RESULTS / "compiled.md").read_text()
+    frame = {r[0]: r for r in rows(md, "deformer")}
+    fit = next(r for r in rows(md, "rig") if r[0].startswith("human sample at its"))
+    arm, comp = frame["Armature modifier alone"], frame["odeskin compiled (as shipped)"]
+    live = frame["odeskin live (7 rigs solved a frame)"]
+    head = ("| on the human sample | frame, ms (best) | x the Armature modifier | distance from the live "
+            "skin over the skinned limbs, RMS / largest, mm |\n| --- | --- | --- | --- |")
+    return "\n".join([
+        head,
+        f"| Armature modifier alone (linear blending, MakeHuman weights) | {arm[1]} | {arm[3]} | {fit[3]} / {fit[4]} |",
+        f"| odeskin compiled (shape keys and drivers, as shipped) | {comp[1]} | {comp[3]} | {fit[1]} / {fit[2]} |",
+        f"| odeskin live (7 rigs solved a frame: the reference) | {live[1]} | {live[3]} | 0 / 0 |",
+    ])
 
 
 def tables():
-    q = (RESULTS / "quality.md").read_text()
-    return {
-        "joints": section(q, "#### RMS surface distance", "### Joint quality, fingers"),
-        "sample_joints": sample_physics(q),
-        "sculpted": section(q, "#### Largest deviation from the rest rings at rest and from the sculpted",
-                            "### Held-out poses"),
-        "held_out": section(q, "#### Interpolation: RMS", "wrote "),
-        "speed": (RESULTS / "speed.md").read_text().strip().replace("### ", "#### "),
-        "scale": section((RESULTS / "scale.md").read_text(), "| bind", "\n\n"),
-        "accuracy": (RESULTS / "accuracy.md").read_text().strip(),
-        "character": section((RESULTS / "character.md").read_text(), "#### Frame time"),
-        "stiffness": section((RESULTS / "stiffness.md").read_text(), "| material", "\n\n"),
-    }
+    return {"summary": summary()}
 
 
 def main():
