@@ -15,6 +15,8 @@ def bake(context, skin, frame_start: int, frame_end: int, progress=None) -> int:
     so the file plays and renders without odeskin. Live update is turned off."""
     if frame_end < frame_start:
         raise InputError("the bake's end frame is before its start frame")
+    if skin.odeskin.playback == "COMPILED":
+        raise InputError(f"'{skin.name}' is compiled: set its Playback to Live to bake the live skin")
     scene = context.scene
     frame, subframe = scene.frame_current, scene.frame_subframe
     s = skin.odeskin

@@ -59,7 +59,7 @@ def signature(skin) -> str:
         D = live.stiffness(s)
     except InputError:
         D = float("nan")
-    h.update(repr((s.bind_id, s.subdivisions, round(D, 12), round(s.crease_room, 9),
+    h.update(repr((s.bind_id, s.subdivisions, bool(s.use_caps), round(D, 12), round(s.crease_room, 9),
                    s.bound_chain, s.armature.name if s.armature else "")).encode())
     return h.hexdigest()[:16]
 
@@ -430,7 +430,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
             arm_eval = arm.evaluated_get(deps)
             if t.character:
                 for skin in t.skins + others:
-                    live.evaluate(skin, deps)
+                    live.evaluate(skin, deps, compiled_too=True)
                 view_layer.update()
                 P[i] = _evaluated_positions(obj, deps)[region]
             else:
@@ -514,7 +514,7 @@ def _rotations_from_channels(ch: np.ndarray) -> np.ndarray:
 
 def _skin_points(skin, deps) -> np.ndarray:
     """The live skin's points for the depsgraph's pose, in the skin object's space."""
-    live.evaluate(skin, deps)
+    live.evaluate(skin, deps, compiled_too=True)
     return adapter.read_positions(skin.data).astype(float)
 
 

@@ -30,6 +30,8 @@ def drive_mesh(context, skin, mesh_obj, fade_root: float = 1.5, fade_tip: float 
     s = skin.odeskin
     if not s.is_bound:
         raise InputError(f"'{skin.name}' is not bound")
+    if s.playback == "COMPILED":
+        raise InputError(f"'{skin.name}' is compiled: set its Playback to Live, Drive Mesh, then compile again")
     arm = s.armature
     if arm is None:
         raise InputError(f"the armature of '{skin.name}' is gone")

@@ -126,8 +126,12 @@ def _space(skin, mw):
     return mw.inverted()
 
 
-def evaluate(skin, depsgraph, rebuild_topology: bool = False) -> None:
-    """Solve the skin for the armature's evaluated pose and write the mesh positions."""
+def evaluate(skin, depsgraph, rebuild_topology: bool = False, compiled_too: bool = False) -> None:
+    """Solve the skin for the armature's evaluated pose and write the mesh positions.  A skin
+    whose Playback is Compiled is left alone (its mesh holds the rest skin under its compiled
+    shape keys), unless `compiled_too` (Compile sampling the live solve)."""
+    if not compiled_too and skin.odeskin.playback == "COMPILED":
+        return
     t0 = time.perf_counter()
     arm, mesh = _checked(skin)
     if mesh is None:

@@ -67,6 +67,9 @@ def bind(context, params, skin_name: str = "", progress=None):
         raise InputError(f"{e} (bone chain: {adapter.chain_text(chain)})") from None
     _log(progress, 0.8, "building the skin mesh")
     skin = _skin_object(context, curve, skin_name)
+    if skin.odeskin.is_bound and skin.odeskin.playback == "COMPILED":
+        from . import compiled  # a rebind plays live: its compiled data is stale now
+        compiled.set_playback(skin, "LIVE")
     s = skin.odeskin
     for name in SETTINGS:
         setattr(s, name, getattr(params, name))

@@ -283,6 +283,9 @@ def test_human_sample_reopens_in_a_fresh_process_scrubs_identically_renders_and_
         assert (tmp_path / f"human_{f}.png").exists()
     skin = bpy.data.objects["Human.Arm.rings.skin"]
     bpy.context.view_layer.objects.active = skin
+    with pytest.raises(RuntimeError, match="is compiled"):  # the sample ships compiled
+        bpy.ops.odeskin.bake(frame_start=1, frame_end=3)
+    skin.odeskin.playback = "LIVE"
     assert bpy.ops.odeskin.bake(frame_start=1, frame_end=3) == {"FINISHED"}
     assert len(skin.data.shape_keys.key_blocks) >= 3
 

@@ -161,8 +161,13 @@ def test_a_changed_setting_or_rebind_marks_the_compile_stale(limb, change):
     comp = _mod("compiled")
     _compile(skin)
     assert not comp.is_stale(skin)
+    arm = skin.odeskin.armature
+    _pose_local(arm, arm.pose.bones[1].name, cc.from_swing_twist(0.3, 1.2, 0.2))
+    before = scenes.skin_vertices(skin)
     if change == "crease_room":
         skin.odeskin.crease_room = 0.02
+        bpy.context.view_layer.update()  # a live setting leaves the compiled skin as it plays
+        assert np.array_equal(scenes.skin_vertices(skin), before)
     elif change == "subdivisions":
         skin.odeskin.subdivisions = 3
     else:
@@ -360,3 +365,32 @@ def _frame_error(sc, ob, want, f):
 
 def _span(co):
     return float(np.ptp(co, axis=0).max())
+
+
+def test_undo_of_a_compile_gives_the_live_skin_back_and_redo_the_compiled_one(scene):
+    arm, curve, names = scenes.animated_limb(scene, n_rings=13, n_points=16, angle=1.2)
+    skin = scenes.bind(arm, curve, names, subdivisions=2)
+    scene.frame_set(14)
+    live_at_14 = scenes.skin_vertices(skin)
+    bpy.ops.ed.undo_push(message="bound")
+    _compile(skin, use_animation=True)
+    bpy.ops.ed.undo_push(message="compiled")
+    scene.frame_set(14)
+    compiled_at_14 = scenes.skin_vertices(skin)
+    bpy.ops.ed.undo()
+    scene = bpy.context.scene  # undo loads the file's state again: new Python objects
+    skin = bpy.data.objects["LimbRings.skin"]
+    assert skin.odeskin.playback == "LIVE" and _mod("compiled").info(skin) is None
+    assert "ODE Skin Compiled" not in skin.modifiers
+    assert [kb.name for kb in skin.data.shape_keys.key_blocks] == ["ODE Skin"]
+    scene.frame_set(13)
+    scene.frame_set(14)
+    assert np.abs(scenes.skin_vertices(skin) - live_at_14).max() <= 1e-6
+    bpy.ops.ed.redo()
+    scene = bpy.context.scene
+    skin = bpy.data.objects["LimbRings.skin"]
+    assert skin.odeskin.playback == "COMPILED"
+    scene.frame_set(13)
+    scene.frame_set(14)
+    assert np.abs(scenes.skin_vertices(skin) - compiled_at_14).max() <= 1e-6
+    assert skin not in _mod("registry").skins_in(scene)  # the handlers' list knows it again
