@@ -32,8 +32,7 @@ import numpy as np
 
 from common import (ROOT, bpy, enable_addon, fresh, limbs, make_armature, make_curve, markdown,
                     run_main)
-from bench_character import closed_volume, crossings
-from mathutils import Quaternion
+from bench_character import closed_volume, crossings, time_frames
 
 from odeskin import compiled, live
 from odeskin.core import compiled as cc
@@ -43,24 +42,13 @@ HELD_OUT = 20
 RIGS = {"arm": "Human.Arm.rings.skin", "leg": "Human.Leg.rings.skin", "finger 3": "Human.Finger3.rings.skin"}
 
 
-def time_frames(scene, frames, repeat=2):
-    best = np.inf
-    for _ in range(repeat):
-        scene.frame_set(frames[-1])
-        t0 = time.perf_counter()
-        for f in frames:
-            scene.frame_set(f)
-        best = min(best, (time.perf_counter() - t0) / len(frames))
-    return best * 1000
-
-
 def take_turns(scene, frames, rows):
     """rows: name -> set-up function; each round runs every row once, in turn."""
     got = {n: [] for n in rows}
     for _ in range(ROUNDS):
         for name, setup in rows.items():
             setup()
-            got[name].append(time_frames(scene, frames))
+            got[name].append(time_frames(scene, frames, repeat=2))
     return {n: (min(v), float(np.median(v))) for n, v in got.items()}
 
 
@@ -187,6 +175,28 @@ def limb_frame():
 
 
 # ---------------------------------------------------------------- 3. held-out poses
+def live_compiled_blended(skin, shown, keys, solve=False):
+    """The mesh `shown` (the character, or the skin itself) at the armature's pose three ways:
+    the live skin, the compiled one, and the compiled one's Armature modifier without its
+    correctives (`keys` muted)."""
+    skin.odeskin.playback = "LIVE"
+    bpy.context.view_layer.update()
+    if solve:  # the character's Surface Deform reads the skin: solve it, then evaluate again
+        live.evaluate(skin, bpy.context.evaluated_depsgraph_get())
+        bpy.context.view_layer.update()
+    P = body_co(shown)
+    skin.odeskin.playback = "COMPILED"
+    bpy.context.view_layer.update()
+    C = body_co(shown)
+    for kb in keys:
+        kb.mute = True
+    bpy.context.view_layer.update()
+    L = body_co(shown)
+    for kb in keys:
+        kb.mute = False
+    return P, C, L
+
+
 def held_out_rows(scene, arm, skin, body, bones, region, tris, seed):
     """RMS / largest distance compiled-live and LBS-live (m), crossings and volume changes."""
     keys = [kb for kb in body.data.shape_keys.key_blocks if kb.name.startswith(f"{compiled.KEY_PREFIX}{skin.name}:")]
@@ -202,20 +212,7 @@ def held_out_rows(scene, arm, skin, body, bones, region, tris, seed):
     for Ri in R:
         for n, r in zip(bones, Ri):
             arm.pose.bones[n].rotation_quaternion = cc.quaternions(r)
-        skin.odeskin.playback = "LIVE"
-        bpy.context.view_layer.update()
-        live.evaluate(skin, bpy.context.evaluated_depsgraph_get())
-        bpy.context.view_layer.update()
-        P = body_co(body)
-        skin.odeskin.playback = "COMPILED"
-        bpy.context.view_layer.update()
-        C = body_co(body)
-        for kb in keys:
-            kb.mute = True
-        bpy.context.view_layer.update()
-        L = body_co(body)
-        for kb in keys:
-            kb.mute = False
+        P, C, L = live_compiled_blended(skin, body, keys, solve=True)
         e_c.append(np.linalg.norm(C[region] - P[region], axis=1))
         e_l.append(np.linalg.norm(L[region] - P[region], axis=1))
         x_c.append(crossings(C, rtris))
@@ -264,18 +261,7 @@ def held_out():
     for Ri in cc.sample_poses(HELD_OUT, 1, np.radians(140), np.radians(90), seed=4242):
         arm.pose.bones[names[1]].rotation_mode = "QUATERNION"
         arm.pose.bones[names[1]].rotation_quaternion = cc.quaternions(Ri[0])
-        skin.odeskin.playback = "LIVE"
-        bpy.context.view_layer.update()
-        P = body_co(skin)
-        skin.odeskin.playback = "COMPILED"
-        bpy.context.view_layer.update()
-        C = body_co(skin)
-        for kb in keys:
-            kb.mute = True
-        bpy.context.view_layer.update()
-        L = body_co(skin)
-        for kb in keys:
-            kb.mute = False
+        P, C, L = live_compiled_blended(skin, skin, keys)
         e_c.append(np.linalg.norm(C - P, axis=1))
         e_l.append(np.linalg.norm(L - P, axis=1))
         x_c.append(crossings(C, tris))

@@ -9,7 +9,7 @@ import sys
 # Blender-side modules in dependency order (core first), for registering and reloading.
 _SUBMODULES = ("core.errors", "core.transforms", "core.beam", "core.patches", "core.grid",
                "core.joints", "core.forces", "core.rig", "core.evaluate", "core.compiled", "core",
-               "errors", "adapter", "display", "registry", "predict", "live", "props", "skin", "bake", "drive", "compiled",
+               "errors", "adapter", "display", "registry", "predict", "live", "props", "skin", "bake", "drive", "playback", "compiled",
                "operators", "ui", "handlers")
 _REGISTERED = ("props", "operators", "ui", "display", "handlers")
 

@@ -6,6 +6,7 @@ from itertools import chain as _chain
 import mathutils
 import numpy as np
 
+from .core.compiled import quaternions
 from .errors import InputError
 
 DATA_KEY = "odeskin_rig"
@@ -385,3 +386,91 @@ def remove_shape_keys(obj, prefix: str) -> int:
     if keys is not None and len(keys.key_blocks) == 1 and live_block(obj.data) is None:
         obj.shape_key_remove(keys.key_blocks[0])  # the Basis a bake added
     return len(found)
+
+
+# --------------------------------------------------------------- compile: meshes and poses
+def deform_weights(mesh_obj, arm) -> tuple[np.ndarray, list]:
+    """The mesh's deform weights (V, B) over the armature's deform bones, as the Armature
+    modifier reads them (vertex groups named after bones)."""
+    bones = [b.name for b in arm.data.bones if b.use_deform]
+    col = {g.index: bones.index(g.name) for g in mesh_obj.vertex_groups if g.name in bones}
+    me = mesh_obj.data
+    V = len(me.vertices)
+    W = np.zeros((V, len(bones)))
+    for v in me.vertices:
+        for g in v.groups:
+            c = col.get(g.group)
+            if c is not None:
+                W[v.index, c] += g.weight
+    used = np.flatnonzero(W.any(axis=0))
+    return W[:, used], [bones[i] for i in used]
+
+
+def bone_motions(arm_eval, names, mesh_mw) -> np.ndarray:
+    """Bone motions pose @ rest^-1 (B, 4, 4) in the mesh object's space."""
+    amw = np.array(arm_eval.matrix_world)
+    to_mesh = np.linalg.inv(np.array(mesh_mw)) @ amw
+    pbs = arm_eval.pose.bones
+    bones = arm_eval.data.bones
+    out = np.empty((len(names), 4, 4))
+    for i, n in enumerate(names):
+        out[i] = to_mesh @ np.array(pbs[n].matrix) @ np.linalg.inv(np.array(bones[n].matrix_local)) \
+            @ np.linalg.inv(to_mesh)
+    return out
+
+
+def reference_positions(mesh) -> np.ndarray:
+    """Rest positions of a target mesh: its reference key's (if any), else its vertices."""
+    keys = mesh.shape_keys
+    co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    if keys is not None and keys.reference_key is not None:
+        _points(keys.reference_key).foreach_get("co", co)
+    else:
+        mesh.attributes["position"].data.foreach_get("vector", co)
+    return co.reshape(-1, 3).astype(float)
+
+
+def evaluated_positions(obj, depsgraph) -> np.ndarray:
+    ob = obj.evaluated_get(depsgraph)
+    me = ob.to_mesh()
+    try:
+        co = np.empty(len(me.vertices) * 3, dtype=np.float32)
+        me.vertices.foreach_get("co", co)
+    finally:
+        ob.to_mesh_clear()
+    return co.reshape(-1, 3).astype(float)
+
+
+_POSE_ATTRS = ("rotation_mode", "rotation_quaternion", "rotation_euler", "rotation_axis_angle",
+               "location", "scale")
+
+
+def save_pose(arm):
+    return {pb.name: {a: (tuple(getattr(pb, a)) if a != "rotation_mode" else pb.rotation_mode)
+                      for a in _POSE_ATTRS} for pb in arm.pose.bones}
+
+
+def restore_pose(arm, saved):
+    for pb in arm.pose.bones:
+        d = saved.get(pb.name)
+        if d is None:
+            continue
+        pb.rotation_mode = d["rotation_mode"]
+        for a in _POSE_ATTRS[1:]:
+            setattr(pb, a, d[a])
+
+
+def set_rest_pose(arm):
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "QUATERNION"
+        pb.rotation_quaternion = (1, 0, 0, 0)
+        pb.location = (0, 0, 0)
+        pb.scale = (1, 1, 1)
+
+
+def set_local_rotations(arm, child_names, R):
+    """Put each child bone's local rotation (J, 3, 3) on its pose bone."""
+    q = quaternions(R)
+    pbs = arm.pose.bones
+    for n, qi in zip(child_names, q):
+        pbs[n].rotation_quaternion = qi

@@ -18,65 +18,19 @@ from __future__ import annotations
 import hashlib
 import time
 
-import bpy
 import numpy as np
 
 from . import adapter, drive, handlers, live, registry
+from .playback import (ARMATURE_MOD, BASIS_NAME, DATA_KEY, KEY_PREFIX, _switch, driven_meshes,  # noqa: F401
+                       info, is_stale, playback_update, remove_keys, set_playback, signature, uncompile)
 from .core import compiled as cc
 from .errors import InputError
 
-KEY_PREFIX = "ode:"
-BASIS_NAME = "ODE Basis"
-ARMATURE_MOD = "ODE Skin Compiled"
-DATA_KEY = "odeskin_compiled"
 # driver variables: the child bone's SWING_TWIST_Y channels a swing key and a twist key read
 CHANNELS = {"x": "ROT_X", "z": "ROT_Z", "t": "ROT_Y", "w": "ROT_W"}
 
 
 # ----------------------------------------------------------------- what a skin drives
-def driven_meshes(skin) -> list:
-    """The character meshes this skin drives through Drive Mesh's Surface Deform."""
-    name = drive.names(skin)
-    out = []
-    for ob in bpy.data.objects:
-        if ob.type == "MESH" and ob is not skin:
-            mod = ob.modifiers.get(name)
-            if mod is not None and mod.type == "SURFACE_DEFORM" and mod.target == skin:
-                out.append(ob)
-    return out
-
-
-def signature(skin) -> str:
-    """What the live skin depends on: the stored rig, the settings that change a frame's solve.
-    A compile records it; a different one now means the compiled data is stale."""
-    s = skin.odeskin
-    h = hashlib.sha1()
-    arrays = adapter.load(skin) or {}
-    for k in sorted(arrays):
-        h.update(k.encode())
-        h.update(np.ascontiguousarray(arrays[k], dtype=np.float64).tobytes())
-    try:
-        D = live.stiffness(s)
-    except InputError:
-        D = float("nan")
-    h.update(repr((s.bind_id, s.subdivisions, bool(s.use_caps), round(D, 12), round(s.crease_room, 9),
-                   s.bound_chain, s.armature.name if s.armature else "")).encode())
-    return h.hexdigest()[:16]
-
-
-def info(skin) -> dict | None:
-    """The record a compile left on the skin (None if never compiled)."""
-    group = skin.get(DATA_KEY)
-    if group is None:
-        return None
-    return {k: group[k] for k in group.keys()}
-
-
-def is_stale(skin) -> bool:
-    rec = info(skin)
-    return rec is not None and rec.get("signature") != signature(skin)
-
-
 def _chain(skin):
     return [n for n in skin.odeskin.bound_chain.split("\n") if n]
 
@@ -94,109 +48,6 @@ def _joints(skin, arm, root_joint: bool):
     if root_joint and root is not None and root.parent is not None:
         out.insert(0, (root.parent.name, chain[0]))
     return out
-
-
-# ----------------------------------------------------------------- skin-mesh weights
-def patch_weights(ev) -> np.ndarray:
-    """Deform weights (V, bones) for the skin mesh's vertices, from its patches: each output row
-    on its patch's parent and child bones by the blend profile (rigid rows on their bone)."""
-    L, S = ev.rig.layout, ev.sampling
-    nb = len(ev.rig.rest_pose)
-    rows = np.zeros((ev.n_rows, nb))
-    r = np.arange(ev.n_rows)
-    par, chi = L.patch_parent[S.row_patch], L.patch_child[S.row_patch]
-    wc = np.where(par == chi, 0.0, ev.row_w)
-    np.add.at(rows, (r, par), 1.0 - wc)
-    np.add.at(rows, (r, chi), wc)
-    return np.repeat(rows, ev.M, axis=0)
-
-
-def _mesh_weights(mesh_obj, arm) -> tuple[np.ndarray, list]:
-    """The mesh's deform weights (V, B) over the armature's deform bones, as the Armature
-    modifier reads them (vertex groups named after bones)."""
-    bones = [b.name for b in arm.data.bones if b.use_deform]
-    col = {g.index: bones.index(g.name) for g in mesh_obj.vertex_groups if g.name in bones}
-    me = mesh_obj.data
-    V = len(me.vertices)
-    W = np.zeros((V, len(bones)))
-    for v in me.vertices:
-        for g in v.groups:
-            c = col.get(g.group)
-            if c is not None:
-                W[v.index, c] += g.weight
-    used = np.flatnonzero(W.any(axis=0))
-    return W[:, used], [bones[i] for i in used]
-
-
-def _motions(arm_eval, names, mesh_mw) -> np.ndarray:
-    """Bone motions pose @ rest^-1 (B, 4, 4) in the mesh object's space."""
-    amw = np.array(arm_eval.matrix_world)
-    to_mesh = np.linalg.inv(np.array(mesh_mw)) @ amw
-    pbs = arm_eval.pose.bones
-    bones = arm_eval.data.bones
-    out = np.empty((len(names), 4, 4))
-    for i, n in enumerate(names):
-        out[i] = to_mesh @ np.array(pbs[n].matrix) @ np.linalg.inv(np.array(bones[n].matrix_local)) \
-            @ np.linalg.inv(to_mesh)
-    return out
-
-
-def _rest_positions(mesh) -> np.ndarray:
-    """Rest positions of a target mesh: its reference key's (if any), else its vertices."""
-    keys = mesh.shape_keys
-    co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-    if keys is not None and keys.reference_key is not None:
-        adapter._points(keys.reference_key).foreach_get("co", co)
-    else:
-        mesh.attributes["position"].data.foreach_get("vector", co)
-    return co.reshape(-1, 3).astype(float)
-
-
-def _evaluated_positions(obj, depsgraph) -> np.ndarray:
-    ob = obj.evaluated_get(depsgraph)
-    me = ob.to_mesh()
-    try:
-        co = np.empty(len(me.vertices) * 3, dtype=np.float32)
-        me.vertices.foreach_get("co", co)
-    finally:
-        ob.to_mesh_clear()
-    return co.reshape(-1, 3).astype(float)
-
-
-# ----------------------------------------------------------------- pose handling
-_POSE_ATTRS = ("rotation_mode", "rotation_quaternion", "rotation_euler", "rotation_axis_angle",
-               "location", "scale")
-
-
-def _save_pose(arm):
-    return {pb.name: {a: (tuple(getattr(pb, a)) if a != "rotation_mode" else pb.rotation_mode)
-                      for a in _POSE_ATTRS} for pb in arm.pose.bones}
-
-
-def _restore_pose(arm, saved):
-    for pb in arm.pose.bones:
-        d = saved.get(pb.name)
-        if d is None:
-            continue
-        pb.rotation_mode = d["rotation_mode"]
-        for a in _POSE_ATTRS[1:]:
-            setattr(pb, a, d[a])
-
-
-def _set_rest(arm):
-    for pb in arm.pose.bones:
-        pb.rotation_mode = "QUATERNION"
-        pb.rotation_quaternion = (1, 0, 0, 0)
-        pb.location = (0, 0, 0)
-        pb.scale = (1, 1, 1)
-
-
-def _set_local(arm, child_names, R):
-    """Put each child bone's local rotation (J, 3, 3) on its pose bone."""
-    q = cc.quaternions(R)
-    pbs = arm.pose.bones
-    for n, qi in zip(child_names, q):
-        pbs[n].rotation_quaternion = qi
 
 
 # ----------------------------------------------------------------- ranges
@@ -397,7 +248,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     # the mesh's other live skins follow the pose too (a hand's fingers move with the arm)
     others = [sk for sk in registry.all_skins() if sk not in t.skins and sk.odeskin.playback == "LIVE"
               and t.character and obj in driven_meshes(sk)]
-    saved = _save_pose(arm)
+    saved = adapter.save_pose(arm)
     frame = context.scene.frame_current
     was_compiled = [sk for sk in t.skins if sk.odeskin.playback == "COMPILED"]
     _set_live(t, live_on=True)  # sample the live solve
@@ -406,16 +257,16 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     handlers._busy = True  # this loop evaluates the skins itself
     try:
         if t.character:
-            rest_all = _rest_positions(mesh)
+            rest_all = adapter.reference_positions(mesh)
             region = _driven_region(obj, t.skins)
             rest = rest_all[region]
-            W, names = _mesh_weights(obj, arm)
+            W, names = adapter.deform_weights(obj, arm)
             W = W[region]
         else:
             skin = t.skins[0]
             ev = live.evaluator(skin)
-            W, names = patch_weights(ev), _chain(skin)
-        _set_rest(arm)
+            W, names = cc.patch_weights(ev), _chain(skin)
+        adapter.set_rest_pose(arm)
         view_layer.update()
         deps = context.evaluated_depsgraph_get()
         if not t.character:
@@ -424,7 +275,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
         Ls = np.empty_like(P)
         Ms = np.empty((n, len(rest), 3, 3))
         for i in range(n):
-            _set_local(arm, children, R[i])
+            adapter.set_local_rotations(arm, children, R[i])
             view_layer.update()
             deps = context.evaluated_depsgraph_get()
             arm_eval = arm.evaluated_get(deps)
@@ -432,10 +283,10 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
                 for skin in t.skins + others:
                     live.evaluate(skin, deps, compiled_too=True)
                 view_layer.update()
-                P[i] = _evaluated_positions(obj, deps)[region]
+                P[i] = adapter.evaluated_positions(obj, deps)[region]
             else:
                 P[i] = _skin_points(skin, deps)
-            Ls[i], Ms[i] = cc.lbs(rest, W, _motions(arm_eval, names, obj.matrix_world))
+            Ls[i], Ms[i] = cc.lbs(rest, W, adapter.bone_motions(arm_eval, names, obj.matrix_world))
             if i % 10 == 0:
                 say(0.8 * i / n, f"'{obj.name}': pose {i + 1} of {n}")
         ok = True
@@ -444,7 +295,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
             for sk in was_compiled:
                 _switch(sk, obj, False)
         handlers._busy = was_busy
-        _restore_pose(arm, saved)
+        adapter.restore_pose(arm, saved)
         context.scene.frame_set(frame)
     # poses where the live solve failed (its skin thrown far off the limb, many times further
     # from linear blending than at a typical pose) are left out: the fit would spread such a
@@ -526,27 +377,6 @@ def _key_name(skin, child, tag) -> str:
     return name
 
 
-def remove_keys(obj, skin=None) -> int:
-    """Remove the compiled keys (of one skin, or all) from a mesh, and the Basis odeskin made
-    when nothing else is left on it."""
-    keys = obj.data.shape_keys if obj.data is not None else None
-    if keys is None:
-        return 0
-    prefix = KEY_PREFIX + (f"{skin.name}:" if skin is not None else "")
-    found = [kb for kb in keys.key_blocks if kb.name.startswith(prefix)]
-    ad = keys.animation_data
-    for kb in found:
-        if ad is not None:
-            fc = ad.drivers.find(f'key_blocks["{kb.name}"].value')
-            if fc is not None:
-                ad.drivers.remove(fc)
-        obj.shape_key_remove(kb)
-    keys = obj.data.shape_keys
-    if keys is not None and len(keys.key_blocks) == 1 and keys.reference_key.name == BASIS_NAME:
-        obj.shape_key_remove(keys.key_blocks[0])
-    return len(found)
-
-
 def _write(context, t: _Target, arm, rest, W, names, B, keep):
     obj = t.obj
     for skin in t.skins:
@@ -610,97 +440,3 @@ def _set_live(t: _Target, live_on: bool):
         _switch(skin, t.obj, live_on)
 
 
-def _switch(skin, obj, live_on: bool):
-    keys = obj.data.shape_keys
-    prefix = f"{KEY_PREFIX}{skin.name}:"
-    if keys is not None:
-        for kb in keys.key_blocks:
-            if kb.name.startswith(prefix):
-                kb.mute = live_on
-    if obj is skin:
-        mod = obj.modifiers.get(ARMATURE_MOD)
-        if mod is not None:
-            mod.show_viewport = mod.show_render = not live_on
-    else:
-        mod = obj.modifiers.get(drive.names(skin))
-        if mod is not None:
-            mod.show_viewport = mod.show_render = live_on
-
-
-_quiet = {"on": False}
-
-
-def _set_quietly(settings, mode):
-    """Set the Playback setting without its update running set_playback again."""
-    if settings.playback != mode:
-        _quiet["on"] = True
-        try:
-            settings.playback = mode
-        finally:
-            _quiet["on"] = False
-
-
-def playback_update(settings) -> None:
-    """The Playback setting's update: switch, or say why not and stay live."""
-    if _quiet["on"] or not settings.is_bound:
-        return
-    skin = settings.id_data
-    try:
-        set_playback(skin, settings.playback)
-        settings.status = ("Compiled playback (native shape keys and drivers)" if settings.playback == "COMPILED"
-                           else "Live playback")
-    except InputError as e:
-        _set_quietly(settings, "LIVE")
-        settings.status = f"Error: {e}"
-
-
-def set_playback(skin, mode: str) -> None:
-    """Switch a skin between its live solve and its compiled data (no rebinding either way)."""
-    rec = info(skin)
-    if mode == "COMPILED" and rec is None:
-        raise InputError(f"'{skin.name}' is not compiled yet: press Compile")
-    if rec is not None:
-        obj = bpy.data.objects.get(rec.get("target", ""))
-        if obj is None:
-            raise InputError(f"the mesh '{rec.get('target')}' the compile of '{skin.name}' was written to is gone: compile again")
-        _switch(skin, obj, mode == "LIVE")
-        if mode == "COMPILED" and obj is skin:
-            keys = obj.data.shape_keys
-            if keys is not None:
-                adapter.write_block(keys.reference_key, _rest_skin(skin, live.evaluator(skin)))
-    s = skin.odeskin
-    _set_quietly(s, mode)
-    registry.forget_skins()
-    if mode == "LIVE":
-        try:
-            live.evaluate(skin, bpy.context.evaluated_depsgraph_get())
-        except InputError as e:
-            s.status = f"Error: {e}"
-
-
-def _rest_skin(skin, ev) -> np.ndarray:
-    """The skin at its rest pose, in the skin object's space."""
-    rest = ev.rig.rest_pose
-    mw = np.array(skin.matrix_world)
-    pose = np.linalg.inv(mw) @ rest
-    return np.asarray(ev.evaluate(pose, live.stiffness(skin.odeskin)), float).reshape(-1, 3)
-
-
-def uncompile(skin) -> int:
-    """Drop a skin's compiled data and go back to live playback."""
-    rec = info(skin)
-    if rec is None:
-        return 0
-    obj = bpy.data.objects.get(rec.get("target", ""))
-    n = 0
-    if obj is not None:
-        _switch(skin, obj, True)
-        n = remove_keys(obj, skin)
-        if obj is skin:
-            mod = obj.modifiers.get(ARMATURE_MOD)
-            if mod is not None:
-                obj.modifiers.remove(mod)
-    del skin[DATA_KEY]
-    _set_quietly(skin.odeskin, "LIVE")
-    registry.forget_skins()
-    return n

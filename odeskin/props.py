@@ -76,8 +76,8 @@ def _live_update(self, context):
 
 
 def _playback_update(self, context):
-    from . import compiled
-    compiled.playback_update(self)
+    from . import playback
+    playback.playback_update(self)
 
 
 PLAYBACK_ITEMS = [

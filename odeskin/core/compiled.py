@@ -317,3 +317,17 @@ def chain_pose(rest: np.ndarray, local: np.ndarray) -> np.ndarray:
         B[:3, :3] = local[j - 1]
         pose[j] = pose[j - 1] @ np.linalg.inv(rest[j - 1]) @ rest[j] @ B
     return pose
+
+
+def patch_weights(ev) -> np.ndarray:
+    """Deform weights (V, bones) for a ring-bound skin mesh's vertices (an Evaluator's rows), from its patches: each output row
+    on its patch's parent and child bones by the blend profile (rigid rows on their bone)."""
+    L, S = ev.rig.layout, ev.sampling
+    nb = len(ev.rig.rest_pose)
+    rows = np.zeros((ev.n_rows, nb))
+    r = np.arange(ev.n_rows)
+    par, chi = L.patch_parent[S.row_patch], L.patch_child[S.row_patch]
+    wc = np.where(par == chi, 0.0, ev.row_w)
+    np.add.at(rows, (r, par), 1.0 - wc)
+    np.add.at(rows, (r, chi), wc)
+    return np.repeat(rows, ev.M, axis=0)

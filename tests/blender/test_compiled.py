@@ -244,16 +244,12 @@ READ_BODY = (
 
 
 def _frames_of(ob):
+    """The evaluated mesh's vertices in its own space at every frame of the scene."""
     sc = bpy.context.scene
     out = {}
     for f in range(sc.frame_start, sc.frame_end + 1):
         sc.frame_set(f)
-        dg = bpy.context.evaluated_depsgraph_get()
-        me = ob.evaluated_get(dg).to_mesh()
-        co = np.empty(len(me.vertices) * 3)
-        me.vertices.foreach_get("co", co)
-        ob.evaluated_get(dg).to_mesh_clear()
-        out[f] = co
+        out[f] = _world_eval(ob, bpy.context.evaluated_depsgraph_get(), local=True).reshape(-1)
     return out
 
 
@@ -304,13 +300,8 @@ def test_gltf_round_trip_of_the_compiled_human_keeps_its_correctives(addon, tmp_
     arm = body.modifiers["Armature"].object
     frame = 24
     sc.frame_set(frame)
-    dg = bpy.context.evaluated_depsgraph_get()
-    me = body.evaluated_get(dg).to_mesh()
-    want = np.empty(len(me.vertices) * 3)
-    me.vertices.foreach_get("co", want)
-    body.evaluated_get(dg).to_mesh_clear()
+    want = _world_eval(body, bpy.context.evaluated_depsgraph_get())
     mw = np.array(body.matrix_world)
-    want = want.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
     rest = np.empty(len(body.data.vertices) * 3)
     body.data.vertices.foreach_get("co", rest)
     rest = rest.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
@@ -349,11 +340,14 @@ def test_gltf_round_trip_of_the_compiled_human_keeps_its_correctives(addon, tmp_
     assert _frame_error(sc, imp, want[match], frame) > 1e-2 * _span(rest)
 
 
-def _world_eval(ob, dg):
+def _world_eval(ob, dg, local=False):
+    """The evaluated mesh's vertices (n, 3): in world space, or in the object's with `local`."""
     me = ob.evaluated_get(dg).to_mesh()
     co = np.empty(len(me.vertices) * 3)
     me.vertices.foreach_get("co", co)
     ob.evaluated_get(dg).to_mesh_clear()
+    if local:
+        return co.reshape(-1, 3)
     mw = np.array(ob.evaluated_get(dg).matrix_world)
     return co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
 

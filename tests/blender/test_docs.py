@@ -3,10 +3,8 @@ in docs/settings.md (and nothing else does), every message it can give has an en
 docs/troubleshooting.md, the README is short, links every page, and its script runs as written."""
 import ast
 import re
-from pathlib import Path
 
 import bpy
-import pytest
 
 from conftest import ROOT
 
