@@ -140,12 +140,16 @@ def read_rings(curve_obj, matrix_world=None, shape_key: str = "") -> np.ndarray:
                          "points (give every spline the same type and resolution)")
     pts = np.stack(rings)
     mw = np.array(curve_obj.matrix_world if matrix_world is None else matrix_world, dtype=float)
-    if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(mw))):
-        raise InputError(f"curve '{curve_obj.name}' has NaN or infinite coordinates")
-    world = pts @ mw[:3, :3].T + mw[:3, 3]
-    if not np.all(np.isfinite(world)):
-        raise InputError(f"curve '{curve_obj.name}' has NaN or infinite coordinates")
-    return world
+    if not np.all(np.isfinite(mw)):
+        raise InputError(f"curve '{curve_obj.name}' has NaN or infinite values in its transform")
+    for where in ("local", "world"):
+        if where == "world":
+            pts = pts @ mw[:3, :3].T + mw[:3, 3]  # finite points can overflow to infinity here
+        bad = ~np.all(np.isfinite(pts), axis=2)
+        if bad.any():
+            k, m = (int(i) for i in np.argwhere(bad)[0])
+            raise InputError(f"curve '{curve_obj.name}': ring {k}, point {m} has a NaN or infinite coordinate")
+    return pts
 
 
 # ----------------------------------------------------------------- bones

@@ -140,7 +140,11 @@ def evaluate(skin, depsgraph, rebuild_topology: bool = False, compiled_too: bool
     live.pending = None
     space = _space(skin, skin.evaluated_get(depsgraph).matrix_world)
     t_read = time.perf_counter()
-    pose = adapter.pose_matrices(arm.evaluated_get(depsgraph), live.chain, space)
+    arm_eval = arm.evaluated_get(depsgraph)
+    if registry.armature_left_the_scene(skin):
+        raise InputError(f"the armature '{arm.name}' is not in the scene (deleted?): link it back "
+                         "into the scene, or set another armature and Rebuild")
+    pose = adapter.pose_matrices(arm_eval, live.chain, space)
     _write(skin, mesh, live, pose, t0, t_read, rebuild_topology)
 
 

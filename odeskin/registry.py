@@ -7,7 +7,7 @@ import bpy
 # raise ReferenceError, so a deleted skin is noticed without a lookup), those in each scene (by
 # the scene's pointer), and len(bpy.data.objects) when they were listed. Looking an object up
 # by name visits the file's objects one by one (about 0.5 ms at 10,000): skins_in() does not.
-_index = {"count": -1, "skins": (), "scenes": {}}
+_index = {"count": -1, "skins": (), "scenes": {}, "orphans": frozenset()}
 
 
 def is_skin(obj) -> bool:
@@ -23,7 +23,14 @@ def linked_library(obj):
 
 def forget_skins() -> None:
     """Make the next skins_in() list the file's skins again (after bind, unbind, undo, load)."""
-    _index.update(count=-1, skins=(), scenes={})
+    _index.update(count=-1, skins=(), scenes={}, orphans=frozenset())
+
+
+def armature_left_the_scene(skin) -> bool:
+    """The skin's armature is in no collection (Delete unlinks it, and the skin keeps it in the
+    file): found when the skins are listed, which a change of collections makes happen, so a
+    frame pays a set lookup, not a walk over the file's collections."""
+    return skin.as_pointer() in _index["orphans"]
 
 
 def notice_skins(objects) -> None:
@@ -63,6 +70,8 @@ def _list(scene):
         _index["skins"] = tuple(o for o in objects if o.library is None and is_skin(o)
                                 and o.odeskin.playback != "COMPILED")  # compiled: nothing per frame
         _index["count"] = len(objects)
+        _index["orphans"] = frozenset(o.as_pointer() for o in _index["skins"]
+                                      if o.odeskin.armature is not None and not o.odeskin.armature.users_collection)
         _index["scenes"] = {}
     key = scene.as_pointer()
     found = _index["scenes"].get(key)

@@ -59,6 +59,11 @@ def ring_parameter(rings: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
+# A ring point this many times further from the rings' middle than the typical point is no part of
+# a limb (a typo, a vertex snapped to infinity): a limb's rings lie within a few of its lengths.
+ABSURD = 1e4
+
+
 def check_rings(rings) -> np.ndarray:
     rings = np.asarray(rings, dtype=np.float64)
     if rings.ndim != 3 or rings.shape[2] != 3:
@@ -68,8 +73,17 @@ def check_rings(rings) -> np.ndarray:
         raise LayoutError(f"need at least 4 cross-section rings, got {K}")
     if M < 3:
         raise LayoutError(f"each ring needs at least 3 points, got {M}")
-    if not np.all(np.isfinite(rings)):
-        raise LayoutError("ring coordinates contain NaN or infinite values")
+    bad = ~np.all(np.isfinite(rings), axis=2)
+    if bad.any():
+        k, m = (int(i) for i in np.argwhere(bad)[0])
+        raise LayoutError(f"ring {k}, point {m} has a NaN or infinite coordinate")
+    pts = rings.reshape(-1, 3)
+    dist = np.linalg.norm(pts - np.median(pts, axis=0), axis=1)
+    typical = float(np.median(dist))
+    if typical > 0 and dist.max() > ABSURD * typical:
+        k, m = divmod(int(np.argmax(dist)), M)
+        raise LayoutError(f"ring {k}, point {m} lies absurdly far from the other rings ({dist.max():.3g} from "
+                          f"their middle, where the rest lie within about {typical:.3g}): a stray point?")
     seg = np.linalg.norm(np.diff(rings.mean(axis=1), axis=0), axis=1)
     size = max(np.ptp(rings.reshape(-1, 3), axis=0).max(), 1e-300)
     if np.any(seg <= 1e-9 * size):

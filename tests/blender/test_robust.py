@@ -52,8 +52,12 @@ BAD_CURVES = {
     "one spline": (lambda r: [r[0]], "one spline"),
     "empty curve": (lambda r: [], "is empty"),
     "coincident rings": (lambda r: [r[0], r[1], r[1]] + list(r[2:]), "coincide"),
-    "NaN coordinates": (lambda r: [r[0], np.where(np.arange(len(r[1]))[:, None] == 2, np.nan, r[1])] + list(r[2:]), "NaN"),
+    "NaN coordinates": (lambda r: [r[0], np.where(np.arange(len(r[1]))[:, None] == 2, np.nan, r[1])] + list(r[2:]),
+                        "ring 1, point 2 has a NaN"),
     "infinite coordinates": (lambda r: [r[0], r[1] + np.inf] + list(r[2:]), "NaN or infinite"),
+    # Blender keeps 1e30 in a curve point: the ring and point are named, not "rings 0 and 1 coincide"
+    "an absurd coordinate": (lambda r: r[:3] + [np.where(np.arange(len(r[3]))[:, None] == 5, 1e30, r[3])] + r[4:],
+                             "ring 3, point 5 lies absurdly far"),
 }
 
 
@@ -135,6 +139,14 @@ def test_damage_after_bind_is_shown_in_status_and_recovers(limb, capfd):
     assert "scaled to zero" in skin.odeskin.status and skin.name in skin.odeskin.status
     skin.scale = (1.0, 1.0, 1.0)
     scene.frame_set(3)
+    assert not skin.odeskin.status.startswith("Error")
+    # the armature taken out of the scene as Delete does (unlinked, still in the file)
+    for coll in list(arm.users_collection):
+        coll.objects.unlink(arm)
+    scene.frame_set(6)
+    assert "is not in the scene" in skin.odeskin.status and arm.name in skin.odeskin.status
+    scene.collection.objects.link(arm)  # linked back, it follows again
+    scene.frame_set(7)
     assert not skin.odeskin.status.startswith("Error")
     # topology edited by the user
     me = skin.data

@@ -245,11 +245,31 @@ def test_rigs_stored_before_the_profile_version_keep_their_profile():
     assert np.abs(a - b).max() > 1e-3 * new_rig.size
 
 
+def _one_point(r, k, j, value):
+    r = r.copy()
+    r[k, j, 0] = value
+    return r
+
+
+def test_a_limb_at_any_scale_is_not_absurd():
+    """The absurd-coordinate check is relative: a millimetre limb and a 10 km one bind, and so
+    does one whose last ring lies far along (a long last segment is still a limb)."""
+    for s in (1e-3, 1.0, 1e4):
+        rings, h, t, m = limb(2)
+        m = m.copy()
+        m[:, :3, 3] *= s
+        far = rings * s
+        far[-1] += np.array([0.0, 0.0, 20.0 * s])
+        Rig(far, h * s, t * s, m, D_bind=1.0)
+
+
 @pytest.mark.parametrize("bad, msg", [
     (lambda r: r[:3], "at least 4"),
     (lambda r: r[:, :2], "at least 3 points"),
-    (lambda r: np.where(np.arange(r.shape[0])[:, None, None] == 3, np.nan, r), "NaN"),
+    (lambda r: np.where(np.arange(r.shape[0])[:, None, None] == 3, np.nan, r), "ring 3, point 0 has a NaN"),
     (lambda r: np.concatenate([r[:5], r[4:5], r[5:]]), "coincide"),
+    (lambda r: _one_point(r, 3, 7, 1e30), "ring 3, point 7 lies absurdly far"),
+    (lambda r: _one_point(r, 2, 4, -np.inf), "ring 2, point 4 has a NaN or infinite"),
 ])
 def test_bad_rings_are_reported(bad, msg):
     rings, h, t, m = limb(2)
