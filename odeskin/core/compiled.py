@@ -24,6 +24,7 @@ Numpy only.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +35,15 @@ TAU = 2.0 * np.pi
 def _c(x) -> float:
     """A constant as a driver expression holds it (7 significant digits)."""
     return float(f"{float(x):.7g}")
+
+
+def _inverse_step(step) -> float:
+    """1 / step for a hat's slope, written with 7 digits and rounded up, a hair (2 ppm) steep:
+    a hat is then exactly zero at its neighbours' rounded nodes (1 - |a - b| / step <= 0 there),
+    so a key whose weight should be zero is zero, and Blender skips it."""
+    x = (1.0 + 2e-6) / float(step)
+    e = math.floor(math.log10(abs(x))) - 6
+    return math.ceil(x / 10.0 ** e) * 10.0 ** e
 
 
 _TAU7, _PI7 = _c(TAU), _c(np.pi)
@@ -152,8 +162,9 @@ class Basis:
         dw = self.rings[0]
         dphi = TAU / self.directions
         dt = self.twists[-1] / (len(self.twists) // 2) if len(self.twists) else 1.0
-        return [(kind, _c(self.swing_limit), _c(a), _c(1 / dw), _c(5 * np.pi - d), _c(1 / dphi),
-                 _c(self.twist_limit), _c(t), _c(1 / dt)) for kind, a, d, t in self.keys()]
+        iw, ip, it = (_c(_inverse_step(x)) for x in (dw, dphi, dt))
+        return [(kind, _c(self.swing_limit), _c(a), iw, _c(5 * np.pi - d), ip,
+                 _c(self.twist_limit), _c(t), it) for kind, a, d, t in self.keys()]
 
     def weights(self, ch: np.ndarray) -> np.ndarray:
         """The keys' weights (N, K) for channels (N, 4) from swing_twist_channels, as the
@@ -199,15 +210,6 @@ class Basis:
             if kind == "S" else "S0"
         return s + (f"T{np.degrees(t):+.0f}" if len(self.twists) else "")
 
-    def to_array(self) -> np.ndarray:
-        return np.array([self.swing_limit, self.swing_step, self.directions, self.direction_phase,
-                         self.twist_limit, self.twist_step], float)
-
-    @classmethod
-    def from_array(cls, a) -> "Basis":
-        a = np.asarray(a, float)
-        return cls(float(a[0]), float(a[1]), int(a[2]), float(a[3]), float(a[4]), float(a[5]))
-
 
 # ----------------------------------------------------------------- the fit
 def lbs(rest: np.ndarray, weights: np.ndarray, motions: np.ndarray):
@@ -226,19 +228,10 @@ def lbs(rest: np.ndarray, weights: np.ndarray, motions: np.ndarray):
     return posed, A[:, :, :3]
 
 
-def rest_delta(P: np.ndarray, L: np.ndarray, M: np.ndarray, damping: float = 0.0) -> np.ndarray:
-    """delta = M^-1 (P - L) per point (math note section 7), (..., V, 3).
-
-    With `damping` d > 0, the damped least-squares inverse (M^T M + d^2 I)^-1 M^T: where linear
-    blending collapses a point (M near singular: bones blended across a large turn), no rest-
-    space shape can move it far, and the plain inverse asks for shapes metres long that the fit
-    cannot keep from leaking into other poses; the damped one leaves such points short instead.
-    """
-    r = (P - L)[..., None]
-    if damping <= 0:
-        return np.linalg.solve(M, r)[..., 0]
-    Mt = np.swapaxes(M, -1, -2)
-    return np.linalg.solve(Mt @ M + damping ** 2 * np.eye(3), Mt @ r)[..., 0]
+def rest_delta(P: np.ndarray, L: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """delta = M^-1 (P - L) per point (math note section 7), (..., V, 3): linear blending of the
+    rest point moved by delta gives P, since blending is affine in the point."""
+    return np.linalg.solve(M, (P - L)[..., None])[..., 0]
 
 
 def fit(W: np.ndarray, deltas: np.ndarray, ridge: float = 1e-6) -> np.ndarray:

@@ -1,0 +1,163 @@
+"""Compiled playback's maths (odeskin.core.compiled), without Blender: the swing-twist channels,
+the hat basis and its driver expressions, linear blending, the rest-space corrective and the fit.
+Blender's own driver values are checked against these in tests/blender/test_compiled.py."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from odeskin.core import Evaluator, Rig, compiled as cc
+from tests.kit import limbs
+
+angles = st.floats(-math.pi, math.pi, allow_nan=False)
+swings = st.floats(0.0, math.radians(175), allow_nan=False)
+twists = st.floats(-math.radians(175), math.radians(175), allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(d=angles, s=swings, t=twists)
+def test_channels_give_back_the_swing_and_twist_a_rotation_was_made_of(d, s, t):
+    ch = cc.swing_twist_channels(cc.from_swing_twist(d, s, t)[None])[0]
+    assert ch[3] == pytest.approx(s, abs=1e-6)  # swing angle
+    assert ch[2] == pytest.approx(t, abs=1e-6)  # twist about Y
+    if s > 1e-3:  # the swing axis (cos d, 0, sin d), read through 2 asin of the quaternion's x, z
+        phi = math.atan2(math.sin(ch[1] / 2), math.sin(ch[0] / 2))
+        assert abs(math.remainder(phi - d, 2 * math.pi)) <= 1e-5
+
+
+def test_a_pure_swing_about_x_reads_as_blender_documents():
+    """ROT_X = 2 asin(q.x) of the swing (a swing of 60 degrees about X reads 60 degrees)."""
+    ch = cc.swing_twist_channels(cc.rotation([1, 0, 0], math.radians(60))[None])[0]
+    assert np.allclose(ch, [math.radians(60), 0.0, 0.0, math.radians(60)], atol=1e-12)
+
+
+BASES = [cc.Basis(), cc.Basis(math.radians(120), math.radians(40), 6, 0.3, math.radians(60), math.radians(30)),
+         cc.Basis(math.radians(90), math.radians(30), 1, 0.5, 0.0, 1.0)]
+
+
+@pytest.mark.parametrize("basis", BASES)
+def test_each_key_is_one_at_its_own_node_and_zero_at_the_others(basis):
+    R = cc.node_poses(basis, 1)[:, 0]
+    W = basis.weights(cc.swing_twist_channels(R))
+    assert np.abs(W - np.eye(len(basis))).max() <= 1e-5  # the constants are rounded to 7 digits
+
+
+@pytest.mark.parametrize("basis", BASES)
+def test_weights_are_a_partition_of_unity_away_from_rest_and_zero_at_rest(basis):
+    """Hats: in [0, 1], at most 8 not zero, summing to 1 once the joint is bent past the first
+    ring or twisted past the first twist node (the rest pose itself is no key: its corrective is
+    zero), and clamped beyond the range."""
+    rng = np.random.default_rng(1)
+    n = 400
+    d = rng.uniform(-np.pi, np.pi, n)
+    s = rng.uniform(basis.rings[0], basis.swing_limit * 1.15, n)  # past the limit too
+    t = rng.uniform(-1.2, 1.2, n) * max(basis.twist_limit, 1e-9)
+    W = basis.weights(cc.swing_twist_channels(cc.from_swing_twist(d, s, t)))
+    assert W.min() >= 0 and W.max() <= 1 + 1e-9
+    assert (W > 0).sum(axis=1).max() <= 8
+    assert np.allclose(W.sum(axis=1), 1.0, atol=1e-5)
+    assert np.abs(basis.weights(cc.swing_twist_channels(np.eye(3)[None]))).max() == 0.0
+
+
+def _eval_expression(expr, x, z, t, w):
+    """A driver expression evaluated with Python's math module: the simple-expression
+    functions have these meanings (Blender's BLI_expr_pylike_eval)."""
+    env = {"max": max, "min": min, "abs": abs, "fmod": math.fmod, "atan2": math.atan2, "sin": math.sin,
+           "x": x, "z": z, "t": t, "w": w, "__builtins__": {}}
+    return eval(expr, env)
+
+
+@pytest.mark.parametrize("basis", BASES)
+def test_driver_expressions_compute_the_same_weights(basis):
+    rng = np.random.default_rng(2)
+    R = cc.from_swing_twist(rng.uniform(-np.pi, np.pi, 30), rng.uniform(0, 2.8, 30), rng.uniform(-2, 2, 30))
+    ch = cc.swing_twist_channels(R)
+    W = basis.weights(ch)
+    exprs = basis.expressions()
+    assert all(len(e) <= 256 for e in exprs)  # Blender's limit on a driver expression
+    for i, (x, z, t, w) in enumerate(ch):
+        got = [_eval_expression(e, x, z, t, w) for e in exprs]
+        assert np.allclose(got, W[i], atol=1e-12)
+
+
+def test_linear_blending_is_blenders_sum_of_bone_motions():
+    rng = np.random.default_rng(3)
+    V, B = 50, 3
+    rest = rng.normal(size=(V, 3))
+    W = rng.random((V, B)) * (rng.random((V, B)) > 0.3)
+    W[0] = 0.0  # no weight: the point stays
+    motions = np.stack([np.eye(4)] * B)
+    for b in range(B):
+        motions[b, :3, :3] = cc.rotation(rng.normal(size=3), rng.uniform(0, 3))
+        motions[b, :3, 3] = rng.normal(size=3)
+    L, M = cc.lbs(rest, W, motions)
+    for v in range(V):  # the sum written out point by point
+        tot = W[v].sum()
+        if tot <= 1e-4:
+            assert np.allclose(L[v], rest[v]) and np.allclose(M[v], np.eye(3))
+            continue
+        want = sum(W[v, b] / tot * (motions[b, :3, :3] @ rest[v] + motions[b, :3, 3]) for b in range(B))
+        assert np.allclose(L[v], want)
+        assert np.allclose(M[v], sum(W[v, b] / tot * motions[b, :3, :3] for b in range(B)))
+
+
+def test_blending_the_corrected_rest_point_gives_the_target_exactly():
+    rng = np.random.default_rng(4)
+    rest = rng.normal(size=(20, 3))
+    W = rng.random((20, 2)) + 0.1
+    motions = np.stack([np.eye(4)] * 2)
+    motions[1, :3, :3] = cc.rotation([0, 0, 1], 1.9)
+    L, M = cc.lbs(rest, W, motions)
+    P = L + rng.normal(scale=0.05, size=L.shape)  # any skin
+    delta = cc.rest_delta(P, L, M)
+    assert np.allclose(cc.lbs(rest + delta, W, motions)[0], P, atol=1e-12)
+
+
+def test_fit_recovers_shapes_the_data_was_made_from_and_keeps_none_for_noise():
+    rng = np.random.default_rng(5)
+    basis = cc.Basis(math.radians(120), math.radians(60), 4, 0.0, math.radians(60), math.radians(60))
+    R = cc.sample_poses(300, 1, basis.swing_limit, basis.twist_limit, seed=6)[:, 0]
+    Wk = basis.weights(cc.swing_twist_channels(R))
+    B_true = rng.normal(size=(len(basis), 40, 3))
+    D = np.einsum("nk,kvi->nvi", Wk, B_true)
+    M = np.broadcast_to(np.eye(3), D.shape + (3,)).copy()
+    B, ridge, valid, plain = cc.fit_validated(Wk, D, M, D)
+    assert np.abs(B - B_true).max() <= 1e-3 and valid <= 1e-3 * plain
+    noise = rng.normal(size=D.shape)  # nothing the pose explains: no shape beats blending alone
+    B, ridge, valid, plain = cc.fit_validated(Wk, noise, M, noise)
+    assert np.abs(B).max() <= 0.2 * np.abs(noise).max() and valid <= plain
+
+
+def test_the_whole_compile_in_numpy_reproduces_the_live_skin_at_rest_and_beats_blending():
+    """The bench limb's live Elbow skin as the teacher: the correctives fitted on sampled poses
+    leave the rest pose exact and, at poses never sampled, most of what blending misses gone."""
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=13, n_points=16, radius=0.15, bulge=0.3)
+    ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
+    W = cc.patch_weights(ev)
+    assert np.allclose(W.sum(axis=1), 1.0)
+    rest = ev.evaluate(m).reshape(-1, 3)
+    basis = cc.Basis(math.radians(150), math.radians(50), 8, 0.0, math.radians(90), math.radians(90))
+
+    def data(R):
+        P, L, M = [], [], []
+        for r in R:
+            pose = cc.chain_pose(m, r)
+            P.append(ev.evaluate(pose).reshape(-1, 3))
+            lb, mb = cc.lbs(rest, W, pose @ np.linalg.inv(m))
+            L.append(lb)
+            M.append(mb)
+        return np.array(P), np.array(L), np.array(M)
+    R = cc.sample_poses(500, 1, basis.swing_limit, basis.twist_limit, seed=0)
+    R[0] = np.eye(3)
+    P, L, M = data(R)
+    Wk = basis.weights(cc.swing_twist_channels(R[:, 0]))
+    B, *_ = cc.fit_validated(Wk, cc.rest_delta(P, L, M), M, P - L)
+    Rt = cc.sample_poses(40, 1, math.radians(140), math.radians(90), seed=99)
+    Rt[0] = np.eye(3)
+    Pt, Lt, Mt = data(Rt)
+    Ct = Lt + np.einsum("nvij,nvj->nvi", Mt, np.einsum("nk,kvi->nvi", basis.weights(cc.swing_twist_channels(Rt[:, 0])), B))
+    assert np.abs(Ct[0] - Pt[0]).max() <= 1e-12  # rest: no key is on
+    err_c = np.sqrt(np.mean(np.sum((Ct - Pt) ** 2, axis=-1)))
+    err_l = np.sqrt(np.mean(np.sum((Lt - Pt) ** 2, axis=-1)))
+    assert err_c <= 0.5 * err_l, (err_c, err_l)
