@@ -300,9 +300,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     # poses where the live solve failed (its skin thrown far off the limb, many times further
     # from linear blending than at a typical pose) are left out: the fit would spread such a
     # failure over every pose near it
-    spread = np.sqrt(np.mean(np.sum((P - Ls) ** 2, axis=-1), axis=1))
-    good = spread <= OUTLIER * max(float(np.median(spread[1:])) if n > 1 else 0.0, 1e-9)
-    good[0] = True
+    good = ~cc.failed_solves(P, Ls, OUTLIER)
     failed = int((~good).sum())
     P, Ls, Ms, R = P[good], Ls[good], Ms[good], R[good]
     deltas = cc.rest_delta(P, Ls, Ms)

@@ -234,6 +234,17 @@ def rest_delta(P: np.ndarray, L: np.ndarray, M: np.ndarray) -> np.ndarray:
     return np.linalg.solve(M, (P - L)[..., None])[..., 0]
 
 
+def failed_solves(P: np.ndarray, L: np.ndarray, factor: float) -> np.ndarray:
+    """The sampled poses (N,) whose skin P is more than `factor` times further (RMS over its
+    points) from linear blending L than the median pose's: a live solve that threw the skin off
+    the limb, which a fit would spread over every pose near it.  The first pose (rest) is kept."""
+    spread = np.sqrt(np.mean(np.sum((P - L) ** 2, axis=-1), axis=1))
+    typical = float(np.median(spread[1:])) if len(spread) > 1 else 0.0
+    bad = spread > factor * max(typical, 1e-300)
+    bad[0] = False
+    return bad
+
+
 def fit(W: np.ndarray, deltas: np.ndarray, ridge: float = 1e-6) -> np.ndarray:
     """Least squares shapes B (K, V, 3) with W B ~ deltas, W (N, K) the keys' weights at the
     samples and deltas (N, V, 3); the ridge (relative to W's scale) keeps keys no sample
@@ -249,17 +260,19 @@ def fit(W: np.ndarray, deltas: np.ndarray, ridge: float = 1e-6) -> np.ndarray:
 RIDGES = (1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0, 3.0, 10.0)
 
 
-def fit_validated(W, deltas, M, R, holdout: float = 0.2, seed: int = 0):
+def fit_validated(W, deltas, M, R, holdout: float = 0.2, seed: int = 0, kept=None):
     """fit() with the ridge chosen on poses it did not fit: a share `holdout` of the samples is
     kept back, each ridge of RIDGES fitted on the rest and scored by the posed-space RMS it
     leaves on the kept poses (M: the points' linear blend parts (N, V, 3, 3), R: their
     residuals P - L (N, V, 3)); no shapes at all is a candidate too, so a pose space the basis
     cannot follow is left to linear blending rather than made worse.  Returns (B, ridge,
-    validation RMS, the same with no shapes); B is refitted on every sample."""
+    validation RMS, the same with no shapes); B is refitted on every sample.  `kept` (a boolean
+    mask of the samples) chooses the poses kept back instead of a random share."""
     N, K = W.shape
-    rng = np.random.default_rng(seed)
-    kept = np.zeros(N, bool)
-    kept[rng.choice(np.arange(1, N), max(1, int(holdout * N)), replace=False)] = True
+    if kept is None:
+        rng = np.random.default_rng(seed)
+        kept = np.zeros(N, bool)
+        kept[rng.choice(np.arange(1, N), max(1, int(holdout * N)), replace=False)] = True
     fitw = ~kept
     Gf = W[fitw].T @ W[fitw]
     Rf = W[fitw].T @ deltas[fitw].reshape(fitw.sum(), -1)

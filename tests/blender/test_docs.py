@@ -152,5 +152,12 @@ def test_readme_script_skins_the_human_right_arm_as_written(addon):
     assert skin.odeskin.bound_chain.split("\n")[0] == "upperarm01.R"
     body = bpy.data.objects["Human"]
     assert any(kb.name.startswith(f"ode:{skin.name}:") for kb in body.data.shape_keys.key_blocks)
+    sd = body.modifiers[f"ODE Skin {skin.name}"]  # the character's Surface Deform for it: off while compiled
+    assert sd.type == "SURFACE_DEFORM" and not sd.show_viewport and not sd.show_render
+    skin.odeskin.playback = "LIVE"
+    assert sd.show_viewport and sd.show_render
+    assert all(kb.mute for kb in body.data.shape_keys.key_blocks if kb.name.startswith(f"ode:{skin.name}:"))
+    skin.odeskin.playback = "COMPILED"
+    assert not sd.show_viewport
     # the left arm's skin, shipped compiled, is still there and still compiled
     assert bpy.data.objects["Human.Arm.rings.skin"].odeskin.playback == "COMPILED"

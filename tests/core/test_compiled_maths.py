@@ -124,9 +124,24 @@ def test_fit_recovers_shapes_the_data_was_made_from_and_keeps_none_for_noise():
     M = np.broadcast_to(np.eye(3), D.shape + (3,)).copy()
     B, ridge, valid, plain = cc.fit_validated(Wk, D, M, D)
     assert np.abs(B - B_true).max() <= 1e-3 and valid <= 1e-3 * plain
-    noise = rng.normal(size=D.shape)  # nothing the pose explains: no shape beats blending alone
-    B, ridge, valid, plain = cc.fit_validated(Wk, noise, M, noise)
-    assert np.abs(B).max() <= 0.2 * np.abs(noise).max() and valid <= plain
+    # poses kept back that contradict the fitted ones: every ridge makes them worse than no
+    # shapes at all, so none are kept
+    kept = np.arange(len(R)) % 5 == 1
+    contra = np.where(kept[:, None, None], -D, D)
+    B, ridge, valid, plain = cc.fit_validated(Wk, contra, M, contra, kept=kept)
+    assert ridge == np.inf and not B.any() and valid == plain
+
+
+def test_a_pose_whose_skin_was_thrown_off_the_limb_is_found_and_rest_is_kept():
+    rng = np.random.default_rng(7)
+    L = rng.normal(size=(50, 30, 3))
+    P = L + rng.normal(scale=0.01, size=L.shape) * rng.uniform(0.5, 2.0, (50, 1, 1))  # ordinary poses
+    assert not cc.failed_solves(P, L, 5.0).any()
+    P[17, 3] += 10.0  # one vertex 10 m off: a failed solve
+    P[0] = L[0] + 10.0  # the rest pose is never left out
+    bad = cc.failed_solves(P, L, 5.0)
+    assert bad.tolist() == [i == 17 for i in range(50)]
+    assert not cc.failed_solves(P * 1e-4, L * 1e-4, 5.0)[1:17].any()  # relative: any scale
 
 
 def test_the_whole_compile_in_numpy_reproduces_the_live_skin_at_rest_and_beats_blending():
