@@ -23,6 +23,7 @@ solve and Blender's own deformers.
 """
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 import time
@@ -390,7 +391,8 @@ def main(argv=None):
             "### What compiling costs", "",
             markdown(["compile", "seconds", "shape keys", "poses sampled", ".blend MB larger (compressed)"],
                      [cost] + costs), ""]
-    out += pictures()
+    if os.environ.get("ODESKIN_BLENDER", "5.3") == "5.3":  # the README's picture is Blender 5.3's
+        out += pictures()
     print("\n".join(out))
 
 
