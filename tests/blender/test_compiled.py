@@ -388,3 +388,33 @@ def test_undo_of_a_compile_gives_the_live_skin_back_and_redo_the_compiled_one(sc
     scene.frame_set(14)
     assert np.abs(scenes.skin_vertices(skin) - compiled_at_14).max() <= 1e-6
     assert skin not in _mod("registry").skins_in(scene)  # the handlers' list knows it again
+
+
+def test_the_panels_playback_box_offers_compile_then_says_stale_with_a_recompile(limb):
+    from test_settings import _Layout
+    ui = _mod("ui")
+    *_, skin = limb
+
+    labels = []
+
+    class Layout(_Layout):  # the stand-in, keeping what the labels say
+        def _sub(self, *a, **k):
+            return Layout(self.log)
+        column = row = box = _sub
+
+        def label(self, text="", **k):
+            labels.append(text)
+
+    def drawn():
+        log = []
+        labels.clear()
+        ui._playback_ui(Layout(log), skin)
+        return log, " | ".join(labels)
+    log, text = drawn()
+    assert "playback" in log and "odeskin.compile" in log and "Not compiled" in text
+    _compile(skin)
+    log, text = drawn()
+    assert "Compiled on" in text and "stale" not in text
+    skin.odeskin.crease_room = 0.03
+    log, text = drawn()
+    assert "stale" in text and "odeskin.compile" in log  # the one-click Recompile
