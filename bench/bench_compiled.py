@@ -35,7 +35,7 @@ from common import (ROOT, bpy, enable_addon, fresh, limbs, make_armature, make_c
                     run_main)
 from bench_character import closed_volume, crossings, time_frames
 
-from odeskin import compiled, live
+from odeskin import adapter, compiled, live
 from odeskin.core import compiled as cc
 
 ROUNDS = 5
@@ -54,14 +54,17 @@ def take_turns(scene, frames, rows):
 
 
 def body_co(ob, idx=None):
-    dg = bpy.context.evaluated_depsgraph_get()
-    e = ob.evaluated_get(dg)
-    me = e.to_mesh()
-    co = np.empty(len(me.vertices) * 3)
-    me.vertices.foreach_get("co", co)
-    e.to_mesh_clear()
-    co = co.reshape(-1, 3)
+    """The evaluated mesh's vertices (all, or those of `idx`), in its own space."""
+    co = adapter.evaluated_positions(ob, bpy.context.evaluated_depsgraph_get())
     return co if idx is None else co[idx]
+
+
+def open_sample():
+    """sample_blends/human.blend as shipped: its scene, the body and its seven skins."""
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    enable_addon()
+    return (bpy.context.scene, bpy.data.objects["Human"],
+            [o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound])
 
 
 def triangles(ob):
@@ -79,11 +82,7 @@ def blend_size(path):
 
 # ---------------------------------------------------------------- 1. the human's frame
 def human_frame():
-    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
-    enable_addon()
-    scene = bpy.context.scene
-    body = bpy.data.objects["Human"]
-    rigs = [o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound]
+    scene, body, rigs = open_sample()
     plain = body.copy()
     plain.data = body.data.copy()
     plain.name = "Human.plain"
@@ -230,12 +229,9 @@ def held_out():
     rows = []
     costs = []
     for label, name in RIGS.items():
-        bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
-        enable_addon()
-        scene = bpy.context.scene
-        for s in [o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound]:
+        scene, body, rigs = open_sample()
+        for s in rigs:
             compiled.uncompile(s)
-        body = bpy.data.objects["Human"]
         skin = bpy.data.objects[name]
         arm = skin.odeskin.armature
         with tempfile.TemporaryDirectory() as d:
@@ -245,7 +241,7 @@ def held_out():
             t = time.perf_counter() - t0
             after = blend_size(Path(d) / "b.blend")
         costs.append([f"{label} alone, default range", f"{t:.1f}", res["keys"], res["samples"], f"{after - before:+.1f}"])
-        chain = [n for n in skin.odeskin.bound_chain.split("\n") if n]
+        chain = adapter.bound_chain(skin.odeskin)
         region = compiled._driven_region(body, [skin])
         tris = triangles(body)
         r = held_out_rows(scene, arm, skin, body, chain[1:], region, tris, seed=4242)
@@ -277,11 +273,7 @@ def held_out():
 
 def shipped():
     """The sample as shipped, at its own frames, against its live skins; and what compiling it cost."""
-    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
-    enable_addon()
-    scene = bpy.context.scene
-    body = bpy.data.objects["Human"]
-    rigs = [o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound]
+    scene, body, rigs = open_sample()
     region = compiled._driven_region(body, rigs)
     errs, plain = [], []
     sds = [m for m in body.modifiers if m.type == "SURFACE_DEFORM"]
@@ -320,12 +312,8 @@ def pictures():
     the bones drawn inside the see-through body."""
     import render_samples as rs
     from mathutils import Vector
-    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
-    enable_addon()
-    scene = bpy.context.scene
-    body = bpy.data.objects["Human"]
+    scene, body, rigs = open_sample()
     arm = bpy.data.objects["HumanRig"]
-    rigs = [o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound]
     for m in scene.timeline_markers:
         m.camera = None
     r = scene.render

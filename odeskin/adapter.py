@@ -208,6 +208,11 @@ def group_weights(mesh_obj, groups) -> np.ndarray | None:
     return w
 
 
+def bound_chain(settings) -> list[str]:
+    """The bone chain a skin was bound to (its settings' bound_chain, one name per line)."""
+    return [n for n in settings.bound_chain.split("\n") if n]
+
+
 def chain_text(chain, limit: int = 6) -> str:
     """A bone chain for the panel and messages: 'a > b > c' (the middle elided if long)."""
     if len(chain) > limit:

@@ -31,10 +31,6 @@ CHANNELS = {"x": "ROT_X", "z": "ROT_Z", "t": "ROT_Y", "w": "ROT_W"}
 
 
 # ----------------------------------------------------------------- what a skin drives
-def _chain(skin):
-    return [n for n in skin.odeskin.bound_chain.split("\n") if n]
-
-
 def _joints(skin, arm, root_joint: bool):
     """(parent, child) bone pairs whose rotation moves the skin's correctives: the chain's
     joints, and with `root_joint` the root bone's own joint with its parent.  That one is not the
@@ -42,7 +38,7 @@ def _joints(skin, arm, root_joint: bool):
     own deformation into the skin's across it, so an animation that turns it (a finger's
     knuckle) needs its shapes; compiled over the whole range, its large turns (a shoulder swung
     150 degrees) only spoil the fit of the chain's own joints."""
-    chain = _chain(skin)
+    chain = adapter.bound_chain(skin.odeskin)
     out = [(chain[i - 1], chain[i]) for i in range(1, len(chain))]
     root = arm.data.bones.get(chain[0])
     if root_joint and root is not None and root.parent is not None:
@@ -149,7 +145,7 @@ def _validate(skin):
     if skin.data.is_editmode:
         raise InputError(f"'{skin.name}' is in Edit Mode")
     live.evaluator(skin)  # raises a clear message for lost or unreadable rig data
-    missing = [n for n in _chain(skin) if n not in s.armature.pose.bones]
+    missing = [n for n in adapter.bound_chain(skin.odeskin) if n not in s.armature.pose.bones]
     if missing:
         raise InputError(f"armature '{s.armature.name}' has no bone {', '.join(map(repr, missing))} "
                          "(renamed or deleted?): rename it back or bind again")
@@ -265,7 +261,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
         else:
             skin = t.skins[0]
             ev = live.evaluator(skin)
-            W, names = cc.patch_weights(ev), _chain(skin)
+            W, names = cc.patch_weights(ev), adapter.bound_chain(skin.odeskin)
         adapter.set_rest_pose(arm)
         view_layer.update()
         deps = context.evaluated_depsgraph_get()
@@ -345,14 +341,8 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
 def _driven_region(obj, skins) -> np.ndarray:
     """Indices of the character's vertices the skins move (their Drive Mesh vertex groups):
     elsewhere the mesh is its Armature modifier's alone and needs no corrective."""
-    groups = {obj.vertex_groups[drive.names(s)].index for s in skins if drive.names(s) in obj.vertex_groups}
-    inside = np.zeros(len(obj.data.vertices), bool)
-    for v in obj.data.vertices:
-        for g in v.groups:
-            if g.group in groups and g.weight > 0:
-                inside[v.index] = True
-                break
-    return np.flatnonzero(inside)
+    w = adapter.group_weights(obj, [drive.names(s) for s in skins])
+    return np.zeros(0, dtype=np.int64) if w is None else np.flatnonzero(w > 0)
 
 
 def _rotations_from_channels(ch: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ def drive_mesh(context, skin, mesh_obj, fade_root: float = 1.5, fade_tip: float 
     if arm is None:
         raise InputError(f"the armature of '{skin.name}' is gone")
     ev = live.evaluator(skin)
-    chain = [n for n in s.bound_chain.split("\n") if n]
+    chain = adapter.bound_chain(s)
     mw = np.array(mesh_obj.matrix_world)
     inv = np.linalg.inv(mw)
     rings = ev.rig.rest_rings @ inv[:3, :3].T + inv[:3, 3]  # the rest rings in the mesh's space

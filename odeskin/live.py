@@ -85,7 +85,7 @@ def _live(skin) -> _Live:
         ev = Evaluator(Rig.from_arrays(arrays), s.subdivisions, dtype=np.float32)
     except (KeyError, ValueError) as e:
         raise InputError(f"the stored rig data is unreadable ({e}): bind again") from None
-    chain = [n for n in s.bound_chain.split("\n") if n]
+    chain = adapter.bound_chain(s)
     if len(chain) != len(ev.rig.rest_pose):
         raise InputError("the stored bone chain does not match the rig data: bind again")
     ev.crease_room = s.crease_room

@@ -99,11 +99,11 @@ def skins_in(scene, in_frame: bool = False):
             forget_skins()
         found = _list(scene)
         try:
-            if all(is_skin(o) and o.odeskin.playback != "COMPILED" for o in found):
+            if all(is_skin(o) for o in found):  # a skin's Playback changing lists them again
                 return list(found)
         except ReferenceError:  # a listed skin was deleted
             pass
-    return [o for o in _alive(found) if is_skin(o) and o.odeskin.playback != "COMPILED"]
+    return [o for o in _alive(found) if is_skin(o)]
 
 
 def all_skins():

@@ -161,7 +161,7 @@ def add_pose_shape(context, skin, model_id: str):
     co = adapter.read_positions(skin.data).reshape(ev.n_rows, ev.M, 3)
     mw = np.array(skin.evaluated_get(dg).matrix_world)
     rings = co[ev.sampling.ring_rows].astype(float) @ mw[:3, :3].T + mw[:3, 3]
-    chain = [n for n in s.bound_chain.split("\n") if n]
+    chain = adapter.bound_chain(s)
     head = adapter.rest_bones(s.armature, chain[:1])[0][0]
     if patches.root_first(adapter.read_rings(curve), head)[1]:
         rings = rings[::-1]  # the rest curves run tip to root: so does their pose shape
