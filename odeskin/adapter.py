@@ -6,7 +6,7 @@ from itertools import chain as _chain
 import mathutils
 import numpy as np
 
-from .core.compiled import quaternions
+from .core.transforms import quaternions
 from .errors import InputError
 
 DATA_KEY = "odeskin_rig"

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .transforms import quaternions  # noqa: F401  (the drivers' channels read them; tests and the bench too)
+
 TAU = 2.0 * np.pi
 
 
@@ -50,18 +52,6 @@ _TAU7, _PI7 = _c(TAU), _c(np.pi)
 
 
 # ----------------------------------------------------------------- rotations
-def quaternions(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4) as (w, x, y, z) of rotation matrices (..., 3, 3), w >= 0."""
-    R = np.asarray(R, float)
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    q = np.empty(R.shape[:-2] + (4,))
-    q[..., 0] = np.sqrt(np.maximum(0.0, 1 + m00 + m11 + m22)) / 2
-    q[..., 1] = np.copysign(np.sqrt(np.maximum(0.0, 1 + m00 - m11 - m22)) / 2, R[..., 2, 1] - R[..., 1, 2])
-    q[..., 2] = np.copysign(np.sqrt(np.maximum(0.0, 1 - m00 + m11 - m22)) / 2, R[..., 0, 2] - R[..., 2, 0])
-    q[..., 3] = np.copysign(np.sqrt(np.maximum(0.0, 1 - m00 - m11 + m22)) / 2, R[..., 1, 0] - R[..., 0, 1])
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
 def rotation(axis, angle) -> np.ndarray:
     """Rotation matrix about a unit axis (Rodrigues)."""
     a = np.asarray(axis, float)

@@ -65,7 +65,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import beam, forces
+from . import beam, forces, transforms as tf
+from .joints import orthonormal
 
 MAX_TANGENT_SCALE = 3.0
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
@@ -252,6 +253,46 @@ class Elbow:
         o *= (PRESSURE_ACROSS * np.minimum(o2 / (2.0 - 2.0 * np.cos(np.radians(ACROSS_ONSET))), 1.0)
               / np.maximum(np.sqrt(o2), 1e-300))[:, None]
         return sc, J, n, bones, vscale, o
+
+    def _twists(self, Mrel, fade):
+        """Per joint: the child bone's twist about its own axis relative to the parent, in
+        (-pi, pi] and times the joint's fade (joints,), and the child's motion with that twist
+        taken off, so that only its swing is left (joints, 4, 4)."""
+        b = self._jbones
+        Q = np.linalg.solve(Mrel[b[:, 0], :3, :3], Mrel[b[:, 1], :3, :3])
+        if np.abs(Q @ np.swapaxes(Q, -1, -2) - np.eye(3)).max() > 1e-6:  # scale on one bone
+            Q = orthonormal(Q)
+        tau = tf.twist_angles(Q, self.dir_b) * fade
+        T = np.broadcast_to(np.eye(4), (len(b), 4, 4)).copy()
+        T[:, :3, :3] = tf.exp_rotation(-tau[:, None] * self.dir_b)
+        h = np.asarray(self.rig.heads, float)[b[:, 1]]
+        T[:, :3, 3] = h - np.matmul(T[:, :3, :3], h[..., None])[..., 0]
+        return tau, np.matmul(Mrel[b[:, 1]], T)
+
+    def _twist_rows(self, X, X1, i, tau, Mb, w):
+        """Joint i's segment rows X (3, rows, M + 1), solved with the child's swing only, turned
+        through their share w (rows,) of the twist tau, in place, and the pressure's response
+        X1 with them: each row about the line through its own centre along the limb, which
+        turns to the child bone's own axis as w goes to 1 (the child's key row takes all of
+        the twist about its bone, so it meets the rigid rows beyond it; w has zero slope at
+        both key rows, so the skin stays smooth there).  A forearm's skin twists along the
+        limb, each cross-section turning in its own plane: turned about the joint instead,
+        the patch's rings would be blended between two rings turned against each other, and
+        collapse like a wrapped sweet (to 25 % of their area at 170 degrees)."""
+        c = X[:, :, :-1].mean(axis=2)  # (3, rows) the rows' centres
+        t = np.gradient(c, axis=1)
+        t /= np.maximum(np.sqrt((t * t).sum(axis=0)), 1e-300)
+        db = Mb[:3, :3] @ self.dir_b[i]
+        db /= max(float(np.sqrt(db @ db)), 1e-300)
+        hb = Mb[:3, :3] @ np.asarray(self.rig.heads, float)[self._jbones[i, 1]] + Mb[:3, 3]
+        foot = hb[:, None] + db[:, None] * (db @ (c - hb[:, None]))
+        a = (1.0 - w) * t + w * db[:, None]
+        a /= np.maximum(np.sqrt((a * a).sum(axis=0)), 1e-300)
+        P = (1.0 - w) * c + w * foot
+        R = tf.exp_rotation((a * (w * tau))[:, :-1].T)  # (rows, 3, 3), the child's key row as it is
+        P = P[:, :-1, None]
+        X[:, :-1] = np.einsum("rij,jrm->irm", R, X[:, :-1] - P) + P
+        X1[:, :-1] = np.einsum("rij,jrm->irm", R, X1[:, :-1])
 
     @staticmethod
     def _soft(s, dist, scale, fade):
@@ -588,6 +629,7 @@ class Elbow:
 
         halves = [split(p) for p in jp]
         sides = []  # (global rows, sig, wall) per joint
+        radii = []  # the joint patch's mean rest radius
         for i, p in enumerate(jp):
             before, after = halves[i]
             if i > 0:  # not past the neighbouring joints
@@ -615,6 +657,7 @@ class Elbow:
             # touch without crossing; a vertex nearer the plane at rest keeps a width's room
             wall = np.where(sig[:, None] == 0, dd, np.maximum(-gap, sig[:, None] * dd + width))
             sides.append((rows, sig, wall, dd))
+            radii.append(radius)
         active = np.zeros(nr, bool)
         active[self.jrows] = True
         for (r0, r1) in self.seg:
@@ -640,6 +683,7 @@ class Elbow:
             out_sides[-1].order = self._order_steps(sig, np.concatenate([dd, dd[:, :1]], axis=1),
                                                     ORDER_STEP * width)
         segs = [as_index(np.arange(r0, r1 + 1)) for (r0, r1) in self.seg]
+        twist_w = [np.append(self.ev.row_w[r0:r1], 1.0) for (r0, r1) in self.seg]
         # each joint's pressure is found on at most SECANT_ROWS rows of its segment (both key
         # rows kept), with its own plane step on them
         subs, seg_sides = [], []
@@ -666,7 +710,7 @@ class Elbow:
             rowj[S.row_patch == p] = i
         jpos = np.cumsum([0] + [r1 - r0 for (r0, r1) in self.seg])  # joint rows per joint
         d = dict(A=slice(int(A[0]), int(A[-1]) + 1) if np.all(np.diff(A) == 1) else A,
-                 sides=out_sides, segs=segs, subs=subs, seg_sides=seg_sides, volume=volume, cols=cols,
+                 sides=out_sides, segs=segs, twist_w=twist_w, subs=subs, seg_sides=seg_sides, volume=volume, cols=cols, radius=np.array(radii),
                  n_act=len(A), jspan=list(zip(jpos[:-1], jpos[1:])))
         # the rigid rows: each run of rows that one transform carries, into the output or the
         # active rows; and for a model without a pose shape the joint patches' bases
@@ -738,9 +782,10 @@ class Elbow:
         return (i, np.array(bones), slice(l0, l0 + r1 - r0), np.concatenate(blocks))
 
     def _response(self, Fm, d, lscale, across):
-        """The ODE's answer to a pressure of D (whatever the rigidity D: the curves' answer is
-        the force over D) along the posed normals, per joint on its segment rows
-        (3, rows, M + 1), times lscale; Fm (joint slots, 3, 3) the slots' force transforms;
+        """The ODE's answer to a pressure of D times the joint's rest radius (whatever the
+        rigidity D: the curves' answer is the force over D, and a force of the curves is a
+        length, so the secant's first step is the same on a limb of any size) along the posed
+        normals, per joint on its segment rows (3, rows, M + 1), times lscale; Fm (joint slots, 3, 3) the slots' force transforms;
         across (joints, 3): the direction across each joint's bend times the share k of the
         weight it carries: a normal at angle a from it is pressed by 1 + k (2 cos^2 a - 1)
         (self.weight, kept for the force display)."""
@@ -758,7 +803,7 @@ class Elbow:
             X1 = np.zeros((3, j1 - j0 + 1, Y.shape[1] + 1))
             X1[:, :-1, :-1] = Y[j0:j1].transpose(2, 0, 1)
             X1[:, :-1, -1] = X1[:, :-1, 0]
-            X1 *= lscale[i]
+            X1 *= lscale[i] * d["radius"][i]
             out.append(X1)
         return out
 
@@ -770,22 +815,33 @@ class Elbow:
 
     def evaluate(self, Mrel, D, dtype, posed=None, fade=None):
         """Skin rows (rows, M, 3) for bone motions Mrel.  posed: for the general path, the
-        posed key rings, tangents, forces and per-slot force transforms (B, T, F, Fm); fade
-        (joints,) the share of the lengthening, pressure and contact (1 for the linear model)."""
+        posed key rings, tangents, forces, per-slot force transforms and the unposed forces
+        (B, T, F, Fm, force); fade
+        (joints,) the share of the lengthening, pressure, contact and twist (1 for the linear
+        model)."""
         L = self.rig.layout
         jp = self.joint_patches
         M = self.rig.rest_rings.shape[1]
         nr = len(self.ev.sampling.row_u)
         fade = np.ones(len(jp)) if fade is None else fade
+        twisted = np.zeros(len(jp), bool)
         if len(jp):
             sc, J, n, bones, vscale, across = self._state(Mrel, fade)
+            tau, Mbu = self._twists(Mrel, fade)
+            twisted = np.abs(tau) > 1e-12
         fast = posed is None
-        if fast:
+        if len(jp):
+            # eq. 1 at the joints' slots, with a twisted joint's child by its swing only
             Ra, Rb = Mrel[self._slot_bones[0], :3, :3], Mrel[self._slot_bones[1], :3, :3]
-            Fm = Ra + self._slot_w * (Rb - Ra)  # eq. 1 at the joints' slots
+            if twisted.any():
+                tj = twisted[self._slot_joint]
+                Rb = Rb.copy()
+                Rb[tj] = Mbu[self._slot_joint[tj], :3, :3]
+            Fj = Ra + self._slot_w * (Rb - Ra)
+        if fast:
+            Fm = Fj
         else:
-            B, T, F, Fm = posed
-            Fm = Fm[self.jslots]
+            B, T, F, Fm, force = posed
             P = L.n_patches
             T2 = np.empty((2 * P,) + T.shape[1:])
             T2[0::2], T2[1::2] = T[:-1], T[1:]
@@ -796,6 +852,18 @@ class Elbow:
             X0 = (self.W @ st.reshape(len(st), 3 * M)).reshape(nr, M, 3)
             if len(jp) == 0:
                 return X0.astype(dtype, copy=False)
+            for i in twisted.nonzero()[0]:  # its patch again, with its child's swing only
+                p, (r0, r1) = jp[i], self.seg[i]
+                U = Mbu[i] @ np.linalg.inv(Mrel[self._jbones[i, 1]])
+                sp = self.jslots[self._slot_joint == i]
+                s2 = st.copy()
+                s2[p + 1] = B[p + 1] @ U[:3, :3].T + U[:3, 3]
+                s2[len(B) + 2 * p + 1] = T2[2 * p + 1] @ U[:3, :3].T
+                s2[len(B) + 2 * P + sp] = tf.rotate(Fj[self._slot_joint == i], force[sp]) / D
+                X0[r0:r1] = (self.W[r0:r1] @ s2.reshape(len(s2), 3 * M)).reshape(r1 - r0, M, 3)
+            Fm = Fm[self.jslots]
+            if twisted.any():
+                Fm[tj] = Fj[tj]
         d = self._constants(D, fast)
         A = d["A"]
         out = np.empty((nr, M, 3), dtype=dtype)
@@ -809,6 +877,8 @@ class Elbow:
                     np.matmul(H, Mk.T.astype(dtype), out=out[sl].reshape(-1, 3))
             for i, bs, sl, G in d["joint"]:
                 Mb = Mrel[bs, :3, :]  # (bones, 3, 4)
+                if twisted[i]:
+                    Mb[bs == self._jbones[i, 1]] = Mbu[i, :3, :]
                 C = np.empty((3, len(bs), 7))
                 C[:, :, 0:3] = Mb[:, :, :3].transpose(1, 0, 2)
                 C[:, :, 3:6] = C[:, :, 0:3] * sc[i]
@@ -819,6 +889,12 @@ class Elbow:
             XA = _cm(X0[A])
         lscale = np.cbrt(vscale)
         X1s = self._response(Fm, d, lscale, across)  # p is then the same for a scaled armature
+        for i in twisted.nonzero()[0]:
+            sl = d["segs"][i]
+            X = XA[:, sl]
+            self._twist_rows(X, X1s[i], i, tau[i], Mbu[i], d["twist_w"][i])
+            if not isinstance(sl, slice):
+                XA[:, sl] = X
         R3 = Mrel[:, :3, :3]
         # per bone, a bound on its largest stretch (the square root of the largest row sum of
         # |R^T R|), for the tests of rigid rows
@@ -872,7 +948,7 @@ class Elbow:
                 q = min(max(q, min(p1, 0.0)), max(p1, 0.0))
             p[i] = q * fade[i]
             XA[:, sl] += p[i] * X1s[i]
-        self.pressure = p * lscale
+        self.pressure = p * lscale * d["radius"]
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)
         self._order(XA, f)

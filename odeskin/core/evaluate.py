@@ -152,7 +152,7 @@ class Evaluator:
             if E is None:
                 return self._solve(B, T, F, D)
             fade = 1.0 - np.clip(share[E.joint_patches], 0.0, 1.0)
-            return E.evaluate(Mrel, D, self.dtype, (B, T, F, Fm), fade)
+            return E.evaluate(Mrel, D, self.dtype, (B, T, F, Fm, force), fade)
         if not forces.get(rig.model).pose_shape:
             if self._static_key != (D, rig.revision):  # these curves stay from frame to frame
                 self._static_local = self._local(np.zeros((0, len(rv))), D)

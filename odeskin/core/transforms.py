@@ -57,3 +57,25 @@ def exp_rotation(rv: np.ndarray) -> np.ndarray:
     c = (1.0 - np.cos(angle))[..., None, None]
     return np.eye(3) + s * K + c * (K @ K)
 
+
+
+def quaternions(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) as (w, x, y, z) of rotation matrices (..., 3, 3), w >= 0."""
+    R = np.asarray(R, float)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    q = np.empty(R.shape[:-2] + (4,))
+    q[..., 0] = np.sqrt(np.maximum(0.0, 1 + m00 + m11 + m22)) / 2
+    q[..., 1] = np.copysign(np.sqrt(np.maximum(0.0, 1 + m00 - m11 - m22)) / 2, R[..., 2, 1] - R[..., 1, 2])
+    q[..., 2] = np.copysign(np.sqrt(np.maximum(0.0, 1 - m00 + m11 - m22)) / 2, R[..., 0, 2] - R[..., 2, 0])
+    q[..., 3] = np.copysign(np.sqrt(np.maximum(0.0, 1 - m00 - m11 + m22)) / 2, R[..., 1, 0] - R[..., 0, 1])
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def twist_angles(R: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """The twist of rotations R (..., 3, 3) about unit axes (..., 3), in (-pi, pi]: R = swing
+    twist with the twist about the axis and the swing about an axis normal to it.  A half
+    turn's two branches are one rotation; it is taken as +pi."""
+    q = quaternions(R)
+    s = (q[..., 1:] * axis).sum(axis=-1)
+    t = 2.0 * np.arctan2(s, q[..., 0])  # w >= 0: in [-pi, pi]
+    return np.where(t <= -np.pi, t + 2.0 * np.pi, t)
