@@ -272,7 +272,8 @@ class Elbow:
     def _twist_rows(self, X, X1, i, tau, Mb, w):
         """Joint i's segment rows X (3, rows, M + 1), solved with the child's swing only, turned
         through their share w (rows,) of the twist tau, in place, and the pressure's response
-        X1 with them: each row about the line through its own centre along the limb, which
+        X1 with them (the contact then acts on the twisted skin): each row about the line
+        through its own centre along the limb, which
         turns to the child bone's own axis as w goes to 1 (the child's key row takes all of
         the twist about its bone, so it meets the rigid rows beyond it; w has zero slope at
         both key rows, so the skin stays smooth there).  A forearm's skin twists along the
@@ -286,9 +287,10 @@ class Elbow:
         db /= max(float(np.sqrt(db @ db)), 1e-300)
         hb = Mb[:3, :3] @ np.asarray(self.rig.heads, float)[self._jbones[i, 1]] + Mb[:3, 3]
         foot = hb[:, None] + db[:, None] * (db @ (c - hb[:, None]))
-        a = (1.0 - w) * t + w * db[:, None]
+        k = w ** 4  # the axis stays each section's own until near the child's key row
+        a = (1.0 - k) * t + k * db[:, None]
         a /= np.maximum(np.sqrt((a * a).sum(axis=0)), 1e-300)
-        P = (1.0 - w) * c + w * foot
+        P = (1.0 - k) * c + k * foot
         R = tf.exp_rotation((a * (w * tau))[:, :-1].T)  # (rows, 3, 3), the child's key row as it is
         P = P[:, :-1, None]
         X[:, :-1] = np.einsum("rij,jrm->irm", R, X[:, :-1] - P) + P

@@ -1,0 +1,106 @@
+"""The Elbow over the whole space of inputs: every bend direction, every twist, every scale,
+ring counts and sections nobody tuned on.  Expectations are physical (a twisted forearm keeps
+its cross-sections; a limb's shape does not depend on the unit it is modelled in; skin does
+not pass through itself), never read back from the module."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from odeskin.core import Rig, Evaluator, transforms as tf
+from tests.kit import contact, limbs, metrics
+
+
+def make_limb(n_rings=33, n_points=32, ellipse=1.0, phase=0.0, scale=1.0, bulge=0.3):
+    """The bench limb (two 1 m bones, radius 150 mm, a muscle on each), its sections
+    stretched to an ellipse of axis ratio `ellipse`, the rings' first point turned by `phase`
+    radians about the bone, everything scaled by `scale`."""
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=n_rings, n_points=n_points, radius=0.15,
+                                bulge=bulge)
+    rings = rings.copy()
+    ang = np.arctan2(rings[..., 1], rings[..., 0]) + phase
+    r = np.hypot(rings[..., 0], rings[..., 1])
+    # the same ellipse whatever the phase: the points move along it, the section does not
+    k = np.sqrt(ellipse)
+    rings[..., 0], rings[..., 1] = r * np.cos(ang) * k, r * np.sin(ang) / k
+    m = m.copy()
+    m[:, :3, 3] *= scale
+    return rings * scale, h * scale, t * scale, m
+
+
+def pose_of(m, h, bend_deg, axis_deg=0.0, twist_deg=0.0):
+    """The child bone bent by bend_deg about an axis at axis_deg from X in the plane normal
+    to the bone (through the joint), and twisted by twist_deg about its own axis."""
+    a = np.radians(axis_deg)
+    pose = limbs.bend_pose(m, h, [0.0, np.radians(bend_deg)], axis=(np.cos(a), np.sin(a), 0.0))
+    T = np.eye(4)
+    T[:3, :3] = tf.exp_rotation(np.array([0.0, np.radians(twist_deg), 0.0]))  # bone Y: its axis
+    pose[1] = pose[1] @ T
+    return pose
+
+
+def elbow(rings, h, t, m, sub=2):
+    return Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), sub)
+
+
+@settings(max_examples=20, deadline=None)
+@given(log_s=st.floats(-2.0, 2.0), axis=st.floats(0.0, 180.0), bend=st.floats(0.0, 160.0),
+       twist=st.floats(-179.0, 179.0), ellipse=st.sampled_from([1.0, 1.8]))
+def test_a_scaled_limb_poses_to_the_same_skin_scaled(log_s, axis, bend, twist, ellipse):
+    """A limb modelled in centimetres or in kilometres is the same limb: its posed skin is the
+    metre limb's skin scaled, to 1e-6 of its size, from 1 cm to 100 m."""
+    s = 10.0 ** log_s
+    one = elbow(*make_limb(ellipse=ellipse))
+    big = elbow(*make_limb(ellipse=ellipse, scale=s))
+    m1, h1 = one.rig.rest_pose, one.rig.heads
+    ms, hs = big.rig.rest_pose, big.rig.heads
+    a = one.evaluate(pose_of(m1, h1, bend, axis, twist))
+    b = big.evaluate(pose_of(ms, hs, bend, axis, twist))
+    assert np.abs(b / s - a).max() <= 1e-6 * one.rig.size
+
+
+TWISTS = [0, 45, 90, 135, 170, 179, 180, 181, 190, 225, 270, 315, 359]
+
+
+@pytest.mark.parametrize("bend, twist", [(0.0, tw) for tw in TWISTS]
+                         + [(b, tw) for b in (30.0, 60.0) for tw in (-90, -45, 45, 90)])
+def test_a_twisted_joint_keeps_its_cross_sections(bend, twist):
+    """Twisting the child about its own axis turns the skin along the joint, each section in
+    its own plane, as a forearm does: no section loses more than a tenth of its area (a blend
+    between two rings turned against each other would keep cos(twist / 2) of it: 4 % at 170
+    degrees), at any twist of a straight joint and at a forearm's +-90 degrees bent."""
+    ev = elbow(*make_limb())
+    rest = ev.evaluate(ev.rig.rest_pose)
+    X = ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, bend, 0.0, twist))
+    assert (metrics.ring_areas(X) / metrics.ring_areas(rest)).min() >= 0.9
+
+
+@pytest.mark.parametrize("ellipse", [1.0, 1.8])
+@pytest.mark.parametrize("twist", TWISTS)
+def test_a_twisted_straight_joint_does_not_cross_itself(ellipse, twist):
+    """The twist turns each section rigidly, by a share that grows smoothly along the joint,
+    so lines become gentle helices and no face passes through another."""
+    ev = elbow(*make_limb(ellipse=ellipse))
+    X = ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, 0.0, 0.0, twist))
+    assert contact.grid_crossings(X) == 0
+
+
+@pytest.mark.parametrize("bend, most", [(0.0, 179.0)])
+def test_the_skin_follows_a_twist_smoothly(bend, most):
+    """Twisted a degree at a time from -179 to 179 degrees, no vertex jumps: the largest move
+    from one step to the next is within twice the median move (a twist is a rigid turn of the
+    child's skin, so every step moves it by nearly the same amount)."""
+    ev = elbow(*make_limb())
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    X = np.stack([ev.evaluate(pose_of(m, h, bend, 0.0, tw)) for tw in np.arange(-most, most + 0.5, 1.0)])
+    steps = np.abs(np.diff(X, axis=0)).max(axis=(1, 2, 3))
+    assert steps.max() <= 2.0 * np.median(steps)
+
+
+def test_a_twist_is_taken_the_short_way_round():
+    """A bone's pose is a rotation, which does not say how many turns it took: 270 degrees
+    one way is 90 the other, and the skin is the same for both."""
+    ev = elbow(*make_limb())
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    a = ev.evaluate(pose_of(m, h, 40.0, 20.0, 270.0))
+    b = ev.evaluate(pose_of(m, h, 40.0, 20.0, -90.0))
+    assert np.abs(a - b).max() <= 1e-9 * ev.rig.size
