@@ -633,7 +633,6 @@ LIMIT = ("from about 115 degrees the bones meet near the bisecting plane: the cr
 def test_elbow_skin_keeps_half_its_rest_clearance_from_the_joints_bones(degrees):
     """The elbow's keep-out: no skin vertex comes nearer either bone of the joint than half
     the skin's rest clearance from that bone (BONE_CLEARANCE)."""
-    from odeskin.core import elbow
 
     rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3)
     rig = Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW")
@@ -650,7 +649,7 @@ def test_elbow_skin_keeps_half_its_rest_clearance_from_the_joints_bones(degrees)
     pose = limbs.bend_pose(m, h, [0.0, np.radians(degrees)])
     X = ev.evaluate(pose)
     for b in (0, 1):
-        assert clearance(X, pose, b) >= elbow.BONE_CLEARANCE * clearance(rest, m, b) * (1 - 1e-9)
+        assert clearance(X, pose, b) >= 0.5 * clearance(rest, m, b) * (1 - 1e-9)  # half, as documented
 
 
 def _two_sculpts(form, bends=(0.7, 1.4)):
@@ -729,8 +728,8 @@ def test_the_creases_wall_gives_back_beside_it_the_area_it_takes_from_a_ring():
     Y0 = np.repeat(elbow._cm(ring[None]), 3, axis=1)  # three rows (3, 3, C + 1)
     Y = np.repeat(elbow._cm(pressed[None]), 3, axis=1)
     barely = ring.copy()
-    barely[:, 1] = np.minimum(barely[:, 1], 1.0 - 0.5 * elbow.GIVE_ONSET * a)  # moved by under
-    Y[:, 1] = elbow._cm(barely[None])[:, 0]  # GIVE_ONSET wall widths: given nothing
+    barely[:, 1] = np.minimum(barely[:, 1], 1.0 - 0.05 * a)  # moved by under a tenth of a
+    Y[:, 1] = elbow._cm(barely[None])[:, 0]  # wall width (half of it): given nothing
     side = elbow._Side(None, np.ones((3, 1)), np.array([False, False, True]),
                        np.full((3, C + 1), wall / a) * a, a, np.ones(2))
     side.wall = np.full((3, C + 1), wall)
@@ -744,7 +743,7 @@ def test_the_creases_wall_gives_back_beside_it_the_area_it_takes_from_a_ring():
     assert got[2] == A1  # the row at the joint
     np.testing.assert_array_equal(Y[:, 1:], before[:, 1:])
     move = (Y[:, 0, :-1] - before[:, 0, :-1]).T
-    near = pressed[:, 1] > wall - elbow.RESTORE_CLEAR * a  # within 1.5 widths of the wall
+    near = pressed[:, 1] > wall - 1.5 * a  # within 1.5 widths of the wall
     assert np.all(move[near] == 0.0) and np.any(move[~near] != 0.0)
     radial = pressed - pressed.mean(axis=0)
     radial /= np.linalg.norm(radial, axis=1, keepdims=True)
@@ -784,10 +783,9 @@ def test_elbow_presses_across_the_bend_more_than_along_the_joints_axis():
     on its sides, near 1 on average (0.97, 0.93, 0.87 at 60, 90, 120 degrees); towards the
     key rings, whose normals lean out of the bisecting plane by up to half the bend, at most
     1 + k cos(bend).  It comes in with the bend (all 1 on a straight limb)."""
-    from odeskin.core import elbow
     rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15)
     ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
-    E, k = ev._elbow, elbow.PRESSURE_ACROSS
+    E, k = ev._elbow, 0.4  # the documented share across the bend
     ev.evaluate(m)
     assert np.abs(E.weight - 1.0).max() <= 1e-12
     for deg in (60.0, 90.0, 120.0):
