@@ -118,3 +118,34 @@ def test_bones_stay_inside(bent_limb, deg):
     clear0 = _bone_clearance(rest.reshape(-1, 3), tris, segs0)
     v, segs, _ = bend(deg)
     assert _bone_clearance(v.reshape(-1, 3), tris, segs) >= 0.5 * clear0 - 1e-4
+
+
+def test_the_core_crossing_counter_agrees_with_blenders_bvh_tree():
+    """tests/kit/contact.py counts crossing faces in numpy for the core's tests; on skins that
+    cross (the elliptic bench limb bent 90 degrees about a tilted axis) and ones that do not,
+    it counts what BVHTree.overlap counts."""
+    from odeskin.core import Evaluator, Rig
+    from tests.kit import contact, limbs
+
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3)
+    rings = rings.copy()
+    rings[..., 0] *= 1.4
+    rings[..., 1] *= 0.75
+    ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
+    # the rings past the joint turned rigidly by 150 degrees about it: the two halves' inner
+    # sides pass through each other
+    folded = rings.copy()
+    R = limbs.bend_pose(m, h, [0.0, np.radians(150.0)])[1] @ np.linalg.inv(m[1])
+    child = rings[..., 2] > 1.0
+    folded[child] = rings[child] @ R[:3, :3].T + R[:3, 3]
+    skins = [folded, rings] + [ev.evaluate(limbs.bend_pose(m, h, [0.0, np.radians(d)], axis=(1.0, 0.6, 0.0)))
+                               for d in (60, 90, 150)]
+    counts = []
+    for X in skins:
+        tris = contact.grid_triangles(X.shape[0], X.shape[1])
+        counts.append((contact.crossing_pairs(X.reshape(-1, 3), tris), _crossing_pairs(X.reshape(-1, 3), tris)))
+    # the Elbow's skins, crossing or not: the same count; the rigid fold, deep through itself
+    # along a whole half-ring of coplanar-touching faces, crosses by both (the two differ on
+    # faces that only touch there)
+    assert all(a == b for a, b in counts[1:]), counts
+    assert min(counts[0]) > 100 and counts[1][0] == 0 and counts[3][0] > 0
