@@ -82,6 +82,7 @@ WALL_WIDTH = 0.5  # the soft wall's width, in row spacings
 CREASE_GAP = 0.2  # the gap each side of a crease keeps short of the plane, in row spacings
 PRESSURE_ACROSS = 0.4  # the pressure's weight is 1 + this (2 cos^2 - 1) (see evaluate)
 ACROSS_ONSET = 30.0  # degrees of bend between the bones by which that weight is all in
+TWIST_ONSET = np.radians(0.5)  # a joint's twist beyond this turns its patch's rows (see _twists)
 
 _P1, _P2 = [1, 2, 0], [2, 0, 1]  # cyclic coordinate shifts (cross and triple products)
 
@@ -256,13 +257,18 @@ class Elbow:
 
     def _twists(self, Mrel, fade):
         """Per joint: the child bone's twist about its own axis relative to the parent, in
-        (-pi, pi] and times the joint's fade (joints,), and the child's motion with that twist
-        taken off, so that only its swing is left (joints, 4, 4)."""
+        (-pi, pi], times the joint's fade and less TWIST_ONSET (joints,), and the child's
+        motion with that twist taken off (joints, 4, 4)."""
         b = self._jbones
         Q = np.linalg.solve(Mrel[b[:, 0], :3, :3], Mrel[b[:, 1], :3, :3])
         if np.abs(Q @ np.swapaxes(Q, -1, -2) - np.eye(3)).max() > 1e-6:  # scale on one bone
             Q = orthonormal(Q)
         tau = tf.twist_angles(Q, self.dir_b) * fade
+        # the first TWIST_ONSET of a twist is left to the patch's blend, as before there was
+        # any twist (a blend between rings turned by that much keeps all but 3e-6 of their
+        # area), so the rounding of a bone's matrices (float32, a rest pose bent about a
+        # tilted axis: 1e-4 radians) does not stir the crease
+        tau = np.sign(tau) * np.maximum(np.abs(tau) - TWIST_ONSET, 0.0)
         T = np.broadcast_to(np.eye(4), (len(b), 4, 4)).copy()
         T[:, :3, :3] = tf.exp_rotation(-tau[:, None] * self.dir_b)
         h = np.asarray(self.rig.heads, float)[b[:, 1]]
