@@ -1,0 +1,74 @@
+"""The default joint (Elbow, linear model) over the space of inputs: bend axis, ring count and
+points per ring, round and elliptic sections, twist, scale.  Core only (numpy), no Blender.
+
+    python bench/bench_inputs.py      (./run bench inputs)
+
+Crossing pairs are pairs of skin triangles that share no vertex and pass through each other
+(tests/kit/contact.py, checked against Blender's BVHTree in tests/blender/test_joint.py).
+"""
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT)]
+
+from tests.core.test_elbow_inputs import elbow, make_limb, pose_of  # noqa: E402
+from tests.kit import contact, metrics  # noqa: E402
+
+AXES = range(0, 180, 15)  # the bend axis, degrees from the bone's X in the plane normal to it
+LIMBS = [(1.0, 33, 32, 2), (1.8, 33, 32, 2), (1.0, 17, 24, 4), (1.8, 17, 24, 4), (1.0, 24, 20, 2), (1.8, 24, 20, 2)]
+
+
+def crossings(ev, bend, axis, twist=0.0):
+    return contact.grid_crossings(ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, bend, axis, twist)))
+
+
+def main():
+    print("## The default joint over the space of inputs\n")
+    print("### Bend axis: the bench limb (two 1 m bones, radius 150 mm), round or elliptic (1.8), bent about "
+          "12 axes 15 degrees apart in the plane normal to the bone; the most crossing pairs over them "
+          "(how many axes cross)\n")
+    bends = (60, 90, 120, 150)
+    print("| section | rings x points | resolution | " + " | ".join(f"{b} deg" for b in bends) + " |")
+    print("|---|---|---|" + "---|" * len(bends))
+    for ell, nr, npt, sub in LIMBS:
+        ev = elbow(*make_limb(n_rings=nr, n_points=npt, ellipse=ell), sub)
+        cells = []
+        for b in bends:
+            c = [crossings(ev, b, a) for a in AXES]
+            cells.append(f"{max(c)} ({sum(x > 0 for x in c)})")
+        print(f"| {'round' if ell == 1.0 else 'elliptic'} | {nr} x {npt} | {sub} | " + " | ".join(cells) + " |",
+              flush=True)
+
+    print("\n### Twist of the child about its own axis: smallest ring area over rest / crossing pairs\n")
+    twists = (45, 90, 135, 170, 180, 190, 270, 359)
+    ev = elbow(*make_limb())
+    A0 = metrics.ring_areas(ev.evaluate(ev.rig.rest_pose))
+    print("| bend | " + " | ".join(f"{t} deg" for t in twists) + " |")
+    print("|---|" + "---|" * len(twists))
+    for b in (0, 30, 60, 120):
+        cells = []
+        for t in twists:
+            X = ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, b, 0.0, t))
+            cells.append(f"{(metrics.ring_areas(X) / A0).min():.2f} / {contact.grid_crossings(X)}")
+        print(f"| {b} | " + " | ".join(cells) + " |", flush=True)
+
+    print("\n### Scale: the limb modelled at scale s, posed (90 / 120 / 150 degrees about an axis 31 degrees "
+          "off X, twisted 40), divided by s, against the 1 m limb\n")
+    print("| s | largest difference / size |")
+    print("|---|---|")
+    one = elbow(*make_limb())
+    for s in (0.01, 0.1, 10.0, 100.0):
+        big = elbow(*make_limb(scale=s))
+        worst = 0.0
+        for b in (90, 120, 150):
+            a = one.evaluate(pose_of(one.rig.rest_pose, one.rig.heads, b, 31.0, 40.0))
+            c = big.evaluate(pose_of(big.rig.rest_pose, big.rig.heads, b, 31.0, 40.0))
+            worst = max(worst, float(np.abs(c / s - a).max() / one.rig.size))
+        print(f"| {s:g} | {worst:.1e} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
