@@ -123,20 +123,42 @@ def sample_case(name):
                 tails=np.array(rig.tails), bone=bone, pose_at=pose_at, poisson=0.45)
 
 
-def run_case(case, angles=ANGLES, contact=True):
-    model = fem.limb_model(case["rings"], case["heads"], case["tails"], case["bone"], case["poisson"])
+def run_case(case, angles=ANGLES, contact=True, order=2, step_deg=5.0, log=None):
+    model = fem.limb_model(case["rings"], case["heads"], case["tails"], case["bone"], case["poisson"],
+                           order=order)
     h, t = case["heads"], case["tails"]
     da = (t[case["bone"] - 1] - h[case["bone"] - 1])
     db = (t[case["bone"]] - h[case["bone"]])
     t0 = time.perf_counter()
     xs, reps = fem.bend_series(model, case["pose_at"], angles, case["bone"], da / np.linalg.norm(da),
-                               db / np.linalg.norm(db), contact=contact)
+                               db / np.linalg.norm(db), contact=contact, step_deg=step_deg, log=log)
     dt = time.perf_counter() - t0
     surf = np.stack([x[model.mesh.surface] for x in xs])
     return model, surf, reps, dt
 
 
 SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
+LEVELS = ((16, 33), (24, 49), (32, 65))  # the bench limb's refinement: points per ring, rings
+
+
+def level_path(out, M):
+    return out / "fem" / "levels" / f"limb_{M}.npz"
+
+
+def solve_level(out, M, K, order=2):
+    """The bench limb at one refinement level, quadratic tetrahedra, with the penalty's
+    continuation; cached (the finest level is also the quality tables' reference)."""
+    c = bench_limb(n_points=M, n_rings=K)
+    log(f"bench limb, {M} points x {K} rings, order {order}")
+    m_, surf, reps, dt = run_case(c, order=order, log=log)
+    pen = [[(p.kappa, p.change, p.penetration) for p in r.penalty] for r in reps]
+    path = level_path(out, M) if order == 2 else out / "fem" / "levels" / f"limb_{M}_p1.npz"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, angles=np.array(ANGLES), surface=surf, rest=c["rings"],
+                        residual=np.array([r.residual for r in reps]), time=dt, nodes=len(m_.mesh.X),
+                        penalty=np.array(pen, float), order=order)
+    log(f"  {len(m_.mesh.X)} nodes, {dt:.0f} s; wrote {path}")
+    return path
 
 
 def solve_and_cache(case, out):
@@ -153,14 +175,42 @@ def solve_and_cache(case, out):
     return m_, surf, res, pen
 
 
+def crosscheck(M=32, K=65, angles=(30, 60)):
+    """The bench limb without contact, solved by this module and by DOLFINx (FEniCSx) on the
+    same quadratic mesh: the surfaces' RMS and largest distance at each angle, and times."""
+    import fem_dolfinx
+    c = bench_limb(n_points=M, n_rings=K)
+    model = fem.limb_model(c["rings"], c["heads"], c["tails"], 1, c["poisson"], order=2)
+    h, t = c["heads"], c["tails"]
+    dirs = [(t[b] - h[b]) / np.linalg.norm(t[b] - h[b]) for b in (0, 1)]
+    t0 = time.perf_counter()
+    ours, _ = fem.bend_series(model, c["pose_at"], angles, 1, *dirs, contact=False, log=log)
+    t1 = time.perf_counter()
+    theirs = fem_dolfinx.bend(model, c["pose_at"], angles, 1, log=log)
+    t2 = time.perf_counter()
+    s = model.mesh.surface.ravel()
+    rows = []
+    for a, x, y in zip(angles, ours, theirs):
+        d = np.linalg.norm(x[s] - y[s], axis=1)
+        moved = np.linalg.norm(x[s] - model.mesh.X[s], axis=1).max()
+        rows.append((a, float(np.sqrt(np.mean(d ** 2))), float(d.max()), float(moved)))
+    return dict(rows=rows, nodes=len(model.mesh.X), ours=t1 - t0, theirs=t2 - t1)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
     ap.add_argument("--quick", action="store_true", help="the checks and the bench limb only")
     ap.add_argument("--samples-only", action="store_true", help="only the sample joints")
+    ap.add_argument("--level", type=int, default=0,
+                    help="solve and cache one refinement level of the bench limb (16, 24 or 32 points)")
+    ap.add_argument("--order", type=int, default=2, help="with --level: 1 for linear tetrahedra")
     args = ap.parse_args(argv)
     out = Path(args.out)
     (out / "fem").mkdir(parents=True, exist_ok=True)
+    if args.level:
+        solve_level(out, args.level, dict(LEVELS)[args.level], args.order)
+        return
     lines = ["# Physical reference (FEM)", "",
              "Made by `python bench/bench_physics.py`: compressible neo-Hookean solid (Poisson 0.45) "
              "around rigid bone cores, frictionless contact across the plane bisecting the joint.", ""]

@@ -58,6 +58,15 @@ class LimbMesh:
     level: np.ndarray      # (nodes,) cross-section level m / n in [0, 1]
     row: np.ndarray        # (nodes,) ring (row) of each node
     n: int
+    edges: np.ndarray | None = None  # (edge nodes, 2): the vertices of each mid-edge node
+
+    def quadratic(self) -> "LimbMesh":
+        """The same mesh with quadratic tetrahedra: a mid-edge node on every edge, whose
+        level and row are its ends' mean (the skin vertices keep their node numbers)."""
+        X2, tets2, edges = quadratic_nodes(self.X, self.tets)
+        mid = lambda a: np.concatenate([a, 0.5 * (a[edges[:, 0]] + a[edges[:, 1]])])  # noqa: E731
+        return LimbMesh(X=X2, tets=tets2, surface=self.surface, level=mid(self.level.astype(float)),
+                        row=mid(self.row.astype(float)), n=self.n, edges=edges)
 
 
 def limb_mesh(rings: np.ndarray, smooth: int = 10) -> LimbMesh:
@@ -160,26 +169,75 @@ class Contact:
     eps: float = 1e-4
 
 
-class Solid:
-    """P1 tetrahedra of compressible neo-Hookean material: energy, forces, projected Hessian."""
+# the six edges of a tetrahedron, in the order of its quadratic element's edge nodes 4..9
+TET_EDGES = np.array([[0, 1], [1, 2], [0, 2], [0, 3], [1, 3], [2, 3]])
 
-    def __init__(self, X, tets, poisson=0.45, young=1.0):
+
+def quadratic_nodes(X, tets):
+    """The quadratic (P2) tetrahedra of a linear mesh: the mid-edge nodes appended to X, each
+    edge shared by its tetrahedra.  Returns (X2, tets2 (E, 10), edges (n_edges, 2))."""
+    X = np.asarray(X, float)
+    tets = np.asarray(tets, np.int64)
+    e = np.sort(tets[:, TET_EDGES].reshape(-1, 2), axis=1)
+    edges, inv = np.unique(e, axis=0, return_inverse=True)
+    X2 = np.concatenate([X, 0.5 * (X[edges[:, 0]] + X[edges[:, 1]])])
+    tets2 = np.concatenate([tets, len(X) + inv.reshape(-1, 6)], axis=1)
+    return X2, tets2, edges
+
+
+def _quadrature(order):
+    """Barycentric points (Q, 4) and weights (sum 1) exact for polynomials of degree
+    2 (order - 1), which integrates the element's linear stiffness exactly."""
+    if order == 1:
+        return np.full((1, 4), 0.25), np.ones(1)
+    a, b = 0.5854101966249685, 0.1381966011250105
+    L = np.full((4, 4), b) + np.eye(4) * (a - b)
+    return L, np.full(4, 0.25)
+
+
+def _shape_gradients(order, L):
+    """dN_k / dL_a at barycentric points L (Q, 4): (Q, nodes, 4)."""
+    Q = len(L)
+    if order == 1:
+        return np.broadcast_to(np.eye(4), (Q, 4, 4)).copy()
+    d = np.zeros((Q, 10, 4))
+    for i in range(4):                      # vertex: L_i (2 L_i - 1)
+        d[:, i, i] = 4 * L[:, i] - 1
+    for k, (i, j) in enumerate(TET_EDGES):  # edge: 4 L_i L_j
+        d[:, 4 + k, i] = 4 * L[:, j]
+        d[:, 4 + k, j] = 4 * L[:, i]
+    return d
+
+
+class Solid:
+    """Tetrahedra of compressible neo-Hookean material, linear (order 1, 4 nodes) or quadratic
+    (order 2, 10 nodes: `tets` (E, 10) from quadratic_nodes; straight-sided): energy, forces,
+    projected Hessian.  Quadratic tetrahedra do not lock as Poisson's ratio nears 0.5, where
+    linear ones stiffen (their one strain per element cannot keep the volume and bend)."""
+
+    def __init__(self, X, tets, poisson=0.45, young=1.0, order=None):
         self.X = np.asarray(X, float)
         self.tets = np.asarray(tets, np.int64)
+        self.order = order or (2 if self.tets.shape[1] == 10 else 1)
         self.mu, self.lam = lame(poisson, young)
-        Dm = np.swapaxes(self.X[self.tets[:, 1:]] - self.X[self.tets[:, [0]]], 1, 2)  # columns
+        Dm = np.swapaxes(self.X[self.tets[:, 1:4]] - self.X[self.tets[:, [0]]], 1, 2)  # columns
         self.vol = np.linalg.det(Dm) / 6.0
         if np.any(self.vol <= 0):
             raise ValueError("inverted rest tetrahedra")
         Bm = np.linalg.inv(Dm)                               # (E, 3, 3): rows a=1..3, cols j
-        G = np.empty((len(self.tets), 4, 3))
-        G[:, 1:] = Bm
-        G[:, 0] = -Bm.sum(axis=1)
-        self.G = G                                           # F_ij = sum_a x_ai G_aj
+        GL = np.empty((len(self.tets), 4, 3))                # dL_a / dX_j
+        GL[:, 1:] = Bm
+        GL[:, 0] = -Bm.sum(axis=1)
+        L, self.qw = _quadrature(self.order)
+        dNdL = _shape_gradients(self.order, L)               # (Q, nn, 4)
+        self.G = np.einsum("qka,eaj->eqkj", dNdL, GL)        # (E, Q, nn, 3): F_ij = sum_k x_ki G_kj
+        self.wvol = self.vol[:, None] * self.qw[None, :]     # (E, Q)
         n = len(self.X)
-        dof = (3 * self.tets[:, :, None] + np.arange(3)).reshape(-1, 12)
-        rows = np.repeat(dof, 12, axis=1).ravel()
-        cols = np.tile(dof, (1, 12)).ravel()
+        nn = self.tets.shape[1]
+        self.nn = nn
+        dof = (3 * self.tets[:, :, None] + np.arange(3)).reshape(-1, 3 * nn)
+        rows = np.repeat(dof, 3 * nn, axis=1).ravel()
+        cols = np.tile(dof, (1, 3 * nn)).ravel()
         self._dof = dof
         # the Hessian's sparsity pattern, once: each element entry's slot in the CSR data
         key = rows * (3 * n) + cols
@@ -187,15 +245,21 @@ class Solid:
         self._indices = (uniq % (3 * n)).astype(np.int32)
         self._indptr = np.searchsorted(uniq // (3 * n), np.arange(3 * n + 1)).astype(np.int32)
         self.n_dof = 3 * n
-        # B (E, 9, 12): dF_ij / dx_(b,k) = delta_ik G_bj
-        B = np.zeros((len(self.tets), 3, 3, 4, 3))
+        self.h = float(np.cbrt(np.median(self.vol) * 6.0))  # a typical edge length
+        self.h /= self.order                                 # node spacing
+
+    def _B(self, q):
+        """dF_ij / dx_(b,k) = delta_ik G_bj at quadrature point q: (E, 9, 3 nn)."""
+        G = self.G[:, q]
+        E = len(G)
+        B = np.zeros((E, 3, 3, self.nn, 3))
         for k in range(3):
             B[:, k, :, :, k] = np.swapaxes(G, 1, 2)
-        self.B = B.reshape(-1, 9, 12)
-        self.h = float(np.cbrt(np.median(self.vol) * 6.0))  # a typical edge length
+        return B.reshape(E, 9, -1)
 
     def deformation(self, x):
-        return np.einsum("eai,eaj->eij", x[self.tets], self.G)
+        """F at every quadrature point: (E, Q, 3, 3)."""
+        return np.einsum("eki,eqkj->eqij", x[self.tets], self.G)
 
     def energy(self, x) -> float:
         F = self.deformation(x)
@@ -203,31 +267,35 @@ class Solid:
         if np.any(J <= 0) or not np.all(np.isfinite(J)):
             return np.inf
         lnJ = np.log(J)
-        W = 0.5 * self.mu * (np.einsum("eij,eij->e", F, F) - 3) - self.mu * lnJ + 0.5 * self.lam * lnJ ** 2
-        return float(W @ self.vol)
+        W = 0.5 * self.mu * (np.einsum("eqij,eqij->eq", F, F) - 3) - self.mu * lnJ + 0.5 * self.lam * lnJ ** 2
+        return float(np.sum(W * self.wvol))
 
     def gradient_hessian(self, x, hessian=True, project=False):
         mu, lam = self.mu, self.lam
         F = self.deformation(x)
         J = np.linalg.det(F)
         Fi = np.linalg.inv(F)
-        FiT = np.swapaxes(Fi, 1, 2)
+        FiT = np.swapaxes(Fi, -1, -2)
         lnJ = np.log(J)
-        P = mu * (F - FiT) + (lam * lnJ)[:, None, None] * FiT
-        fe = self.vol[:, None, None] * np.einsum("eij,eaj->eai", P, self.G)  # (E, 4, 3)
+        P = mu * (F - FiT) + (lam * lnJ)[..., None, None] * FiT
+        fe = np.einsum("eq,eqij,eqkj->eki", self.wvol, P, self.G)  # (E, nn, 3)
         g = np.bincount(self._dof.ravel(), weights=fe.ravel(), minlength=self.n_dof)
         if not hessian:
             return g, None
-        # dP_ij/dF_kl = mu d_ik d_jl + (mu - lam lnJ) Fi_li Fi_jk + lam Fi_ji Fi_lk
-        A = (mu * np.eye(9)[None]
-             + (mu - lam * lnJ)[:, None, None] * np.einsum("eli,ejk->eijkl", Fi, Fi).reshape(-1, 9, 9)
-             + lam * np.einsum("eji,elk->eijkl", Fi, Fi).reshape(-1, 9, 9))
-        if project:  # clamp each element's tangent to positive semi-definite
-            A = 0.5 * (A + np.swapaxes(A, 1, 2))
-            w, V = np.linalg.eigh(A)
-            if np.any(w < 0):
-                A = (V * np.maximum(w, 0)[:, None, :]) @ np.swapaxes(V, 1, 2)
-        Ke = self.vol[:, None, None] * (np.swapaxes(self.B, 1, 2) @ A @ self.B)
+        Ke = 0.0
+        for q in range(len(self.qw)):
+            Fiq, lq = Fi[:, q], lnJ[:, q]
+            # dP_ij/dF_kl = mu d_ik d_jl + (mu - lam lnJ) Fi_li Fi_jk + lam Fi_ji Fi_lk
+            A = (mu * np.eye(9)[None]
+                 + (mu - lam * lq)[:, None, None] * np.einsum("eli,ejk->eijkl", Fiq, Fiq).reshape(-1, 9, 9)
+                 + lam * np.einsum("eji,elk->eijkl", Fiq, Fiq).reshape(-1, 9, 9))
+            if project:  # clamp each element's tangent to positive semi-definite
+                A = 0.5 * (A + np.swapaxes(A, 1, 2))
+                w, V = np.linalg.eigh(A)
+                if np.any(w < 0):
+                    A = (V * np.maximum(w, 0)[:, None, :]) @ np.swapaxes(V, 1, 2)
+            B = self._B(q)
+            Ke = Ke + self.wvol[:, q, None, None] * (np.swapaxes(B, 1, 2) @ A @ B)
         data = np.bincount(self._slot, weights=Ke.ravel(), minlength=len(self._indices))
         H = sp.csr_matrix((data, self._indices, self._indptr), shape=(self.n_dof, self.n_dof))
         return g, H
@@ -235,7 +303,8 @@ class Solid:
 
 def _contact_terms(x, c: Contact | None, hessian=True):
     """kappa/2 s(d)^2 with s a smooth max(d, 0) (width eps): convex and C-infinity, so Newton
-    does not chatter as nodes come into contact."""
+    does not chatter as nodes come into contact.  It is a penalty: the limit kappa -> inf,
+    eps -> 0 is the contact (bend_series continues it there)."""
     if c is None or c.kappa <= 0 or len(c.nodes) == 0:
         return 0.0, None, None
     d = c.sigma * ((x[c.nodes] - c.point) @ c.normal)
@@ -257,8 +326,27 @@ def _contact_terms(x, c: Contact | None, hessian=True):
     return E, gn, H
 
 
-def _spd_solve(A, b):
-    return spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(b)
+DIRECT_LIMIT = 40000  # unknowns up to which the Newton systems are factorised directly
+
+
+def _spd_solve(A, b, coords=None, rtol=1e-9):
+    """A symmetric positive (semi-)definite system: LU up to DIRECT_LIMIT unknowns, beyond
+    that conjugate gradients preconditioned by smoothed-aggregation AMG whose near-null space
+    is the solid's six rigid motions (pyamg, a bench dependency), to the relative residual
+    `rtol` (an inexact Newton step: loose while the residual is far from zero)."""
+    if A.shape[0] <= DIRECT_LIMIT or coords is None:
+        return spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(b)
+    import pyamg
+    c = coords - coords.mean(axis=0)
+    n = len(c)
+    B = np.zeros((n, 3, 6))
+    B[:, 0, 0] = B[:, 1, 1] = B[:, 2, 2] = 1.0
+    B[:, 1, 3], B[:, 2, 3] = -c[:, 2], c[:, 1]
+    B[:, 0, 4], B[:, 2, 4] = c[:, 2], -c[:, 0]
+    B[:, 0, 5], B[:, 1, 5] = -c[:, 1], c[:, 0]
+    A = A.tocsr()
+    ml = pyamg.smoothed_aggregation_solver(A, B=B.reshape(-1, 6))
+    return ml.solve(b, tol=rtol, accel="cg", maxiter=1000)
 
 
 @dataclass
@@ -267,6 +355,7 @@ class SolveReport:
     residual: float        # final |free force| / (mu h^2): a dimensionless force
     relative: float        # final |free force| / first |free force| of the step
     penetration: float     # largest crossing of the contact plane left, metres
+    penalty: list = field(default_factory=list)  # the penalty continuation, PenaltyStep each
 
 
 def solve(solid: Solid, x0, fixed: np.ndarray, x_fixed, contact: Contact | None = None,
@@ -281,6 +370,9 @@ def solve(solid: Solid, x0, fixed: np.ndarray, x_fixed, contact: Contact | None 
         x[fixed] = x_fixed
         free = np.repeat(~fixed, 3)
     scale = solid.mu * solid.h ** 2
+    coords = None  # the free nodes' positions, when whole nodes are free (the AMG's rigid motions)
+    if np.ndim(fixed) == 1:
+        coords = solid.X[~np.asarray(fixed)]
 
     def total(xx):
         return solid.energy(xx) + _contact_terms(xx, contact, False)[0]
@@ -304,13 +396,14 @@ def solve(solid: Solid, x0, fixed: np.ndarray, x_fixed, contact: Contact | None 
         if r <= tol * scale * np.sqrt(len(gf)):
             break
         dx = np.zeros_like(g)
-        dx[free] = _spd_solve(H[free][:, free], -gf)
+        eta = float(np.clip(r / r0, 1e-10, 1e-3))  # the forcing term of the inexact Newton step
+        dx[free] = _spd_solve(H[free][:, free], -gf, coords, eta)
         slope = float(g @ dx)
         if not np.isfinite(slope) or slope >= 0:  # indefinite: the projected tangent instead
             Hp = solid.gradient_hessian(x, project=True)[1]
             if Hc is not None:
                 Hp = Hp + sp.csr_matrix((Hc[2], (Hc[0], Hc[1])), shape=H.shape)
-            dx[free] = _spd_solve(Hp[free][:, free], -gf)
+            dx[free] = _spd_solve(Hp[free][:, free], -gf, coords, eta)
             slope = float(g @ dx)
         dxr = dx.reshape(-1, 3)
         a = 1.0
@@ -360,11 +453,14 @@ class LimbModel:
 
 
 def limb_model(rings, heads, tails, joint_bone: int, poisson=0.45, core_fraction=0.27,
-               core_gap=1.0) -> LimbModel:
+               core_gap=1.0, order=2) -> LimbModel:
     """Cores: the inner `core_fraction` of every cross-section, in rows more than `core_gap`
     local radii (along the limb) from every joint; each core rides on its nearest bone.
-    The joint that bends is the head of bone `joint_bone`."""
+    The joint that bends is the head of bone `joint_bone`.  `order` 2: quadratic tetrahedra
+    (a mid-edge node is in a core when both its ends are in that core)."""
     mesh = limb_mesh(rings)
+    if order == 2:
+        mesh = mesh.quadratic()
     solid = Solid(mesh.X, mesh.tets, poisson)
     rings = np.asarray(rings, float)
     heads = np.asarray(heads, float)
@@ -390,12 +486,17 @@ def limb_model(rings, heads, tails, joint_bone: int, poisson=0.45, core_fraction
     for k, sj in enumerate(joints):
         core_row &= np.abs(s - sj) >= core_gap * r_joint[k]
     level_core = max(1, int(round(core_fraction * mesh.n))) / mesh.n
-    node_row = mesh.row
-    in_core = core_row[node_row] & (mesh.level <= level_core + 1e-9)
-    core_bone = np.where(in_core, row_bone[node_row], -1)
+    nv = len(mesh.row) if mesh.edges is None else len(mesh.row) - len(mesh.edges)
+    vrow = mesh.row[:nv].astype(int)
+    in_core = core_row[vrow] & (mesh.level[:nv] <= level_core + 1e-9)
+    core_bone = np.where(in_core, row_bone[vrow], -1)
+    node_s = s[vrow]
+    if mesh.edges is not None:  # mid-edge nodes: in a core when both ends are in it
+        a, b = core_bone[mesh.edges[:, 0]], core_bone[mesh.edges[:, 1]]
+        core_bone = np.concatenate([core_bone, np.where((a == b) & (a >= 0), a, -1)])
+        node_s = np.concatenate([node_s, 0.5 * (node_s[mesh.edges[:, 0]] + node_s[mesh.edges[:, 1]])])
     sj = joints[joint_bone - 1]
     rj = r_joint[joint_bone - 1]
-    node_s = s[node_row]
     child_side = node_s > sj + 1e-9
     blend = smoothstep((node_s - sj) / (2 * rj) + 0.5)
     joint = heads[joint_bone]
@@ -418,11 +519,22 @@ def bisector(Mrel, joint, parent_dir, child_dir, joint_bone):
     return Ja, nrm / np.linalg.norm(nrm)
 
 
+@dataclass
+class PenaltyStep:
+    kappa: float           # the penalty, over mu h
+    change: float          # largest move of a surface node from the last penalty's solution, m
+    penetration: float     # deepest crossing of the contact plane left, m
+
+
 def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, child_dir,
-                contact=True, step_deg=5.0, tol=1e-8, log=None):
+                contact=True, step_deg=5.0, tol=1e-8, log=None, penalty_tol=1e-4, max_growth=4):
     """Equilibria at the bend angles `angles` (degrees, increasing), reached by load steps of
     at most `step_deg`; pose_at(deg) gives the bone matrices rest -> pose, Mrel (nb, 4, 4).
-    Returns the positions at each angle and the report of its last step."""
+    With contact, each angle's equilibrium is continued in the penalty (x10 at a time, from
+    the last solution) until no surface node moves more than `penalty_tol` (m) between the
+    last two penalties: the limit of the penalty, not one value of it.  The load steps
+    between angles go on from the base penalty's solution.  Returns the positions at each
+    angle and the report of its last solve; with contact, each report has a `penalty` list."""
     mesh, solid = model.mesh, model.solid
     fixed = model.core_bone >= 0
     cb = np.maximum(model.core_bone, 0)
@@ -450,6 +562,25 @@ def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, 
             if log:
                 log(f"    {a1:6.1f} deg: {rep.iterations} Newton iterations, residual {rep.residual:.1e}")
         done = target
-        out.append(x.copy())
+        xo = x
+        if contact:
+            rep.penalty = [PenaltyStep(cont.kappa / (solid.mu * solid.h), np.inf, rep.penetration)]
+            surf = mesh.surface.ravel()
+            for _ in range(max_growth):
+                # the smoothing width shrinks with the penalty: the smooth max pushes a node
+                # kappa eps^2 / (4 gap) away from the plane when it is clear, so that force
+                # must vanish in the limit too
+                cont = Contact(cont.nodes, cont.sigma, cont.point, cont.normal, cont.kappa * 10, cont.eps / 10)
+                xn, rep_n = solve(solid, xo, fixed, xf[fixed], cont, tol=tol)
+                change = float(np.linalg.norm(xn[surf] - xo[surf], axis=1).max())
+                rep_n.penalty = rep.penalty + [PenaltyStep(cont.kappa / (solid.mu * solid.h), change,
+                                                           rep_n.penetration)]
+                xo, rep = xn, rep_n
+                if log:
+                    log(f"    {target:6.1f} deg, penalty x{cont.kappa / model.kappa:.0e}: surface moved "
+                        f"{1000 * change:.3f} mm, deepest crossing {1000 * rep.penetration:.3f} mm")
+                if change < penalty_tol:
+                    break
+        out.append(xo.copy())
         reports.append(rep)
     return out, reports
