@@ -26,9 +26,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fem  # noqa: E402
-from common import ROOT, limbs, markdown, sample_limb, surface_rms  # noqa: E402
+from common import HUMAN_JOINTS, ROOT, human_limb, limbs, markdown, sample_limb  # noqa: E402
 
 ANGLES = (30, 60, 90, 120)
+SCULPT_ANGLES = tuple(range(30, 121, 10))  # the bench limb's finest level: every 10 degrees
 LIMB = dict(lengths=(1.0, 1.0), radius=0.15, bulge=0.3)
 
 
@@ -37,35 +38,33 @@ def log(msg):
 
 
 # ------------------------------------------------------------------ checks
-def patch_test():
+def patch_test(order=2):
     rings, *_ = limbs.tube([0.4], n_rings=5, n_points=16, radius=0.15)
     m = fem.limb_mesh(rings)
+    m = m.quadratic() if order == 2 else m
     S = fem.Solid(m.X, m.tets)
     F = np.array([[1.1, 0.05, 0.0], [0.0, 0.95, 0.1], [0.02, 0.0, 1.05]])
     exact = m.X @ F.T + [0.01, -0.02, 0.03]
-    boundary = np.zeros(len(m.X), bool)
-    boundary[m.surface.ravel()] = True
-    boundary[m.row == 0] = boundary[m.row == m.row.max()] = True
-    x, rep = fem.solve(S, m.X.copy(), boundary, exact[boundary])
+    boundary = np.isclose(m.level, 1.0) | np.isclose(m.row, 0) | np.isclose(m.row, m.row.max())
+    guess = exact + 1e-4 * np.random.default_rng(1).standard_normal(m.X.shape)
+    x, rep = fem.solve(S, guess, boundary, exact[boundary])
     return float(np.abs(x - exact).max()), rep
 
 
-def uniaxial_test(stretch=1.3, poisson=0.45):
+def uniaxial_test(stretch=1.3, poisson=0.45, order=2):
     """Ends slide on their planes (z held), one node pinned: the lateral stretch against the
     closed form mu (l - 1/l) + lam ln(J) / l = 0, J = stretch l^2."""
     rings, *_ = limbs.tube([0.6], n_rings=7, n_points=16, radius=0.15)
     m = fem.limb_mesh(rings)
+    m = m.quadratic() if order == 2 else m
     S = fem.Solid(m.X, m.tets, poisson)
     fixed = np.zeros((len(m.X), 3), bool)
-    ends = (m.row == 0) | (m.row == m.row.max())
+    ends = np.isclose(m.row, 0) | np.isclose(m.row, m.row.max())
     fixed[ends, 2] = True
-    centre = np.flatnonzero(ends & (m.level == 0))
-    fixed[centre, :2] = True
+    fixed[ends & np.isclose(m.level, 0), :2] = True
     target = m.X.copy()
     target[:, 2] *= stretch
-    x = m.X.copy()
-    x[:, 2] *= stretch
-    x, rep = fem.solve(S, x, fixed, target)
+    x, rep = fem.solve(S, target.copy(), fixed, target)
     mu, lam = S.mu, S.lam
     lo, hi = 0.5, 1.0
     for _ in range(200):
@@ -101,7 +100,7 @@ def sample_case(name):
     """A sample's rest rings and bones, read from its blend; the joint bent in Blender."""
     import bpy
     from odeskin import live
-    limb = sample_limb(name)
+    limb = human_limb(name) if name in HUMAN_JOINTS else sample_limb(name)
     arm, names, bone, sign = limb["arm"], limb["names"], limb["bone"], limb["sign"]
     skin = next(o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound
                 and o.odeskin.curve == limb["curve"])
@@ -110,11 +109,14 @@ def sample_case(name):
 
     def pose_at(deg):
         import math
-        for n in names:
-            arm.pose.bones[n].rotation_mode = "XYZ"
-            arm.pose.bones[n].rotation_euler = (0.0, 0.0, 0.0)
-        arm.pose.bones[names[bone]].rotation_euler = (sign * math.radians(deg), 0.0, 0.0)
-        bpy.context.view_layer.update()
+        if "pose" in limb:
+            limb["pose"](deg)
+        else:
+            for n in names:
+                arm.pose.bones[n].rotation_mode = "XYZ"
+                arm.pose.bones[n].rotation_euler = (0.0, 0.0, 0.0)
+            arm.pose.bones[names[bone]].rotation_euler = (sign * math.radians(deg), 0.0, 0.0)
+            bpy.context.view_layer.update()
         mw = np.array(arm.matrix_world)
         P = np.stack([mw @ np.array(arm.pose.bones[n].matrix) for n in names])
         return P @ np.linalg.inv(rest)
@@ -137,8 +139,49 @@ def run_case(case, angles=ANGLES, contact=True, order=2, step_deg=5.0, log=None)
     return model, surf, reps, dt
 
 
-SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg")
+SAMPLES = ("fingers", "horse_front_leg", "horse_rear_leg", "human_elbow", "human_knee")
 LEVELS = ((16, 33), (24, 49), (32, 65))  # the bench limb's refinement: points per ring, rings
+
+
+def common_difference(a, b):
+    """RMS and largest distance, m, between two levels' posed surfaces at the vertices they
+    share: each level is (surface (K, M, 3), row parameters (K,), point parameters (M,)), a
+    vertex shared when both parameters agree (no interpolation, which would add its own error)."""
+    (sa, ra, pa), (sb, rb, pb) = a, b
+    rows = [(i, j) for i, r in enumerate(ra) for j, s in enumerate(rb) if abs(r - s) < 1e-9]
+    pts = [(i, j) for i, p in enumerate(pa) for j, q in enumerate(pb) if abs(p - q) < 1e-9]
+    ia, ib = np.array(rows).T
+    ja, jb = np.array(pts).T
+    d = np.linalg.norm(sa[ia][:, ja] - sb[ib][:, jb], axis=-1)
+    return float(np.sqrt(np.mean(d ** 2))), float(d.max()), d.size
+
+
+def hock_level(case, M):
+    """The hock's rings at a coarser level: 16 points (every other point, every other ring
+    and the last), or 24 points (periodic cubic through each ring, every ring).  Returns the
+    rings and their row and point parameters (row index and fraction round the original)."""
+    from scipy.interpolate import CubicSpline
+    rings = np.asarray(case["rings"], float)
+    K, M0 = rings.shape[:2]
+    if M == M0:
+        return rings, np.arange(K, dtype=float), np.arange(M0) / M0
+    if M == M0 // 2:
+        rows = np.unique(np.concatenate([np.arange(0, K, 2), [K - 1]]))
+        return rings[rows][:, ::2], rows.astype(float), np.arange(0, M0, 2) / M0
+    q = np.arange(M0 + 1) / M0
+    cs = CubicSpline(q, np.concatenate([rings, rings[:, :1]], axis=1), axis=1, bc_type="periodic")
+    p = np.arange(M) / M
+    return cs(p), np.arange(K, dtype=float), p
+
+
+def penalty_log(reports, width=6):
+    """(angles, width, 3): kappa / (mu h), surface change (m), deepest crossing (m) of each
+    penalty the continuation tried, NaN past the last."""
+    pen = np.full((len(reports), width, 3), np.nan)
+    for i, r in enumerate(reports):
+        for j, p in enumerate(r.penalty[:width]):
+            pen[i, j] = (p.kappa, p.change, p.penetration)
+    return pen
 
 
 def level_path(out, M):
@@ -150,13 +193,14 @@ def solve_level(out, M, K, order=2):
     continuation; cached (the finest level is also the quality tables' reference)."""
     c = bench_limb(n_points=M, n_rings=K)
     log(f"bench limb, {M} points x {K} rings, order {order}")
-    m_, surf, reps, dt = run_case(c, order=order, log=log)
-    pen = [[(p.kappa, p.change, p.penetration) for p in r.penalty] for r in reps]
+    angles = SCULPT_ANGLES if (M, K) == LEVELS[-1] and order == 2 else ANGLES
+    m_, surf, reps, dt = run_case(c, angles=angles, order=order, log=log)
+    pen = penalty_log(reps)
     path = level_path(out, M) if order == 2 else out / "fem" / "levels" / f"limb_{M}_p1.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, angles=np.array(ANGLES), surface=surf, rest=c["rings"],
+    np.savez_compressed(path, angles=np.array(angles), surface=surf, rest=c["rings"],
                         residual=np.array([r.residual for r in reps]), time=dt, nodes=len(m_.mesh.X),
-                        penalty=np.array(pen, float), order=order)
+                        penalty=pen, order=order)
     log(f"  {len(m_.mesh.X)} nodes, {dt:.0f} s; wrote {path}")
     return path
 
@@ -168,7 +212,8 @@ def solve_and_cache(case, out):
     res = [r.residual for r in reps]
     pen = [r.penetration for r in reps]
     np.savez_compressed(out / "fem" / f"{case['name']}.npz", angles=np.array(ANGLES), surface=surf,
-                        rest=case["rings"], residual=np.array(res), poisson=case["poisson"])
+                        rest=case["rings"], residual=np.array(res), poisson=case["poisson"],
+                        penalty=penalty_log(reps), time=dt, nodes=len(m_.mesh.X), order=2)
     log(f"  {len(m_.mesh.X)} nodes, {len(m_.mesh.tets)} tetrahedra, {dt:.0f} s; residual "
         + " ".join(f"{r:.1e}" for r in res) + f"; deepest contact crossing {1000 * max(pen):.2f} mm")
     case["time"] = dt
@@ -197,74 +242,187 @@ def crosscheck(M=32, K=65, angles=(30, 60)):
     return dict(rows=rows, nodes=len(model.mesh.X), ours=t1 - t0, theirs=t2 - t1)
 
 
+def hock_level_path(out, M):
+    return out / "fem" / "levels" / f"horse_rear_leg_{M}.npz"
+
+
+def solve_hock_level(out, M):
+    case = sample_case("horse_rear_leg")
+    rings, rp, pp = hock_level(case, M)
+    c = dict(case, rings=rings)
+    log(f"hock, {rings.shape[1]} points x {rings.shape[0]} rings")
+    m_, surf, reps, dt = run_case(c, log=log)
+    path = hock_level_path(out, M)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, angles=np.array(ANGLES), surface=surf, rest=rings, rows=rp, points=pp,
+                        residual=np.array([r.residual for r in reps]), time=dt, nodes=len(m_.mesh.X),
+                        penalty=penalty_log(reps), order=2)
+    log(f"  {len(m_.mesh.X)} nodes, {dt:.0f} s; wrote {path}")
+
+
+def crosscheck_path(out):
+    return out / "fem" / "levels" / "crosscheck.npz"
+
+
+def _load(path):
+    return dict(np.load(path)) if path.exists() else None
+
+
+def _at(d, angle):
+    return d["surface"][list(d["angles"]).index(angle)]
+
+
+def _mm(v):
+    return f"{1000 * v:.2f}"
+
+
+def refinement_rows(levels, angles):
+    """Each level against the next finer one at its shared vertices, per angle."""
+    rows = []
+    for (na, a), (nb, b) in zip(levels, levels[1:]):
+        cells = []
+        for ang in angles:
+            rms, mx, n = common_difference((_at(a, ang), a["rows"], a["points"]),
+                                           (_at(b, ang), b["rows"], b["points"]))
+            cells.append(f"{_mm(rms)} ({_mm(mx)})")
+        rows.append([f"{na} -> {nb}", f"{int(a['nodes'])} -> {int(b['nodes'])}", str(n)] + cells)
+    return rows
+
+
+def limb_params(d):
+    K, M = d["surface"].shape[1:3]
+    return dict(d, rows=np.linspace(0.0, sum(LIMB["lengths"]), K), points=np.arange(M) / M)
+
+
+def contact_rows(name, d):
+    rows = []
+    for ang, steps in zip(d["angles"], d["penalty"]):
+        if int(ang) not in ANGLES:
+            continue
+        s = steps[~np.isnan(steps[:, 0])]
+        last = s[-1]
+        change = "-" if len(s) < 2 else _mm(last[1])
+        rows.append([name, f"{int(ang)}", f"{len(s)}", f"{s[0, 0]:.0e} - {last[0]:.0e}", change,
+                     f"{1000 * s[0, 2]:.3f} -> {1000 * last[2]:.4f}"])
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
-    ap.add_argument("--quick", action="store_true", help="the checks and the bench limb only")
-    ap.add_argument("--samples-only", action="store_true", help="only the sample joints")
+    ap.add_argument("--fresh", action="store_true", help="solve again what is cached")
+    ap.add_argument("--case", choices=SAMPLES, help="solve and cache one sample joint, and stop")
     ap.add_argument("--level", type=int, default=0,
-                    help="solve and cache one refinement level of the bench limb (16, 24 or 32 points)")
+                    help="solve and cache one refinement level of the bench limb (16, 24 or 32 points), and stop")
+    ap.add_argument("--hock-level", type=int, default=0, help="solve and cache the hock at 16 or 24 points, and stop")
+    ap.add_argument("--crosscheck", action="store_true", help="run the DOLFINx cross-check and cache it, and stop")
     ap.add_argument("--order", type=int, default=2, help="with --level: 1 for linear tetrahedra")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    (out / "fem").mkdir(parents=True, exist_ok=True)
+    (out / "fem" / "levels").mkdir(parents=True, exist_ok=True)
+    if args.case:
+        solve_and_cache(sample_case(args.case), out)
+        return
     if args.level:
         solve_level(out, args.level, dict(LEVELS)[args.level], args.order)
         return
-    lines = ["# Physical reference (FEM)", "",
-             "Made by `python bench/bench_physics.py`: compressible neo-Hookean solid (Poisson 0.45) "
-             "around rigid bone cores, frictionless contact across the plane bisecting the joint.", ""]
-
-    if args.samples_only:  # the sample joints' caches only; physics.md is left as it is
-        for n in SAMPLES:
-            solve_and_cache(sample_case(n), out)
+    if args.hock_level:
+        solve_hock_level(out, args.hock_level)
         return
+    if args.crosscheck:
+        r = crosscheck()
+        np.savez(crosscheck_path(out), rows=np.array(r["rows"]), nodes=r["nodes"], ours=r["ours"], theirs=r["theirs"])
+        return
+
     log("checks")
-    err, rep = patch_test()
-    log(f"  patch test: interior off the affine field by {err:.1e} m (residual {rep.residual:.1e})")
+    rows = []
+    for order in (1, 2):
+        err, rep = patch_test(order)
+        rows.append([f"patch test, {('linear', 'quadratic')[order - 1]} tetrahedra: interior error, m", f"{err:.1e}"])
     got, want, rep = uniaxial_test()
-    log(f"  uniaxial stretch 1.3: lateral stretch {got:.6f}, closed form {want:.6f} (residual {rep.residual:.1e})")
+    rows.append(["uniaxial stretch 1.3, quadratic: lateral stretch (closed form)", f"{got:.6f} ({want:.6f})"])
     limb = bench_limb()
     model = fem.limb_model(limb["rings"], limb["heads"], limb["tails"], 1)
     E, g = rigid_test(model)
-    log(f"  rigid motion of every core: energy {E:.1e}, largest nodal force {g:.1e}")
-    rows = [["patch test: interior error, m", f"{err:.1e}"],
-            ["uniaxial stretch 1.3: lateral stretch (closed form)", f"{got:.6f} ({want:.6f})"],
-            ["rigid motion: energy, largest nodal force", f"{E:.1e}, {g:.1e}"]]
+    rows.append(["rigid motion: energy, largest nodal force", f"{E:.1e}, {g:.1e}"])
+    for r in rows:
+        log("  " + ": ".join(r))
 
-    log("convergence under refinement (bench limb at 90 degrees)")
-    levels = {}
-    for M, K in ((16, 33), (24, 49), (32, 65)):
-        c = bench_limb(n_points=M, n_rings=K)
-        m_, surf, reps, dt = run_case(c, angles=(90,))
-        levels[M] = surf[0]
-        log(f"  {M} points x {K} rings: {len(m_.mesh.X)} nodes, {dt:.0f} s, residual {reps[-1].residual:.1e}")
-    d1 = surface_rms(levels[16], levels[32])
-    d2 = surface_rms(levels[24], levels[32])
-    log(f"  surface distance to the finest: 16 points {1000 * d1:.2f} mm, 24 points {1000 * d2:.2f} mm")
-    rows.append(["refinement at 90 deg: distance to the 32-point mesh, 16 / 24 points, mm",
-                 f"{1000 * d1:.2f} / {1000 * d2:.2f}"])
+    # the bench limb's levels (solved by --level runs if not cached)
+    for M, K in LEVELS:
+        if args.fresh or not level_path(out, M).exists():
+            solve_level(out, M, K)
+    if args.fresh or not (out / "fem" / "levels" / "limb_32_p1.npz").exists():
+        solve_level(out, 32, 65, order=1)
+    levels = [(f"{M} x {K}", limb_params(_load(level_path(out, M)))) for M, K in LEVELS]
+    p1 = limb_params(_load(out / "fem" / "levels" / "limb_32_p1.npz"))
+    finest = levels[-1][1]
+    keep = [list(finest["angles"]).index(a) for a in ANGLES]
+    np.savez_compressed(out / "fem" / "limb.npz", angles=np.array(ANGLES), surface=finest["surface"][keep],
+                        rest=finest["rest"], residual=finest["residual"][keep], poisson=0.45,
+                        penalty=finest["penalty"][keep], time=finest["time"], nodes=finest["nodes"], order=2)
+    np.savez_compressed(out / "fem" / "limb_all.npz", angles=finest["angles"], surface=finest["surface"],
+                        rest=finest["rest"])
+    lock = [common_difference((_at(p1, a), p1["rows"], p1["points"]),
+                              (_at(finest, a), finest["rows"], finest["points"])) for a in ANGLES]
 
-    cases = [] if args.samples_only else [lambda: limb]
-    if not args.quick:  # each sample read just before its solve (a blend replaces the last)
-        cases += [lambda n=n: sample_case(n) for n in SAMPLES]
-    table = []
-    for make in cases:
-        case = make()
-        m_, surf, res, pen = solve_and_cache(case, out)
-        row = [case["label"], f"{len(m_.mesh.X)}", f"{case['time']:.0f}", f"{max(res):.1e}", f"{1000 * max(pen):.2f}"]
-        if case is limb:
-            c3 = dict(case, poisson=0.3)
-            _, surf3, _, _ = run_case(c3)
-            spread = [1000 * surface_rms(a, b) for a, b in zip(surf, surf3)]
-            log("  Poisson 0.45 vs 0.3, mm: " + " / ".join(f"{v:.1f}" for v in spread))
-            rows.append(["bench limb, Poisson 0.45 vs 0.3 at 30/60/90/120, mm",
-                         " / ".join(f"{v:.1f}" for v in spread)])
-        table.append(row)
-    lines += ["## Checks", "", markdown(["check", "result"], rows), "",
-              "## Solves (30, 60, 90, 120 degrees; 5 degree load steps)", "",
+    # the samples (solved by --case runs if not cached)
+    for n in SAMPLES:
+        if args.fresh or not (out / "fem" / f"{n}.npz").exists():
+            solve_and_cache(sample_case(n), out)
+    for M in (16, 24):
+        if args.fresh or not hock_level_path(out, M).exists():
+            solve_hock_level(out, M)
+    hock = _load(out / "fem" / "horse_rear_leg.npz")
+    K, M0 = hock["rest"].shape[:2]
+    hock.update(rows=np.arange(K, dtype=float), points=np.arange(M0) / M0)
+    hocks = [(f"{M} points", _load(hock_level_path(out, M))) for M in (16, 24)] + [(f"{M0} points", hock)]
+
+    lines = ["# Physical reference (FEM)", "",
+             "Made by `python bench/bench_physics.py` (cached solves in `bench/results/fem/`; "
+             "`--fresh` solves them again): a compressible neo-Hookean solid (Poisson 0.45) of "
+             "quadratic tetrahedra around rigid bone cores, with frictionless contact across the "
+             "plane bisecting the joint, its penalty continued to its limit.", "",
+             "## Checks", "", markdown(["check", "result"], rows), ""]
+    cols = [f"{a} deg: RMS (largest), mm" for a in ANGLES]
+    lines += ["## Refinement", "",
+              "Each level against the next finer one, at the surface vertices both have "
+              "(no interpolation). Quadratic tetrahedra throughout.", "",
+              "### Bench limb (two 1 m bones, radius 150 mm; points per ring x rings)", "",
+              markdown(["levels", "nodes", "shared vertices"] + cols, refinement_rows(levels, ANGLES)), "",
+              "Linear tetrahedra on the finest mesh (the reference before) against quadratic on it, "
+              "the volumetric locking: " + ", ".join(f"{a} deg {_mm(r)} ({_mm(m)})" for a, (r, m, _) in zip(ANGLES, lock))
+              + " mm RMS (largest).", "",
+              "### Hock (horse rear leg's cannon joint)", "",
+              "16 points: every other point of every other ring (and the last); 24 points: a periodic "
+              "cubic through each ring; 32: the sample's rings.", "",
+              markdown(["levels", "nodes", "shared vertices"] + cols, refinement_rows(hocks, ANGLES)), ""]
+    crows = contact_rows("bench limb", finest) + sum(
+        (contact_rows(n, _load(out / "fem" / f"{n}.npz")) for n in SAMPLES), [])
+    lines += ["## Contact: the penalty continued", "",
+              "At each angle the penalty is raised tenfold (and its smoothing width cut tenfold) "
+              "from the last solution until no surface node moves 0.1 mm.", "",
+              markdown(["case", "angle", "penalties", "kappa / (mu h)", "last move, mm",
+                        "deepest crossing, mm: first -> last"], crows), ""]
+    xc = _load(crosscheck_path(out))
+    if xc is not None:
+        xrows = [[f"{int(a)}", f"{r * 1e3:.2e}", f"{m * 1e3:.2e}", f"{mv * 1e3:.0f}"] for a, r, m, mv in xc["rows"]]
+        lines += ["## Cross-check against FEniCSx (DOLFINx 0.11)", "",
+                  f"The bench limb's finest mesh ({int(xc['nodes'])} nodes, quadratic), without contact: "
+                  "the same energy written in UFL, assembled by DOLFINx and solved by PETSc's Newton "
+                  f"(SNES, MUMPS), in {float(xc['theirs']):.0f} s against {float(xc['ours']):.0f} s here. "
+                  "`python bench/bench_physics.py --crosscheck`; "
+                  "`tests/core/test_fem_reference.py` runs it on a coarse mesh when DOLFINx is installed.", "",
+                  markdown(["bend, deg", "surface RMS, mm", "largest, mm", "largest move from rest, mm"], xrows), ""]
+    srows = []
+    for n, d in [("bench limb (finest)", finest)] + [(n, _load(out / "fem" / f"{n}.npz")) for n in SAMPLES]:
+        pen = d["penalty"]
+        last = [s[~np.isnan(s[:, 0])][-1, 2] for s in pen]
+        srows.append([n, f"{int(d['nodes'])}", f"{float(d['time']):.0f}", f"{np.max(d['residual']):.1e}",
+                      f"{1000 * max(last):.4f}"])
+    lines += ["## Solves (30, 60, 90, 120 degrees; 5 degree load steps)", "",
               markdown(["case", "nodes", "time, s", "largest residual (force / mu h^2)",
-                        "deepest contact crossing, mm"], table), ""]
+                        "deepest contact crossing left, mm"], srows), ""]
     (out / "physics.md").write_text("\n".join(lines))
     print("\n".join(lines))
     log(f"wrote {out / 'physics.md'} and {out / 'fem'}/")

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from common import (ROOT, SAMPLE_JOINTS, Evaluator, Rig, add_armature_modifier, auto_weights, bone_clearance, bpy, limbs,
-                    sample_limb, surface_rms,
+from common import (HUMAN_JOINTS, ROOT, SAMPLE_JOINTS, human_limb, Evaluator, Rig, add_armature_modifier, auto_weights, bone_clearance, bpy, limbs,
+                    inner_side, sample_limb, surface_rms, surface_rms_halves,
                     falloff_weights, fresh, grid_mesh, make_armature, make_curve, markdown,
                     world_vertices)
 from odeskin.core import grid as skin_grid, transforms as tf
@@ -210,11 +210,33 @@ FEM_ANGLES = (30, 60, 90, 120)
 
 
 def fem_reference(name):
+    """The cached FEM surfaces by angle, and their rest (the FEM's skin rings)."""
     path = ROOT / "bench" / "results" / "fem" / f"{name}.npz"
     if not path.exists():
-        return None
+        return None, None
     d = np.load(path)
-    return {int(a): s for a, s in zip(d["angles"], d["surface"])}
+    return {int(a): s for a, s in zip(d["angles"], d["surface"])}, d["rest"]
+
+
+def bend_toward(arm, names, bone, pose):
+    """The direction, at rest and across the limb, toward which the joint bends: the child's
+    tail moved by a 90 degree bend, less its part along the parent bone."""
+    mw = np.array(arm.matrix_world)
+
+    def tail():
+        p = np.array(list(arm.pose.bones[names[bone]].tail) + [1.0])
+        return (mw @ p)[:3]
+
+    pose(0.0)
+    t0 = tail()
+    pose(90.0)
+    t1 = tail()
+    pose(0.0)
+    b = arm.data.bones[names[bone - 1]]
+    d = mw[:3, :3] @ np.array(b.tail_local - b.head_local)
+    d /= np.linalg.norm(d)
+    v = (t1 - t0) - ((t1 - t0) @ d) * d
+    return v / np.linalg.norm(v)
 
 
 def quality(limb):
@@ -243,7 +265,11 @@ def quality(limb):
     cor = CentersOfRotation(rest.reshape(-1, 3), tris,
                             vertex_weights(objs["Armature LBS, automatic weights"], names))
     ref[COR] = rest
-    fem_ref = fem_reference(limb.get("name", ""))
+    fem_ref, fem_rest = fem_reference(limb.get("name", ""))
+    posing = limb.get("pose") or (lambda deg, tw=0.0: set_pose(arm, names, deg, tw, bone=bone, sign=sign))
+    toward = bend_toward(arm, names, bone, posing)
+    inner_skin = inner_side(rest, rig.heads, rig.tails, toward)
+    inner_fem = inner_side(fem_rest, rig.heads, rig.tails, toward) if fem_rest is not None else None
     labels = list(objs) + [COR]
     joint = np.array(arm.matrix_world) @ np.array(list(arm.data.bones[names[bone]].head_local) + [1.0])
     blen = arm.data.bones[names[bone]].length
@@ -258,7 +284,7 @@ def quality(limb):
     table = {k: {} for k in labels}
     physics = {k: {} for k in labels}
     for name, b, tw in poses:
-        set_pose(arm, names, b, tw, bone=bone, sign=sign)
+        posing(b, tw)
         grids = {k: grid(o, Mp) for k, o in objs.items()}
         grids[COR] = cor.deform(bone_motion(arm, names)).reshape(rest.shape)
         for k, g in grids.items():
@@ -268,7 +294,7 @@ def quality(limb):
                               axis_deviation(g, arm, names),
                               joint_clearance(g, arm, names, bone) / clear0)
             if fem_ref is not None and tw == 0 and b in fem_ref:
-                physics[k][b] = surface_rms(g, fem_ref[b])
+                physics[k][b] = surface_rms_halves(g, fem_ref[b], inner_skin, inner_fem)
         if fem_ref is not None and tw == 0 and b in fem_ref:
             fem_clear[name] = joint_clearance(fem_ref[b], arm, names, bone) / fem_clear0
         print(f"  measured {limb['label']}: {name}", flush=True)
@@ -286,19 +312,26 @@ def quality(limb):
 
 
 def physics_table(physics):
-    """RMS surface distance to the FEM reference, mm, per deformer and bend."""
+    """RMS surface distance to the FEM reference, mm, per deformer and bend: the whole
+    surface, and its outer and inner halves (away from and toward the bend, by rest position)."""
     cols = [a for a in FEM_ANGLES if any(a in v for v in physics.values())]
     if not cols:
         return "(no FEM reference cached: run bench/bench_physics.py)"
-    best = {a: min(v[a] for k, v in physics.items() if not k.startswith("odeskin") and a in v) for a in cols}
-    rows = [[k] + [f"{v[a] * 1000:.2f}" for a in cols] for k, v in physics.items()]
-    rows.append(["best of the others / 2 (the goal)"] + [f"{best[a] * 500:.2f}" for a in cols])
-    default = physics.get(DEFAULT)
-    if default is not None:
-        rows.append(["odeskin's default / the best of the others"]
-                    + [f"{default[a] / best[a]:.2f}" for a in cols])
-    return ("#### RMS surface distance to the physical (FEM) reference, mm\n\n"
-            + markdown(["deformer"] + [f"{a} deg bend" for a in cols], rows))
+    out = []
+    for part, title in ((0, "whole surface"), (1, "outer half (away from the bend)"),
+                        (2, "inner half (toward the bend)")):
+        best = {a: min(v[a][part] for k, v in physics.items() if not k.startswith("odeskin") and a in v)
+                for a in cols}
+        rows = [[k] + [f"{v[a][part] * 1000:.2f}" for a in cols] for k, v in physics.items()]
+        if part == 0:
+            rows.append(["best of the others / 2 (the goal)"] + [f"{best[a] * 500:.2f}" for a in cols])
+        default = physics.get(DEFAULT)
+        if default is not None:
+            rows.append(["odeskin's default / the best of the others"]
+                        + [f"{default[a][part] / best[a]:.2f}" for a in cols])
+        out.append(f"#### RMS surface distance to the physical (FEM) reference, {title}, mm\n\n"
+                   + markdown(["deformer"] + [f"{a} deg bend" for a in cols], rows))
+    return "\n\n".join(out)
 
 
 SCULPTED = {  # sample: (rest curves, sculpted curves, model, frame of the sculpted pose)
@@ -572,6 +605,77 @@ def held_out():
     return results
 
 
+SCULPT_TRAIN = (40, 110)  # the FEM poses Several Poses is given
+
+
+def physics_sculptor():
+    """Physics as the sculptor: the converged FEM surface at 40 and 110 degrees given to
+    Several Poses as its two pose shapes, on the bench limb; every deformer measured against
+    the FEM at the held-out angles (30-120 every 10 degrees, the two given ones left out)."""
+    path = ROOT / "bench" / "results" / "fem" / "limb_all.npz"
+    if not path.exists():
+        return None
+    d = np.load(path)
+    fem_at = {int(a): s for a, s in zip(d["angles"], d["surface"])}
+    if not all(a in fem_at for a in SCULPT_TRAIN):
+        return None
+    limb = two_bone_limb()
+    arm, names, curve = limb["arm"], limb["names"], limb["curve"]
+    rings = rest_rings()[0]
+    assert np.abs(d["rest"][::2] - rings).max() < 1e-9  # the FEM's rest rings, every other, are the skin's
+    for a in SCULPT_TRAIN:  # the FEM's surface at the skin's own rings (every other FEM ring)
+        make_curve(fem_at[a][::2], f"FEM{a}")
+    for f, a in zip((101, 102), SCULPT_TRAIN):
+        pb = arm.pose.bones[names[1]]
+        pb.rotation_mode = "XYZ"
+        pb.rotation_euler = (math.radians(a), 0.0, 0.0)
+        pb.keyframe_insert("rotation_euler", frame=f)
+    sculpt = f"odeskin several poses, the FEM at {SCULPT_TRAIN[0]} + {SCULPT_TRAIN[1]} deg"
+    objs = {sculpt: bind(arm, names, curve, "fem_sculpt", model="SEVERAL_POSES",
+                         pose_shape_curve=f"FEM{SCULPT_TRAIN[0]}", pose_frame=101,
+                         more_pose_shapes=f"FEM{SCULPT_TRAIN[1]}:102", extrapolation_limit=1.0)}
+    arm.animation_data_clear()
+    bpy.context.scene.frame_set(1)
+    objs[DEFAULT] = bind(arm, names, curve, "fem_default", model="LINEAR")
+    from odeskin import live
+    ev = live.evaluator(objs[DEFAULT])
+    set_pose(arm, names)
+    rest = grid(objs[DEFAULT])
+    flip = skin_grid.outward_flip(ev.rig.rest_rings)
+    twins = armature_twins(rest, ev, M, flip, arm, names, falloff_weights(ev.rig, ev))
+    objs.update({k: v for k, v in twins.items() if "automatic" in k})
+    set_pose(arm, names)
+    cor = CentersOfRotation(rest.reshape(-1, 3), triangles(ev.n_rows),
+                            vertex_weights(objs["Armature LBS, automatic weights"], names))
+    held = [a for a in sorted(fem_at) if a not in SCULPT_TRAIN]
+    res = {k: {} for k in list(objs) + [COR]}
+    for a in sorted(fem_at):
+        set_pose(arm, names, a)
+        grids = {k: grid(o) for k, o in objs.items()}
+        grids[COR] = cor.deform(bone_motion(arm, names)).reshape(rest.shape)
+        for k, g in grids.items():
+            res[k][a] = surface_rms(g, fem_at[a])
+    set_pose(arm, names)
+    return held, res
+
+
+def physics_sculptor_table(result):
+    if result is None:
+        return "(no FEM reference at every 10 degrees cached: run bench/bench_physics.py)"
+    held, res = result
+    cols = sorted(next(iter(res.values())))
+    others = [k for k in res if not k.startswith("odeskin")]
+    best = {a: min(res[k][a] for k in others) for a in cols}
+    rows = [[k] + [f"{v[a] * 1000:.2f}" + ("*" if a in SCULPT_TRAIN else "") for a in cols]
+            + [f"{np.sqrt(np.mean([v[a] ** 2 for a in held])) * 1000:.2f}"] for k, v in res.items()]
+    sc = next(k for k in res if "several poses" in k)
+    ratio = [res[sc][a] / best[a] for a in cols]
+    rows.append(["several poses / the best Armature row"] + [f"{r:.2f}" for r in ratio]
+                + [f"{max(r for a, r in zip(cols, ratio) if a in held):.2f} (largest held out)"])
+    return ("#### RMS surface distance to the FEM, mm (* the angles Several Poses is given)\n\n"
+            + markdown(["deformer"] + [f"{a} deg" for a in cols] + ["held out, RMS over angles"], rows))
+
+
 def held_out_tables(results):
     out = []
     for which, (angles, res) in results.items():
@@ -776,9 +880,17 @@ def main(argv=None):
         print(physics_table(s_limb["physics"]) + "\n")
         print(quality_tables(s_table, s_poses, s_dev, s_limb["fem_clear"]))
         sample_tables[sample] = s_table
+    for joint in HUMAN_JOINTS:  # the MakeHuman body's ring skins, beside the tubes
+        h_limb = human_limb(joint)
+        _, h_table, h_poses, h_dev, _, _, h_info = quality(h_limb)
+        print(f"\n### Joint quality, {h_limb['label']} ({h_info})\n")
+        print(physics_table(h_limb["physics"]) + "\n")
+        print(quality_tables(h_table, h_poses, h_dev, h_limb["fem_clear"]))
     sculpted = {name: sculpted_deviation(name) for name in SCULPTED}
     print("\n### Sculpted poses of the horse samples (each with its own model and animation)\n")
     print(sculpted_table(sculpted))
+    print("\n### Physics as the sculptor (bench limb)\n")
+    print(physics_sculptor_table(physics_sculptor()))
     results = held_out()
     print("\n### Held-out poses\n")
     print(held_out_tables(results))

@@ -4,6 +4,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import math
+
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -151,6 +153,62 @@ SAMPLE_JOINTS = {  # sample: (rest curves, bone whose joint bends, flexion sign)
 }
 
 
+HUMAN_JOINTS = {  # the MakeHuman body's ring skins: (rings, bone whose joint bends, flexion)
+    "human_elbow": ("Human.Arm.rings", "lowerarm01.L", "elbow"),
+    "human_knee": ("Human.Leg.rings", "lowerleg01.L", "knee"),
+}
+
+
+def human_limb(name):
+    """The MakeHuman sample's arm or leg ring skin (as Rings from Mesh cut it), posed by
+    flexing its elbow or knee about the anatomical axis: `pose(deg, twist)` turns the joint
+    `deg` degrees from rest (and twists the child about its own axis)."""
+    from mathutils import Quaternion, Vector
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    enable_addon()
+    from odeskin import compiled
+    curve_name, bone, case = HUMAN_JOINTS[name]
+    curve = bpy.data.objects[curve_name]
+    for o in bpy.data.objects:
+        if o.type == "MESH" and o.odeskin.is_bound:
+            compiled.uncompile(o)
+    skin = next(o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound and o.odeskin.curve == curve)
+    arm = skin.odeskin.armature
+    names = skin.odeskin.bound_chain.split("\n")
+    for o in bpy.data.objects:
+        if o.type == "ARMATURE":
+            o.animation_data_clear()
+        if o.type == "MESH":
+            o.odeskin.live = False
+            o.hide_render = True
+    bpy.context.scene.frame_set(1)
+    bones = arm.data.bones
+    parent = bones[names[names.index(bone) - 1]]
+    child = bones[bone]
+    up = (parent.tail_local - parent.head_local).normalized()
+    fore = (child.tail_local - child.head_local).normalized()
+    if case == "elbow":  # the forearm folds toward the front of the upper arm
+        k = up.cross(fore)
+        k = (k if k.length > 0.05 else up.cross(Vector((0.0, -1.0, 0.0)))).normalized()
+    else:  # the shin folds back, about the thigh crossed with the body's front-to-back axis
+        k = -up.cross(Vector((0.0, 1.0, 0.0))).normalized()
+    R = (arm.matrix_world.to_3x3() @ child.matrix_local.to_3x3()).normalized()
+    k_local = (R.inverted() @ (arm.matrix_world.to_3x3() @ k)).normalized()
+
+    def pose(deg=0.0, twist=0.0):
+        for n in names:
+            pb = arm.pose.bones[n]
+            pb.rotation_mode = "QUATERNION"
+            pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+        q = Quaternion(k_local, math.radians(deg)) @ Quaternion((0.0, 1.0, 0.0), math.radians(twist))
+        arm.pose.bones[bone].rotation_quaternion = q
+        bpy.context.view_layer.update()
+        bpy.context.view_layer.update()
+
+    return dict(name=name, label=f"MakeHuman {case} ({bone} joint)", arm=arm, names=names, curve=curve,
+                bone=names.index(bone), sign=1.0, pose=pose)
+
+
 def sample_limb(name):
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{name}.blend"))
     enable_addon()
@@ -170,9 +228,10 @@ def sample_limb(name):
                 bone=names.index(bone), sign=sign)
 
 
-def surface_rms(A, B):
-    """RMS of nearest-point distances between two (rows, M) ring grids, both ways (the side
-    surfaces, quads split in two), with scipy's KD tree on 6x6 points per quad."""
+def surface_distances(A, B):
+    """Nearest-point distances between two (rows, M) ring grids: from each vertex of A to the
+    side surface of B and from each vertex of B to that of A (quads split in two), with
+    scipy's KD tree on 6x6 points per quad."""
     from scipy.spatial import cKDTree
 
     def dense(g, n=6):
@@ -184,4 +243,35 @@ def surface_rms(A, B):
 
     da, _ = cKDTree(dense(B)).query(A.reshape(-1, 3))
     db, _ = cKDTree(dense(A)).query(B.reshape(-1, 3))
+    return da, db
+
+
+def surface_rms(A, B):
+    """RMS of nearest-point distances between two (rows, M) ring grids, both ways."""
+    da, db = surface_distances(A, B)
     return float(np.sqrt(np.mean(np.concatenate([da, db]) ** 2)))
+
+
+def surface_rms_halves(A, B, inner_A, inner_B):
+    """The RMS both ways over the whole surface, the outer half and the inner half: inner_A
+    and inner_B say which vertices of A and B lie, at rest, on the side toward the bend."""
+    da, db = surface_distances(A, B)
+    ia, ib = np.asarray(inner_A).ravel(), np.asarray(inner_B).ravel()
+    rms = lambda *d: float(np.sqrt(np.mean(np.concatenate(d) ** 2)))  # noqa: E731
+    return rms(da, db), rms(da[~ia], db[~ib]), rms(da[ia], db[ib])
+
+
+def inner_side(P, heads, tails, toward):
+    """Which points P (..., 3), at rest, lie on the side of their nearest bone toward which
+    the joint bends (`toward`, a direction across the limb at rest)."""
+    Q = np.asarray(P, float).reshape(-1, 3)
+    best = np.full(len(Q), np.inf)
+    off = np.zeros_like(Q)
+    for h, t in zip(np.asarray(heads, float), np.asarray(tails, float)):
+        ab = t - h
+        s = np.clip((Q - h) @ ab / (ab @ ab), 0.0, 1.0)
+        d = Q - (h + s[:, None] * ab)
+        n = np.linalg.norm(d, axis=1)
+        closer = n < best
+        best[closer], off[closer] = n[closer], d[closer]
+    return (off @ np.asarray(toward, float) > 0).reshape(np.shape(P)[:-1])

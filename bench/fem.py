@@ -21,6 +21,7 @@ backtracking line search on the energy.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -346,7 +347,9 @@ def _spd_solve(A, b, coords=None, rtol=1e-9):
     B[:, 0, 5], B[:, 1, 5] = -c[:, 1], c[:, 0]
     A = A.tocsr()
     ml = pyamg.smoothed_aggregation_solver(A, B=B.reshape(-1, 6))
-    return ml.solve(b, tol=rtol, accel="cg", maxiter=1000)
+    with warnings.catch_warnings():  # an indefinite tangent stops CG early: the caller's
+        warnings.simplefilter("ignore")  # descent test then takes the projected one
+        return ml.solve(b, tol=rtol, accel="cg", maxiter=1000)
 
 
 @dataclass
