@@ -5,7 +5,7 @@ Formulations (how a patch's curves are carried by the skeleton):
                each joint, so everything else rides rigidly on its bone; the joint's patch is
                solved in world space like PLAIN, with the key tangents lengthened round the
                bend, a pressure (mostly across the bend) that keeps the joint's volume and
-               contact on the inner side (see elbow.py).
+               contact on the inner side (see elbow/).
   JOINT_FRAME  (the add-on's default with a pose shape; Rig's default) the ODE is solved in a frame that turns about the joint with a smooth
                profile spanning the patch (mid-bone to mid-bone); the solved curves are
                carried by it.  Keeps the joint's volume and does not fold.

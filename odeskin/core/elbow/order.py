@@ -1,0 +1,128 @@
+"""Order: the rows squeezed against the wall stay in order, so the crease does not fold.
+
+Along every line of the skin, each side's rows are put in order along the plane's normal (a
+row nearer the joint no further from the plane than the rows beyond it, the rows at the joint
+between the two sides; the least step ORDER_STEP wall widths), and the skin at the wall in
+order along the plane too (nearer the joint across the bend as it comes nearer the joint
+along the limb): the inner side squeezed against the wall otherwise folds over itself.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+ORDER_STEP = 1e-3  # the least step along the plane's normal between rows put in order, in wall widths
+
+
+class Order:
+    """The Elbow's order step (a mixin of Elbow)."""
+
+    @staticmethod
+    def _order_steps(sig, rest, step):
+        """The order each side keeps along the plane's normal, from its rest distances rest
+        (R, M + 1) from the rest plane: the least step from row to row is `step`, or the rest
+        step where that is smaller (or the rows stood out of order at rest, as they may by a
+        joint bent at rest), so the rest pose is already in order.  The side's rows are its
+        parent side, its rows at the joint, then its child side; returns the end of the
+        parent sequence (the rows at the joint close it) with its cumulative steps, the start
+        of the child sequence (from the rows at the joint) with its steps summed to its far
+        end, and the cumulative steps of the whole side, all for an unscaled armature."""
+        pe = int(np.count_nonzero(sig >= 0))
+        cs = len(sig) - int(np.count_nonzero(sig <= 0))
+
+        def ramp(d):
+            return np.concatenate([np.zeros((1, d.shape[1])),
+                                   np.cumsum(np.minimum(step, np.diff(d, axis=0)), axis=0)])
+        kc = ramp(rest[cs:])
+        return (pe, ramp(rest[:pe])), (cs, kc[-1] - kc), ramp(rest)
+
+    def _order(self, X, f):
+        """Each side's rows in order along the plane's normal, in place: along every line of
+        the skin, a row nearer the joint is nearer the plane than the rows beyond it, by a
+        small step (a fold of the inner side, squeezed against the wall, would otherwise
+        cross itself); on the parent side and the child side the rows nearer the joint move,
+        towards the plane, then across the joint the child side gives way.  The order is the
+        rest's (see _order_steps), so the rest pose does not move."""
+        for i, s in enumerate(f["sides"]):
+            if not f["touched"][i]:
+                continue  # out of contact: the joint's own rows as solved, which do not fold
+            self._order_across(X, f, i)
+            idx = f["moved"][i].nonzero()[0]
+            if len(idx) and not self._order_rows(X, f, i, max(int(idx[0]) - 1, 0), int(idx[-1]) + 2):
+                self._order_rows(X, f, i, 0, len(f["moved"][i]))
+
+    @staticmethod
+    def _order_across(X, f, i):
+        """The rows the plane step moved, in order along the plane itself: along every line,
+        each side's rows come nearer the joint across the bend (along e, the direction in the
+        plane that points into the crease) as they come nearer the joint along the limb, so a
+        line squeezed against the wall does not loop back over itself in the crease.  Only
+        skin within a wall width of its wall moves, along e (so its distance from the plane,
+        and the order along the plane's normal, stay as they are)."""
+        k = float(np.sqrt(f["across"][i] @ f["across"][i]))
+        if k < 1e-9:
+            return  # straight: no direction across the bend
+        e = f["across"][i] * (-1.0 / k)
+        s = f["sides"][i]
+        hit = f["hit"][i].nonzero()[0]
+        if not len(hit):
+            return
+        (pe, _), (cs, _), _ = s.order
+        whole = X[:, s.rows]
+        sc = f["scale"][i]
+        step = ORDER_STEP * s.width * sc
+        En = np.array((e, f["n"][i]))
+        changed = False
+        for a, b, flip in ((max(int(hit[0]) - 1, 0), min(int(hit[-1]) + 1, pe), False),
+                           (max(int(hit[0]), cs), min(int(hit[-1]) + 2, len(s.sig)), True)):
+            if b - a < 2:
+                continue
+            Y = whole[:, a:b]
+            qd = (En @ Y.reshape(3, -1)).reshape((2,) + Y.shape[1:])  # along e and along n
+            q = qd[0, ::-1] if flip else qd[0]
+            qk = q + step * np.arange(len(q))[:, None]
+            move = np.minimum.accumulate(qk, axis=0) - qk  # non-increasing towards the joint (0 where it is)
+            if not move.any():
+                continue
+            if flip:
+                move = move[::-1]
+            t = s.sig[a:b] * (qd[1] - En[1] @ f["J"][i]) - s.wall[a:b] * sc  # how far past its wall
+            move[t < -s.width * sc] = 0.0
+            Y += e[:, None, None] * (f["fade"][i] * move)
+            changed = True
+        if changed and not isinstance(s.rows, slice):
+            X[:, s.rows] = whole
+
+    @staticmethod
+    def _order_rows(X, f, i, lo, hi):
+        """_order on side i's rows lo:hi.  Rows that are still a rigid copy of their rest keep
+        their order among themselves, so the rows from one before the first moved row to one
+        after the last are enough, unless the child side has to give way beyond them: then
+        nothing is moved and False returned."""
+        s = f["sides"][i]
+        R = len(f["moved"][i])
+        hi = min(hi, R)
+        whole = X[:, s.rows]
+        Y = whole[:, lo:hi]
+        n, sc = f["n"][i], f["scale"][i]
+        dist = (n @ Y.reshape(3, -1)).reshape(Y.shape[1:])
+        (pe, kp), (cs, kc), kg = s.order
+        want = dist.copy()
+        a, b = lo, min(hi, pe)
+        if b - a > 1:
+            k = sc * kp[a:b]
+            want[:b - lo] = np.maximum.accumulate(want[:b - lo] - k, axis=0) + k
+        a, b = max(lo, cs), hi
+        if b - a > 1:
+            k = sc * kc[a - cs:b - cs]
+            want[a - lo:] = np.minimum.accumulate((want[a - lo:] + k)[::-1], axis=0)[::-1] - k
+        k = sc * kg[lo:hi]
+        want = np.maximum.accumulate(want - k, axis=0) + k
+        if hi < R and (n @ whole[:, hi] - sc * kg[hi] < want[-1] - k[-1]).any():
+            return False
+        move = want - dist
+        move[np.abs(move) <= 1e-9 * s.width * sc] = 0.0  # rounding, not a fold
+        if move.any():
+            Y += n[:, None, None] * (f["fade"][i] * move)
+            if not isinstance(s.rows, slice):
+                X[:, s.rows] = whole
+        return True
