@@ -54,11 +54,13 @@ def rings_from_mesh(context, mesh_obj, arm, root: str, tip: str, vertex_group: s
     if len(T) == 0:
         raise InputError(f"no face of '{mesh_obj.name}' weighs {threshold:g} or more in "
                          + (f"'{vertex_group}'" if vertex_group else adapter.chain_text(chain)))
-    heads, tails, _ = adapter.rest_bones(arm, chain, np.array(arm.matrix_world))
+    heads, tails, mats = adapter.rest_bones(arm, chain, np.array(arm.matrix_world))
     if progress:
         progress(0.4, f"slicing {len(T)} triangles")
     try:
-        res = slicing.rings_from_mesh(V, T, heads, tails, n_rings, n_points)
+        # each ring starts where the root bone's own X axis points (carried along the chain),
+        # so a rig turned or moved gets the same rings, turned or moved with it
+        res = slicing.rings_from_mesh(V, T, heads, tails, n_rings, n_points, start_dir=mats[0][:3, 0])
     except LayoutError as e:
         raise InputError(f"{e} (bone chain: {adapter.chain_text(chain)})") from None
     if progress:

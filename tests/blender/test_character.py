@@ -426,3 +426,105 @@ def test_the_sliced_arm_bent_90_to_142_degrees_keeps_its_crease_nearly_clear():
         tree = BVHTree.FromPolygons([tuple(p) for p in X], tris, all_triangles=True)
         worst = max(worst, sum(1 for i, j in tree.overlap(tree) if i < j and not set(tris[i]) & set(tris[j])))
     assert worst <= 3
+
+
+def _drive_arm(ob, arm, scene, bend=None, crease_room=None):
+    """Rings from the arm, bound and driving the body; the elbow bent `bend` degrees before
+    Drive Mesh when given.  Returns the skin."""
+    assert bpy.ops.odeskin.rings_from_mesh(mesh=ob.name, armature=arm.name, root_bone="upperarm01.L",
+                                           tip_bone="lowerarm02.L", rings=24, points=32) == {"FINISHED"}
+    assert bpy.ops.odeskin.bind(subdivisions=3) == {"FINISHED"}
+    skin = bpy.data.objects["Human.rings.skin"]
+    if crease_room is not None:
+        skin.odeskin.crease_room = crease_room
+    if bend is not None:
+        _bend_elbow(arm, bend)
+    assert bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh=ob.name) == {"FINISHED"}
+    return skin
+
+
+def _bend_elbow(arm, deg):
+    pb = arm.pose.bones["lowerarm01.L"]
+    pb.rotation_mode = "XYZ"
+    pb.rotation_euler = (np.radians(deg), 0.0, 0.0)
+    bpy.context.view_layer.update()
+    bpy.context.scene.frame_set(bpy.context.scene.frame_current)
+
+
+def _world(ob, co):
+    mw = np.array(ob.matrix_world)
+    return co @ mw[:3, :3].T + mw[:3, 3]
+
+
+def test_a_turned_and_scaled_character_is_driven_as_the_same_character_moved(addon):
+    """A rig turned 30 degrees, scaled 1.5 and moved (the body is its child) gives the same
+    driven body, moved likewise, as the rig left where it was: Rings from Mesh, the skin, its
+    crease room and the Surface Deform all work in the world, whatever the objects' transforms."""
+    from mathutils import Matrix
+    bodies = []
+    for T in (Matrix.Identity(4),
+              Matrix.Translation((0.3, -0.2, 0.1)) @ Matrix.Rotation(np.radians(30.0), 4, "Z")
+              @ Matrix.Scale(1.5, 4)):
+        bpy.ops.wm.read_homefile(use_empty=True)
+        scene = bpy.context.scene
+        ob, arm = character.build(scene)
+        arm.matrix_world = T
+        bpy.context.view_layer.update()
+        skin = _drive_arm(ob, arm, scene)
+        rest = _world(ob, _rest_coords(ob))
+        height = np.ptp(rest[:, 2])
+        scene.frame_set(scene.frame_current)
+        assert np.abs(_world(ob, _evaluated(ob)) - rest).max() <= 1e-5 * height  # at rest, as modelled
+        _bend_elbow(arm, 90.0)
+        Tn = np.array(T)
+        back = (_world(ob, _evaluated(ob)) - Tn[:3, 3]) @ np.linalg.inv(Tn[:3, :3]).T
+        rest_back = (rest - Tn[:3, 3]) @ np.linalg.inv(Tn[:3, :3]).T
+        bodies.append((back, skin.odeskin.crease_room / np.cbrt(np.linalg.det(Tn[:3, :3])), height, rest_back))
+    (a, room_a, h, rest_a), (b, room_b, _, rest_b) = bodies
+    assert np.abs(rest_a - rest_b).max() <= 1e-6 * h
+    assert room_b == pytest.approx(room_a, rel=1e-5)  # the room is a world length: scaled with the rig
+    assert np.abs(a - rest_a).max() > 0.05  # the forearm moved
+    assert np.abs(a - b).max() <= 1e-4 * h
+
+
+def test_drive_mesh_at_a_posed_frame_binds_at_rest(human):
+    """Drive Mesh pressed while the elbow is bent binds the Surface Deform at the rest pose
+    all the same: the body is the one driven from rest, then bent, and the pose is kept."""
+    ob, arm = human
+    scene = bpy.context.scene
+    _drive_arm(ob, arm, scene)
+    _bend_elbow(arm, 90.0)
+    from_rest = _evaluated(ob)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    ob, arm = character.build(scene)
+    _drive_arm(ob, arm, scene, bend=90.0)
+    assert np.degrees(arm.pose.bones["lowerarm01.L"].rotation_euler[0]) == pytest.approx(90.0)
+    scene.frame_set(scene.frame_current)
+    posed = _evaluated(ob)
+    assert np.abs(posed - from_rest).max() <= 1e-6 * np.ptp(from_rest[:, 2])
+    _bend_elbow(arm, 0.0)
+    assert np.abs(_evaluated(ob) - _rest_coords(ob)).max() <= 1e-5 * np.ptp(from_rest[:, 2])
+
+
+@pytest.mark.parametrize("room", [0.05, 0.001])
+def test_drive_mesh_keeps_a_larger_crease_room_the_user_set(human, room):
+    """Drive Mesh raises the skin's Crease Room to the driven faces' edge length (about 2 cm on
+    this body), never lowers one the user set larger."""
+    ob, arm = human
+    skin = _drive_arm(ob, arm, bpy.context.scene, crease_room=room)
+    w = np.zeros(len(ob.data.vertices))
+    vg = ob.vertex_groups[f"ODE Skin {skin.name}"]
+    for v in ob.data.vertices:
+        for g in v.groups:
+            if g.group == vg.index:
+                w[v.index] = g.weight
+    rest = _world(ob, _rest_coords(ob))
+    e = np.array([tuple(ed.vertices) for ed in ob.data.edges])
+    on = e[(w[e[:, 0]] > 0.5) & (w[e[:, 1]] > 0.5)]
+    edge = float(np.median(np.linalg.norm(rest[on[:, 0]] - rest[on[:, 1]], axis=1)))
+    assert 0.005 < edge < 0.05
+    want = max(room, edge)
+    assert skin.odeskin.crease_room == pytest.approx(want, rel=1e-5)
+    ev = _addon_module("live").evaluator(skin)
+    assert ev.crease_room == pytest.approx(want, rel=1e-5)  # and the joint's wall has that room
