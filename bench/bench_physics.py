@@ -86,14 +86,32 @@ def rigid_test(model):
 
 # ------------------------------------------------------------------ cases
 def bench_limb(n_points=32, n_rings=65, poisson=0.45):
+    """The bench limb's rings (limbs.tube's), with a ring added where each side's core starts,
+    one joint radius from the joint (so every refinement level has the same cores), and the
+    rows that hold a core; `uniform` marks the tube's own rows."""
     rings, heads, tails, mats = limbs.tube(list(LIMB["lengths"]), n_rings=n_rings, n_points=n_points,
                                            radius=LIMB["radius"], bulge=LIMB["bulge"])
+    sj, gap = LIMB["lengths"][0], LIMB["radius"]  # the joint's radius: the bulges vanish there
+    z0 = rings[:, 0, 2]
+    z = np.unique(np.concatenate([z0, [sj - gap, sj + gap]]))
+    total = float(sum(LIMB["lengths"]))
+    # limbs.tube's rings at every z: a radius for each, the bulge of each bone added
+    ang = 2 * np.pi * np.arange(n_points) / n_points
+    r = np.full(len(z), LIMB["radius"])
+    ends = np.concatenate([[0.0], np.cumsum(LIMB["lengths"])])
+    for a, b in zip(ends[:-1], ends[1:]):
+        r = r + LIMB["bulge"] * LIMB["radius"] * np.sin(np.pi * np.clip((z - a) / (b - a), 0, 1)) ** 2
+    rings = np.stack([r[:, None] * np.cos(ang), r[:, None] * np.sin(ang),
+                      np.broadcast_to(z[:, None], (len(z), n_points))], axis=-1)
+    assert abs(z[-1] - total) < 1e-12
 
     def pose_at(deg):
         return limbs.bend_pose(mats, heads, [0.0, np.radians(deg)]) @ np.linalg.inv(mats)
 
+    uniform = np.isin(np.round(z, 12), np.round(z0, 12))
     return dict(name="limb", label="two-bone limb", rings=rings, heads=heads, tails=tails,
-                bone=1, pose_at=pose_at, poisson=poisson)
+                bone=1, pose_at=pose_at, poisson=poisson, core_rows=np.abs(z - sj) >= gap * (1 - 1e-9),
+                uniform=uniform, rows=z)
 
 
 def sample_case(name):
@@ -127,7 +145,7 @@ def sample_case(name):
 
 def run_case(case, angles=ANGLES, contact=True, order=2, step_deg=5.0, log=None):
     model = fem.limb_model(case["rings"], case["heads"], case["tails"], case["bone"], case["poisson"],
-                           order=order)
+                           order=order, core_rows=case.get("core_rows"))
     h, t = case["heads"], case["tails"]
     da = (t[case["bone"] - 1] - h[case["bone"] - 1])
     db = (t[case["bone"]] - h[case["bone"]])
@@ -163,15 +181,18 @@ def hock_level(case, M):
     from scipy.interpolate import CubicSpline
     rings = np.asarray(case["rings"], float)
     K, M0 = rings.shape[:2]
+    core = fem.default_core_rows(rings, case["heads"])  # the sample's own cores, kept at every level
     if M == M0:
-        return rings, np.arange(K, dtype=float), np.arange(M0) / M0
-    if M == M0 // 2:
-        rows = np.unique(np.concatenate([np.arange(0, K, 2), [K - 1]]))
-        return rings[rows][:, ::2], rows.astype(float), np.arange(0, M0, 2) / M0
+        return rings, np.arange(K, dtype=float), np.arange(M0) / M0, core
+    if M == M0 // 2:  # every other ring, and the last, the joints' rings and where the cores start
+        edge = np.flatnonzero(np.diff(core.astype(int)) != 0)
+        joint = fem._limb_line(rings, case["heads"])[3]
+        rows = np.unique(np.concatenate([np.arange(0, K, 2), [K - 1], edge, edge + 1, joint]))
+        return rings[rows][:, ::2], rows.astype(float), np.arange(0, M0, 2) / M0, core[rows]
     q = np.arange(M0 + 1) / M0
     cs = CubicSpline(q, np.concatenate([rings, rings[:, :1]], axis=1), axis=1, bc_type="periodic")
     p = np.arange(M) / M
-    return cs(p), np.arange(K, dtype=float), p
+    return cs(p), np.arange(K, dtype=float), p, core
 
 
 def penalty_log(reports, width=6):
@@ -198,7 +219,8 @@ def solve_level(out, M, K, order=2):
     pen = penalty_log(reps)
     path = level_path(out, M) if order == 2 else out / "fem" / "levels" / f"limb_{M}_p1.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, angles=np.array(angles), surface=surf, rest=c["rings"],
+    np.savez_compressed(path, angles=np.array(angles), surface=surf, rest=c["rings"], rows=c["rows"],
+                        uniform=c["uniform"],
                         residual=np.array([r.residual for r in reps]), time=dt, nodes=len(m_.mesh.X),
                         penalty=pen, order=order)
     log(f"  {len(m_.mesh.X)} nodes, {dt:.0f} s; wrote {path}")
@@ -225,7 +247,7 @@ def crosscheck(M=32, K=65, angles=(30, 60)):
     same quadratic mesh: the surfaces' RMS and largest distance at each angle, and times."""
     import fem_dolfinx
     c = bench_limb(n_points=M, n_rings=K)
-    model = fem.limb_model(c["rings"], c["heads"], c["tails"], 1, c["poisson"], order=2)
+    model = fem.limb_model(c["rings"], c["heads"], c["tails"], 1, c["poisson"], order=2, core_rows=c["core_rows"])
     h, t = c["heads"], c["tails"]
     dirs = [(t[b] - h[b]) / np.linalg.norm(t[b] - h[b]) for b in (0, 1)]
     t0 = time.perf_counter()
@@ -248,8 +270,8 @@ def hock_level_path(out, M):
 
 def solve_hock_level(out, M):
     case = sample_case("horse_rear_leg")
-    rings, rp, pp = hock_level(case, M)
-    c = dict(case, rings=rings)
+    rings, rp, pp, core = hock_level(case, M)
+    c = dict(case, rings=rings, core_rows=core)
     log(f"hock, {rings.shape[1]} points x {rings.shape[0]} rings")
     m_, surf, reps, dt = run_case(c, log=log)
     path = hock_level_path(out, M)
@@ -290,8 +312,8 @@ def refinement_rows(levels, angles):
 
 
 def limb_params(d):
-    K, M = d["surface"].shape[1:3]
-    return dict(d, rows=np.linspace(0.0, sum(LIMB["lengths"]), K), points=np.arange(M) / M)
+    M = d["surface"].shape[2]
+    return dict(d, points=np.arange(M) / M)
 
 
 def contact_rows(name, d):
@@ -358,11 +380,12 @@ def main(argv=None):
     p1 = limb_params(_load(out / "fem" / "levels" / "limb_32_p1.npz"))
     finest = levels[-1][1]
     keep = [list(finest["angles"]).index(a) for a in ANGLES]
-    np.savez_compressed(out / "fem" / "limb.npz", angles=np.array(ANGLES), surface=finest["surface"][keep],
-                        rest=finest["rest"], residual=finest["residual"][keep], poisson=0.45,
+    u = finest["uniform"]  # the tube's own rings (the rows at the cores' ends left out)
+    np.savez_compressed(out / "fem" / "limb.npz", angles=np.array(ANGLES), surface=finest["surface"][keep][:, u],
+                        rest=finest["rest"][u], residual=finest["residual"][keep], poisson=0.45,
                         penalty=finest["penalty"][keep], time=finest["time"], nodes=finest["nodes"], order=2)
-    np.savez_compressed(out / "fem" / "limb_all.npz", angles=finest["angles"], surface=finest["surface"],
-                        rest=finest["rest"])
+    np.savez_compressed(out / "fem" / "limb_all.npz", angles=finest["angles"], surface=finest["surface"][:, u],
+                        rest=finest["rest"][u])
     lock = [common_difference((_at(p1, a), p1["rows"], p1["points"]),
                               (_at(finest, a), finest["rows"], finest["points"])) for a in ANGLES]
 

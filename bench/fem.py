@@ -56,7 +56,7 @@ class LimbMesh:
     X: np.ndarray          # (nodes, 3) rest positions
     tets: np.ndarray       # (elements, 4)
     surface: np.ndarray    # (rows, M) node of each skin vertex
-    level: np.ndarray      # (nodes,) cross-section level m / n in [0, 1]
+    level: np.ndarray      # (nodes,) radius fraction of the node's square in [0, 1]
     row: np.ndarray        # (nodes,) ring (row) of each node
     n: int
     edges: np.ndarray | None = None  # (edge nodes, 2): the vertices of each mid-edge node
@@ -70,16 +70,19 @@ class LimbMesh:
                         row=mid(self.row.astype(float)), n=self.n, edges=edges)
 
 
-def limb_mesh(rings: np.ndarray, smooth: int = 10) -> LimbMesh:
-    """The O-grid tetrahedral mesh inside skin rings (rows, M, 3), M a multiple of 8.  The
-    O-grid's square corners are cells with two faces on the skin; where a ring is concave
-    there they can invert, so the corners are moved round the ring (by whole ring points)
-    until every tetrahedron is positive."""
+def limb_mesh(rings: np.ndarray, smooth: int = 10, core: float = 0.25) -> LimbMesh:
+    """The O-grid tetrahedral mesh inside skin rings (rows, M, 3), M a multiple of 8 and at
+    least 16.  The first square round the centre lies on the ring scaled by `core` about its
+    centre (the bone core's boundary, the same at any refinement: an octagon through eight of
+    the ring's points, scaled), the others evenly from there to the skin.  The O-grid's
+    square corners are cells with two faces on the skin; where a ring is concave there they
+    can invert, so the corners are moved round the ring (by whole ring points) until every
+    tetrahedron is positive."""
     rings = np.asarray(rings, float)
     M = rings.shape[1]
     for shift in range(M // 4):
         try:
-            mesh = _limb_mesh(np.roll(rings, -shift, axis=1), smooth)
+            mesh = _limb_mesh(np.roll(rings, -shift, axis=1), smooth, core)
         except ValueError:
             if shift == M // 4 - 1:
                 raise
@@ -88,11 +91,11 @@ def limb_mesh(rings: np.ndarray, smooth: int = 10) -> LimbMesh:
         return mesh
 
 
-def _limb_mesh(rings: np.ndarray, smooth: int) -> LimbMesh:
+def _limb_mesh(rings: np.ndarray, smooth: int, core: float) -> LimbMesh:
     rings = np.asarray(rings, float)
     K, M, _ = rings.shape
-    if M % 8:
-        raise ValueError(f"the O-grid needs a multiple of 8 points per ring, got {M}")
+    if M % 8 or M < 16:
+        raise ValueError(f"the O-grid needs a multiple of 8 points per ring, at least 16, got {M}")
     n = M // 8
     i, j, m, t = _square_perimeter(n)
     ncs = len(i)
@@ -101,15 +104,17 @@ def _limb_mesh(rings: np.ndarray, smooth: int) -> LimbMesh:
     q0 = np.floor(q).astype(int) % M
     f = q - np.floor(q)
     edge = (1 - f)[None, :, None] * rings[:, q0] + f[None, :, None] * rings[:, (q0 + 1) % M]
-    X = c[:, None] + (m / n)[None, :, None] * (edge - c[:, None])   # (K, ncs, 3)
-    # Laplacian smoothing of the inner nodes of each cross-section (the outer ring is the skin)
+    rho = np.where(m == 0, 0.0, core + (1.0 - core) * (m - 1) / (n - 1))  # radius fraction of each square
+    X = c[:, None] + rho[None, :, None] * (edge - c[:, None])   # (K, ncs, 3)
+    # Laplacian smoothing of the tissue's inner nodes of each cross-section (the skin and the
+    # core's boundary stay where they are)
     grid_id = ((i + n) * (2 * n + 1) + (j + n))
     nbr = []
     for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
         ok = (np.abs(i + di) <= n) & (np.abs(j + dj) <= n)
         nbr.append(np.where(ok, (i + di + n) * (2 * n + 1) + (j + dj + n), grid_id))
     nbr = np.stack(nbr, axis=1)
-    inner = m < n
+    inner = (m > 1) & (m < n)
     for _ in range(smooth):
         X[:, inner] = X[:, nbr[inner]].mean(axis=2)
     # Kuhn tetrahedra of every index hexahedron (k, i, j)
@@ -144,7 +149,7 @@ def _limb_mesh(rings: np.ndarray, smooth: int) -> LimbMesh:
     order = np.argsort(np.round(t[outer] * M).astype(int))
     surface = np.arange(K)[:, None] * ncs + outer[order][None, :]
     return LimbMesh(X=Xf, tets=tets, surface=surface,
-                    level=np.tile(m / n, K), row=np.repeat(np.arange(K), ncs), n=n)
+                    level=np.tile(rho, K), row=np.repeat(np.arange(K), ncs), n=n)
 
 
 def _signed_volumes(X, tets):
@@ -455,13 +460,33 @@ class LimbModel:
     kappa: float
 
 
-def limb_model(rings, heads, tails, joint_bone: int, poisson=0.45, core_fraction=0.27,
-               core_gap=1.0, order=2) -> LimbModel:
-    """Cores: the inner `core_fraction` of every cross-section, in rows more than `core_gap`
-    local radii (along the limb) from every joint; each core rides on its nearest bone.
-    The joint that bends is the head of bone `joint_bone`.  `order` 2: quadratic tetrahedra
-    (a mid-edge node is in a core when both its ends are in that core)."""
-    mesh = limb_mesh(rings)
+def _limb_line(rings, heads):
+    """The ring centres' arc length s, each joint's s (the ring centre nearest its head), the
+    rings' mean radii, and the nearest ring to each joint."""
+    c = np.asarray(rings, float).mean(axis=1)
+    radius = np.linalg.norm(rings - c[:, None], axis=2).mean(axis=1)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
+    near = [int(np.argmin(np.linalg.norm(c - p, axis=1))) for p in np.asarray(heads, float)[1:]]
+    return s, [float(s[k]) for k in near], radius, near
+
+
+def default_core_rows(rings, heads, core_gap=1.0):
+    """The rows that may hold a core: at least core_gap local radii from every joint."""
+    s, joints, radius, _ = _limb_line(rings, heads)
+    ok = np.ones(len(s), bool)
+    for sj in joints:
+        ok &= np.abs(s - sj) >= core_gap * float(np.interp(sj, s, radius)) * (1 - 1e-9)
+    return ok
+
+
+def limb_model(rings, heads, tails, joint_bone: int, poisson=0.45, core_fraction=0.25,
+               core_gap=1.0, order=2, core_rows=None) -> LimbModel:
+    """Cores: the inner `core_fraction` of every cross-section (its octagon, see limb_mesh),
+    in rows at least `core_gap` local radii (along the limb) from every joint, or in the rows
+    `core_rows` (bool (rows,)) where given (a refinement keeps the same core that way); each
+    core rides on its nearest bone.  The joint that bends is the head of bone `joint_bone`.
+    `order` 2: quadratic tetrahedra (a mid-edge node is in a core when both its ends are)."""
+    mesh = limb_mesh(rings, core=core_fraction)
     if order == 2:
         mesh = mesh.quadratic()
     solid = Solid(mesh.X, mesh.tets, poisson)
@@ -485,10 +510,8 @@ def limb_model(rings, heads, tails, joint_bone: int, poisson=0.45, core_fraction
         d[:, b] = np.linalg.norm(h + tt[:, None] * ab - c, axis=1)
     row_bone = np.argmin(d, axis=1)
     r_joint = {k: float(np.interp(sj, s, radius)) for k, sj in enumerate(joints)}
-    core_row = np.ones(len(c), bool)
-    for k, sj in enumerate(joints):
-        core_row &= np.abs(s - sj) >= core_gap * r_joint[k]
-    level_core = max(1, int(round(core_fraction * mesh.n))) / mesh.n
+    core_row = default_core_rows(rings, heads, core_gap) if core_rows is None else np.asarray(core_rows, bool)
+    level_core = core_fraction
     nv = len(mesh.row) if mesh.edges is None else len(mesh.row) - len(mesh.edges)
     vrow = mesh.row[:nv].astype(int)
     in_core = core_row[vrow] & (mesh.level[:nv] <= level_core + 1e-9)
