@@ -44,7 +44,7 @@ def test_affine_boundary_gives_the_affine_solid(order):
 
 @pytest.mark.parametrize("order", [1, 2])
 def test_forces_and_tangent_are_the_energy_s_derivatives(order):
-    m = _tube_mesh(order, n_rings=3, n_points=8)
+    m = _tube_mesh(order, n_rings=3, n_points=16)
     S = fem.Solid(m.X, m.tets)
     rng = np.random.default_rng(3)
     x0 = m.X @ np.diag([1.05, 0.97, 1.02]).T + 2e-4 * rng.standard_normal(m.X.shape)
