@@ -61,6 +61,29 @@ class Chain:
         D /= np.linalg.norm(D, axis=1, keepdims=True)
         return P, D
 
+    def project(self, P):
+        """Arc length (n,) of the nearest point of the chain to each point P (n, 3), and the
+        distance (n,) to it."""
+        P = np.asarray(P, float).reshape(-1, 3)
+        a, b = self.points[:-1], self.points[1:]
+        ab = b - a
+        t = np.clip(np.einsum("pkj,kj->pk", P[:, None] - a[None], ab) / np.einsum("kj,kj->k", ab, ab), 0.0, 1.0)
+        d = np.linalg.norm(P[:, None] - (a[None] + t[..., None] * ab[None]), axis=2)
+        k = np.argmin(d, axis=1)
+        r = np.arange(len(P))
+        return self.s[k] + t[r, k] * (self.s[k + 1] - self.s[k]), d[r, k]
+
+
+def nonmanifold_points(V, T) -> np.ndarray:
+    """Midpoints (n, 3) of the edges of triangles T that border more than two of them."""
+    T = np.asarray(T, np.int64)
+    if not len(T):
+        return np.zeros((0, 3))
+    e = np.sort(np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), axis=1)
+    uniq, count = np.unique(e, axis=0, return_counts=True)
+    bad = uniq[count > 2]
+    return 0.5 * (V[bad[:, 0]] + V[bad[:, 1]])
+
 
 def sections(V, T, origin, normal):
     """The closed loops and open chains where the plane (origin, normal) cuts triangles T of
@@ -248,8 +271,19 @@ def rings_from_mesh(V, T, heads, tails, n_rings: int, n_points: int, start_dir=N
     probes = np.arange(s_tip, -1e-12, -step)
     P, D = chain.at(probes, blend)
     centres, stopped = [], ""
+    # an edge with more than two faces is found from the mesh itself, not only where a probe's
+    # plane happens to cut it: a fin shorter than the probes' step lies between two planes
+    s_bad, d_bad = chain.project(nonmanifold_points(V, T))
+    s_prev = s_tip
     for s_k, p, d in zip(probes, P, D):
-        sec = section(V, T, p, d, reach=max(1.5 * radius, 0.1 * L))
+        reach = max(1.5 * radius, 0.1 * L)
+        fin = (s_bad >= s_k) & (s_bad <= s_prev) & (d_bad <= reach + radius)
+        if fin.any():
+            stopped = (f"{float(s_bad[fin].max()):.3f} of {L:.3f} along the chain from its root: the mesh there "
+                       "is not manifold (an edge with more than two faces)")
+            break
+        s_prev = s_k
+        sec = section(V, T, p, d, reach=reach)
         if sec.loop is None:
             stopped = f"{s_k:.3f} of {L:.3f} along the chain from its root: {sec.why}"
             break

@@ -149,3 +149,26 @@ def test_a_non_manifold_limb_stops_the_slices_and_says_why():
         assert "not manifold" in res.stopped
         ang = np.arctan2(res.rings[..., 2], res.rings[..., 0])
         assert ang.min() > np.radians(50.0) - np.radians(2.0)  # every ring past the fin
+
+
+@pytest.mark.parametrize("n_rings", [12, 13, 16, 24])
+def test_a_fin_between_the_probes_is_found_whatever_the_ring_count(n_rings):
+    """A fin on an edge round the tube (both its ends at one angle along the arc, the fin in
+    that plane): no probe plane but the one through that angle cuts it, so it is found from
+    the mesh's edges, not from the planes.  The slices stop short of it and say why."""
+    V, T = arc_tube()
+    a = np.arctan2(V[:, 2], V[:, 0])
+    n_around = 48
+    ring = int(np.argmin(np.abs(a[::n_around] - np.radians(50.0))))
+    e = (ring * n_around + 5, ring * n_around + 6)  # an edge round the tube, at one angle
+    apex = V[list(e)].mean(axis=0)
+    out = apex - np.array([R0 * np.cos(a[e[0]]), 0.0, R0 * np.sin(a[e[0]])])
+    V2 = np.vstack([V, apex + 2.0 * out])  # outward from the axis, in the ring's plane
+    T2 = np.vstack([T, [[e[0], e[1], len(V2) - 1]]])
+    res = slicing.rings_from_mesh(V2, T2, *arc_bones(3), n_rings, 16)
+    assert "not manifold" in res.stopped
+    ang = np.arctan2(res.rings[..., 2], res.rings[..., 0])
+    assert ang.min() > a[e[0]]  # every ring past the fin
+    # the same tube without the fin slices from end to end
+    clean = slicing.rings_from_mesh(V, T, *arc_bones(3), n_rings, 16)
+    assert np.arctan2(clean.rings[..., 2], clean.rings[..., 0]).min() < np.radians(10.0)
