@@ -102,9 +102,16 @@ def test_no_faces_cross_at_the_bent_joint(bent_limb, deg):
 
 @pytest.mark.parametrize("deg", [30, 60, 90, 120])
 def test_volume_stays_within_two_percent(bent_limb, deg):
+    """Measured over the joint's own patch, between its key rings 1.25 joint radii (187.5 mm)
+    either side, not over the whole 2 m limb, whose rigid rest would hide a joint that lost
+    a fifth of its volume (without its pressure the patch keeps 76 % at 90 degrees while the
+    whole limb keeps 96.5 %)."""
     rest, bend = bent_limb
     v, _, _ = bend(deg)
-    assert abs(metrics.closed_volume(v) / metrics.closed_volume(rest) - 1) <= 0.02
+    z = rest.mean(axis=1)[:, 2]
+    patch = np.abs(z - 1.0) <= 1.25 * 0.15 + 1e-6
+    assert patch.sum() >= 9
+    assert abs(metrics.closed_volume(v[patch]) / metrics.closed_volume(rest[patch]) - 1) <= 0.02
 
 
 @pytest.mark.parametrize("deg", [30, 60, 90, pytest.param(120, marks=pytest.mark.xfail(
