@@ -628,13 +628,18 @@ LIMIT = ("from about 115 degrees the bones meet near the bisecting plane: the cr
          "there nearer them than the keep-out")
 
 
-@pytest.mark.parametrize("degrees", [60, 90, 115, pytest.param(120, marks=pytest.mark.xfail(strict=True, reason=LIMIT)),
-                                     pytest.param(150, marks=pytest.mark.xfail(strict=True, reason=LIMIT))])
-def test_elbow_skin_keeps_half_its_rest_clearance_from_the_joints_bones(degrees):
+@pytest.mark.parametrize("degrees, offset, axis", [
+    (60, 0.0, (1, 0, 0)), (90, 0.0, (1, 0, 0)), (115, 0.0, (1, 0, 0)),
+    # the bones 80 mm off the limb's centre, bent towards that side: here the keep-out holds
+    # the skin (without it the skin comes to 29 % of its rest clearance)
+    (90, 0.08, (0, 1, 0)), (115, 0.08, (0, 1, 0)),
+    pytest.param(120, 0.0, (1, 0, 0), marks=pytest.mark.xfail(strict=True, reason=LIMIT)),
+    pytest.param(150, 0.0, (1, 0, 0), marks=pytest.mark.xfail(strict=True, reason=LIMIT))])
+def test_elbow_skin_keeps_half_its_rest_clearance_from_the_joints_bones(degrees, offset, axis):
     """The elbow's keep-out: no skin vertex comes nearer either bone of the joint than half
     the skin's rest clearance from that bone (BONE_CLEARANCE)."""
 
-    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3)
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3, axis_offset=offset)
     rig = Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW")
     ev = Evaluator(rig, 2)
 
@@ -646,7 +651,7 @@ def test_elbow_skin_keeps_half_its_rest_clearance_from_the_joints_bones(degrees)
         return np.linalg.norm(P - (a + u[:, None] * (z - a)), axis=1).min()
 
     rest = ev.evaluate(m)
-    pose = limbs.bend_pose(m, h, [0.0, np.radians(degrees)])
+    pose = limbs.bend_pose(m, h, [0.0, np.radians(degrees)], axis=axis)
     X = ev.evaluate(pose)
     for b in (0, 1):
         assert clearance(X, pose, b) >= 0.5 * clearance(rest, m, b) * (1 - 1e-9)  # half, as documented
