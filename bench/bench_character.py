@@ -126,6 +126,29 @@ def crossings(V, tris):
     return sum(1 for i, j in tree.overlap(tree) if i < j and not set(tris[i]) & set(tris[j]))
 
 
+def hand_crossings(V, tris, labels):
+    """The hand's crossing pairs split by whose faces cross: one finger crossing itself, two
+    fingers meeting, a finger meeting the palm (labels: each face's finger 0-4, or -1 for
+    the palm)."""
+    tree = BVHTree.FromPolygons([tuple(v) for v in V], [tuple(t) for t in tris], all_triangles=True)
+    out = {"itself": 0, "fingers": 0, "palm": 0}
+    for i, j in tree.overlap(tree):
+        if i < j and not set(tris[i]) & set(tris[j]):
+            a, b = labels[i], labels[j]
+            out["itself" if a == b and a >= 0 else "palm" if min(a, b) < 0 else "fingers"] += 1
+    return out
+
+
+def finger_labels(tris):
+    """Each face's finger: the chain whose weights at its corners sum highest, if that is at
+    least half of the corners' weight; else the palm (-1)."""
+    body = mh.load()
+    W = np.stack([body.chain_weight(ch) for ch in mh.FINGERS], axis=1)  # (verts, 5)
+    Wf = W[tris].sum(axis=1)  # (faces, 5)
+    best = Wf.argmax(axis=1)
+    return np.where(Wf.max(axis=1) >= 0.5 * 3, best, -1)
+
+
 def surface_points(V, tris, P):
     """Each point P on the rest body as (triangle, barycentric weights)."""
     tree = BVHTree.FromPolygons([tuple(v) for v in V], [tuple(t) for t in tris], all_triangles=True)
@@ -277,10 +300,12 @@ def main(argv=None):
             mode(body, m)
             scene.frame_set(1)
             V = evaluated(body)
-            if key is None:  # the hand: crossings among the fingers' faces only
+            if key is None:  # the hand: crossings among the fingers' faces only, split by whose
                 w = mh.load().chain_weight([n for ch in mh.FINGERS for n in ch])
                 faces = tris[(w[tris] > 0.05).any(axis=1)]
-                rows[m].append((case, angle, "", crossings(V, faces), "", ""))
+                c = hand_crossings(V, faces, finger_labels(faces))
+                rows[m].append((case, angle, "", f"{sum(c.values())}: a finger itself {c['itself']}, "
+                                f"between fingers {c['fingers']}, finger and palm {c['palm']}", "", ""))
                 continue
             L = limb[key]
             dv = (closed_volume(V, tris) - rest_volume) / L["volume"]
