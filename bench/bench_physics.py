@@ -26,7 +26,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fem  # noqa: E402
-from common import HUMAN_JOINTS, ROOT, human_limb, limbs, markdown, sample_limb  # noqa: E402
+from common import (HUMAN_JOINTS, ROOT, human_limb, limbs, markdown, sample_limb, smooth_grid,  # noqa: E402
+                    surface_rms)
 
 ANGLES = (30, 60, 90, 120)
 SCULPT_ANGLES = tuple(range(30, 121, 10))  # the bench limb's finest level: every 10 degrees
@@ -299,16 +300,23 @@ def _mm(v):
 
 
 def refinement_rows(levels, angles):
-    """Each level against the next finer one at its shared vertices, per angle."""
-    rows = []
+    """Each level against the next finer one, per angle: the shape (the RMS of exact
+    nearest-point distances between the two surfaces, each refined by cubic splines, both
+    ways; at rest, what tells two samplings of one surface apart), and the material points
+    (the RMS and largest distance at the surface vertices both levels have)."""
+    shape, points = [], []
     for (na, a), (nb, b) in zip(levels, levels[1:]):
+        head = [f"{na} -> {nb}", f"{int(a['nodes'])} -> {int(b['nodes'])}"]
+        floor = surface_rms(smooth_grid(a["rest"]), smooth_grid(b["rest"]))
+        shape.append(head + [_mm(floor)] + [_mm(surface_rms(smooth_grid(_at(a, ang)), smooth_grid(_at(b, ang))))
+                                            for ang in angles])
         cells = []
         for ang in angles:
             rms, mx, n = common_difference((_at(a, ang), a["rows"], a["points"]),
                                            (_at(b, ang), b["rows"], b["points"]))
             cells.append(f"{_mm(rms)} ({_mm(mx)})")
-        rows.append([f"{na} -> {nb}", f"{int(a['nodes'])} -> {int(b['nodes'])}", str(n)] + cells)
-    return rows
+        points.append(head + [str(n)] + cells)
+    return shape, points
 
 
 def limb_params(d):
@@ -408,18 +416,34 @@ def main(argv=None):
              "plane bisecting the joint, its penalty continued to its limit.", "",
              "## Checks", "", markdown(["check", "result"], rows), ""]
     cols = [f"{a} deg: RMS (largest), mm" for a in ANGLES]
+    scols = [f"{a} deg, mm" for a in ANGLES]
+    limb_shape, limb_points = refinement_rows(levels, ANGLES)
+    hock_shape, hock_points = refinement_rows(hocks, ANGLES)
     lines += ["## Refinement", "",
-              "Each level against the next finer one, at the surface vertices both have "
-              "(no interpolation). Quadratic tetrahedra throughout.", "",
+              "Each level against the next finer one. Quadratic tetrahedra throughout; the cores are "
+              "the same at every level (a scaled octagon of each ring, from one joint radius off the "
+              "joint). **Shape**: the RMS of exact nearest-point distances between the two surfaces "
+              "(each refined by cubic splines, so their facets do not count; the rest column is what "
+              "is left of them), both ways: what the quality tables measure. **Material points**: the "
+              "distance between the two levels' positions of the surface vertices both have: stricter, "
+              "since skin that slides along the crease's fold counts.", "",
               "### Bench limb (two 1 m bones, radius 150 mm; points per ring x rings)", "",
-              markdown(["levels", "nodes", "shared vertices"] + cols, refinement_rows(levels, ANGLES)), "",
-              "Linear tetrahedra on the finest mesh (the reference before) against quadratic on it, "
-              "the volumetric locking: " + ", ".join(f"{a} deg {_mm(r)} ({_mm(m)})" for a, (r, m, _) in zip(ANGLES, lock))
-              + " mm RMS (largest).", "",
+              "Shape, RMS:", "",
+              markdown(["levels", "nodes", "at rest, mm"] + scols, limb_shape), "",
+              "Material points:", "",
+              markdown(["levels", "nodes", "shared vertices"] + cols, limb_points), "",
+              "Linear tetrahedra on the finest mesh against quadratic on it (volumetric locking), material "
+              "points: " + ", ".join(f"{a} deg {_mm(r)} ({_mm(m)})" for a, (r, m, _) in zip(ANGLES, lock))
+              + " mm RMS (largest); shape: " + ", ".join(
+                  f"{a} deg {_mm(surface_rms(smooth_grid(_at(p1, a)), smooth_grid(_at(finest, a))))}" for a in ANGLES)
+              + " mm.", "",
               "### Hock (horse rear leg's cannon joint)", "",
-              "16 points: every other point of every other ring (and the last); 24 points: a periodic "
-              "cubic through each ring; 32: the sample's rings.", "",
-              markdown(["levels", "nodes", "shared vertices"] + cols, refinement_rows(hocks, ANGLES)), ""]
+              "16 points: every other point of every other ring (and the last, the joint's and where the "
+              "cores end); 24 points: a periodic cubic through each ring; 32: the sample's rings.", "",
+              "Shape, RMS:", "",
+              markdown(["levels", "nodes", "at rest, mm"] + scols, hock_shape), "",
+              "Material points:", "",
+              markdown(["levels", "nodes", "shared vertices"] + cols, hock_points), ""]
     crows = contact_rows("bench limb", finest) + sum(
         (contact_rows(n, _load(out / "fem" / f"{n}.npz")) for n in SAMPLES), [])
     lines += ["## Contact: the penalty continued", "",

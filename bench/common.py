@@ -228,22 +228,39 @@ def sample_limb(name):
                 bone=names.index(bone), sign=sign)
 
 
+def _grid_tree(g):
+    """mathutils' BVH tree of a (rows, M) ring grid's side surface, quads split in two."""
+    from mathutils.bvhtree import BVHTree
+    K, M = g.shape[:2]
+    k, m = np.meshgrid(np.arange(K - 1), np.arange(M), indexing="ij")
+    a, b = k * M + m, k * M + (m + 1) % M
+    c, d = b + M, a + M
+    tris = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return BVHTree.FromPolygons(g.reshape(-1, 3).tolist(), tris.tolist(), all_triangles=True)
+
+
 def surface_distances(A, B):
-    """Nearest-point distances between two (rows, M) ring grids: from each vertex of A to the
-    side surface of B and from each vertex of B to that of A (quads split in two), with
-    scipy's KD tree on 6x6 points per quad."""
-    from scipy.spatial import cKDTree
-
-    def dense(g, n=6):
-        a, b = g[:-1], g[1:]
-        a2, b2 = np.roll(a, -1, 1), np.roll(b, -1, 1)
-        pts = [((1 - u) * (1 - v)) * a + (u * (1 - v)) * a2 + ((1 - u) * v) * b + (u * v) * b2
-               for u in np.linspace(0, 1, n) for v in np.linspace(0, 1, n)]
-        return np.concatenate([p.reshape(-1, 3) for p in pts])
-
-    da, _ = cKDTree(dense(B)).query(A.reshape(-1, 3))
-    db, _ = cKDTree(dense(A)).query(B.reshape(-1, 3))
+    """Exact nearest-point distances between two (rows, M) ring grids: from each vertex of A
+    to the side surface of B and from each vertex of B to that of A (quads split in two),
+    by mathutils' BVH tree (a sampled surface would add its own spacing to every distance:
+    6 x 6 points a quad put up to 7 mm between two samplings of one tube)."""
+    ta, tb = _grid_tree(np.asarray(B, float)), _grid_tree(np.asarray(A, float))
+    da = np.array([ta.find_nearest(tuple(p))[3] for p in np.asarray(A, float).reshape(-1, 3)])
+    db = np.array([tb.find_nearest(tuple(p))[3] for p in np.asarray(B, float).reshape(-1, 3)])
     return da, db
+
+
+def smooth_grid(S, k=4):
+    """A (rows, M) ring grid refined k times each way by cubic splines (periodic round each
+    ring, along the rows by their index), so that two grids of one smooth surface at
+    different resolutions are not told apart by their facets: two samplings of the bench
+    limb's tube, at 16 and 24 points, are 0.14 mm apart so, 2.4 mm as facets."""
+    from scipy.interpolate import CubicSpline
+    S = np.asarray(S, float)
+    K, M = S.shape[:2]
+    cs = CubicSpline(np.arange(M + 1) / M, np.concatenate([S, S[:, :1]], axis=1), axis=1, bc_type="periodic")
+    S2 = cs(np.arange(M * k) / (M * k))
+    return CubicSpline(np.arange(K), S2, axis=0)(np.linspace(0, K - 1, (K - 1) * k + 1))
 
 
 def surface_rms(A, B):
