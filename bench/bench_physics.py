@@ -252,9 +252,11 @@ def crosscheck(M=32, K=65, angles=(30, 60)):
     h, t = c["heads"], c["tails"]
     dirs = [(t[b] - h[b]) / np.linalg.norm(t[b] - h[b]) for b in (0, 1)]
     t0 = time.perf_counter()
-    ours, _ = fem.bend_series(model, c["pose_at"], angles, 1, *dirs, contact=False, log=log)
+    # 10 degree load steps for both (an elastic solid without contact: the equilibrium does not
+    # depend on the path)
+    ours, _ = fem.bend_series(model, c["pose_at"], angles, 1, *dirs, contact=False, log=log, step_deg=10.0)
     t1 = time.perf_counter()
-    theirs = fem_dolfinx.bend(model, c["pose_at"], angles, 1, log=log)
+    theirs = fem_dolfinx.bend(model, c["pose_at"], angles, 1, log=log, step_deg=10.0)
     t2 = time.perf_counter()
     s = model.mesh.surface.ravel()
     rows = []
