@@ -289,6 +289,11 @@ def crosscheck_path(out):
     return out / "fem" / "levels" / "crosscheck.npz"
 
 
+def _current(path):
+    """A cached solve of this reference (quadratic, with the penalty's continuation)."""
+    return path.exists() and "penalty" in np.load(path).files
+
+
 def _load(path):
     return dict(np.load(path)) if path.exists() else None
 
@@ -349,6 +354,7 @@ def main(argv=None):
     ap.add_argument("--hock-level", type=int, default=0, help="solve and cache the hock at 16 or 24 points, and stop")
     ap.add_argument("--crosscheck", action="store_true", help="run the DOLFINx cross-check and cache it, and stop")
     ap.add_argument("--order", type=int, default=2, help="with --level: 1 for linear tetrahedra")
+    ap.add_argument("--no-solve", action="store_true", help="the tables from what is cached, solving nothing")
     args = ap.parse_args(argv)
     out = Path(args.out)
     (out / "fem" / "levels").mkdir(parents=True, exist_ok=True)
@@ -401,15 +407,18 @@ def main(argv=None):
 
     # the samples (solved by --case runs if not cached)
     for n in SAMPLES:
-        if args.fresh or not (out / "fem" / f"{n}.npz").exists():
+        if args.fresh or not (args.no_solve or _current(out / "fem" / f"{n}.npz")):
             solve_and_cache(sample_case(n), out)
     for M in (16, 24):
-        if args.fresh or not hock_level_path(out, M).exists():
+        if args.fresh or not (args.no_solve or hock_level_path(out, M).exists()):
             solve_hock_level(out, M)
-    hock = _load(out / "fem" / "horse_rear_leg.npz")
-    K, M0 = hock["rest"].shape[:2]
-    hock.update(rows=np.arange(K, dtype=float), points=np.arange(M0) / M0)
-    hocks = [(f"{M} points", _load(hock_level_path(out, M))) for M in (16, 24)] + [(f"{M0} points", hock)]
+    samples = [n for n in SAMPLES if _current(out / "fem" / f"{n}.npz")]
+    hocks = []
+    if "horse_rear_leg" in samples and all(hock_level_path(out, M).exists() for M in (16, 24)):
+        hock = _load(out / "fem" / "horse_rear_leg.npz")
+        K, M0 = hock["rest"].shape[:2]
+        hock.update(rows=np.arange(K, dtype=float), points=np.arange(M0) / M0)
+        hocks = [(f"{M} points", _load(hock_level_path(out, M))) for M in (16, 24)] + [(f"{M0} points", hock)]
 
     lines = ["# Physical reference (FEM)", "",
              "Made by `python bench/bench_physics.py` (cached solves in `bench/results/fem/`; "
@@ -420,7 +429,7 @@ def main(argv=None):
     cols = [f"{a} deg: RMS (largest), mm" for a in ANGLES]
     scols = [f"{a} deg, mm" for a in ANGLES]
     limb_shape, limb_points = refinement_rows(levels, ANGLES)
-    hock_shape, hock_points = refinement_rows(hocks, ANGLES)
+    hock_shape, hock_points = refinement_rows(hocks, ANGLES) if hocks else ([], [])
     lines += ["## Refinement", "",
               "Each level against the next finer one. Quadratic tetrahedra throughout; the cores are "
               "the same at every level (a scaled octagon of each ring, from one joint radius off the "
@@ -447,7 +456,7 @@ def main(argv=None):
               "Material points:", "",
               markdown(["levels", "nodes", "shared vertices"] + cols, hock_points), ""]
     crows = contact_rows("bench limb", finest) + sum(
-        (contact_rows(n, _load(out / "fem" / f"{n}.npz")) for n in SAMPLES), [])
+        (contact_rows(n, _load(out / "fem" / f"{n}.npz")) for n in samples), [])
     lines += ["## Contact: the penalty continued", "",
               "At each angle the penalty is raised tenfold (and its smoothing width cut tenfold) "
               "from the last solution until no surface node moves 0.1 mm.", "",
@@ -464,7 +473,7 @@ def main(argv=None):
                   "`tests/core/test_fem_reference.py` runs it on a coarse mesh when DOLFINx is installed.", "",
                   markdown(["bend, deg", "surface RMS, mm", "largest, mm", "largest move from rest, mm"], xrows), ""]
     srows = []
-    for n, d in [("bench limb (finest)", finest)] + [(n, _load(out / "fem" / f"{n}.npz")) for n in SAMPLES]:
+    for n, d in [("bench limb (finest)", finest)] + [(n, _load(out / "fem" / f"{n}.npz")) for n in samples]:
         pen = d["penalty"]
         last = [s[~np.isnan(s[:, 0])][-1, 2] for s in pen]
         srows.append([n, f"{int(d['nodes'])}", f"{float(d['time']):.0f}", f"{np.max(d['residual']):.1e}",
