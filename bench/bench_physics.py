@@ -243,7 +243,7 @@ def solve_and_cache(case, out):
     return m_, surf, res, pen
 
 
-def crosscheck(M=32, K=65, angles=(30, 60)):
+def crosscheck(M=24, K=49, angles=(30, 60)):
     """The bench limb without contact, solved by this module and by DOLFINx (FEniCSx) on the
     same quadratic mesh: the surfaces' RMS and largest distance at each angle, and times."""
     import fem_dolfinx
@@ -252,11 +252,9 @@ def crosscheck(M=32, K=65, angles=(30, 60)):
     h, t = c["heads"], c["tails"]
     dirs = [(t[b] - h[b]) / np.linalg.norm(t[b] - h[b]) for b in (0, 1)]
     t0 = time.perf_counter()
-    # 10 degree load steps for both (an elastic solid without contact: the equilibrium does not
-    # depend on the path)
-    ours, _ = fem.bend_series(model, c["pose_at"], angles, 1, *dirs, contact=False, log=log, step_deg=10.0)
+    ours, _ = fem.bend_series(model, c["pose_at"], angles, 1, *dirs, contact=False, log=log)
     t1 = time.perf_counter()
-    theirs = fem_dolfinx.bend(model, c["pose_at"], angles, 1, log=log, step_deg=10.0)
+    theirs = fem_dolfinx.bend(model, c["pose_at"], angles, 1, log=log)
     t2 = time.perf_counter()
     s = model.mesh.surface.ravel()
     rows = []
