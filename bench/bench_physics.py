@@ -464,7 +464,8 @@ def main(argv=None):
     if xc is not None:
         xrows = [[f"{int(a)}", f"{r * 1e3:.2e}", f"{m * 1e3:.2e}", f"{mv * 1e3:.0f}"] for a, r, m, mv in xc["rows"]]
         lines += ["## Cross-check against FEniCSx (DOLFINx 0.11)", "",
-                  f"The bench limb's finest mesh ({int(xc['nodes'])} nodes, quadratic), without contact: "
+                  f"The bench limb at its 24 x 49 level ({int(xc['nodes'])} nodes, quadratic), without contact, in 5 "
+                  "degree load steps: "
                   "the same energy written in UFL, assembled by DOLFINx and solved by PETSc's Newton "
                   f"(SNES, MUMPS), in {float(xc['theirs']):.0f} s against {float(xc['ours']):.0f} s here. "
                   "`python bench/bench_physics.py --crosscheck`; "
