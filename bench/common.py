@@ -159,6 +159,22 @@ HUMAN_JOINTS = {  # the MakeHuman body's ring skins: (rings, bone whose joint be
 }
 
 
+def _still_sample(curve):
+    """The armature and chain of the skin bound to `curve`; every armature's animation taken
+    off and every skin's live solve stopped, so the caller poses one joint alone."""
+    skin = next(o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound and o.odeskin.curve == curve)
+    arm = skin.odeskin.armature
+    names = skin.odeskin.bound_chain.split("\n")
+    for o in bpy.data.objects:
+        if o.type == "ARMATURE":
+            o.animation_data_clear()
+        if o.type == "MESH":
+            o.odeskin.live = False
+            o.hide_render = True
+    bpy.context.scene.frame_set(1)
+    return arm, names
+
+
 def human_limb(name):
     """The MakeHuman sample's arm or leg ring skin (as Rings from Mesh cut it), posed by
     flexing its elbow or knee about the anatomical axis: `pose(deg, twist)` turns the joint
@@ -172,16 +188,7 @@ def human_limb(name):
     for o in bpy.data.objects:
         if o.type == "MESH" and o.odeskin.is_bound:
             compiled.uncompile(o)
-    skin = next(o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound and o.odeskin.curve == curve)
-    arm = skin.odeskin.armature
-    names = skin.odeskin.bound_chain.split("\n")
-    for o in bpy.data.objects:
-        if o.type == "ARMATURE":
-            o.animation_data_clear()
-        if o.type == "MESH":
-            o.odeskin.live = False
-            o.hide_render = True
-    bpy.context.scene.frame_set(1)
+    arm, names = _still_sample(curve)
     bones = arm.data.bones
     parent = bones[names[names.index(bone) - 1]]
     child = bones[bone]
@@ -214,16 +221,7 @@ def sample_limb(name):
     enable_addon()
     curve_name, bone, sign = SAMPLE_JOINTS[name]
     curve = bpy.data.objects[curve_name]
-    skin = next(o for o in bpy.data.objects if o.type == "MESH" and o.odeskin.is_bound and o.odeskin.curve == curve)
-    arm = skin.odeskin.armature
-    names = skin.odeskin.bound_chain.split("\n")
-    for o in bpy.data.objects:
-        if o.type == "ARMATURE":
-            o.animation_data_clear()
-        if o.type == "MESH":
-            o.odeskin.live = False
-            o.hide_render = True
-    bpy.context.scene.frame_set(1)
+    arm, names = _still_sample(curve)
     return dict(name=name, label=f"{name} ({bone} joint)", arm=arm, names=names, curve=curve,
                 bone=names.index(bone), sign=sign)
 

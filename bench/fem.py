@@ -552,6 +552,25 @@ class PenaltyStep:
     penetration: float     # deepest crossing of the contact plane left, m
 
 
+def load_steps(model, pose_at, joint_bone, x, done, target, step_deg):
+    """The load steps from `done` to `target` degrees, at most step_deg each: per step its
+    angle, bone matrices, the predictor (each node moved by the blend of the two sides'
+    increments from x[0]) and the cores' positions.  The caller puts each step's solution in
+    x[0] (a one-item list) before the next."""
+    cb = np.maximum(model.core_bone, 0)
+    n = max(1, int(np.ceil((target - done) / step_deg - 1e-9)))
+    for k in range(1, n + 1):
+        a0 = done + (target - done) * (k - 1) / n
+        a1 = done + (target - done) * k / n
+        Mp, Mt = np.asarray(pose_at(a0), float), np.asarray(pose_at(a1), float)
+        inc_a = Mt[joint_bone - 1] @ np.linalg.inv(Mp[joint_bone - 1])
+        inc_b = Mt[joint_bone] @ np.linalg.inv(Mp[joint_bone])
+        w = model.blend[:, None]
+        guess = (1 - w) * apply(inc_a, x[0]) + w * apply(inc_b, x[0])
+        xf = np.einsum("nij,nj->ni", Mt[cb, :3, :3], model.mesh.X) + Mt[cb, :3, 3]
+        yield a1, Mt, guess, xf
+
+
 def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, child_dir,
                 contact=True, step_deg=5.0, tol=1e-8, log=None, penalty_tol=1e-4, max_growth=4):
     """Equilibria at the bend angles `angles` (degrees, increasing), reached by load steps of
@@ -563,28 +582,19 @@ def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, 
     angle and the report of its last solve; with contact, each report has a `penalty` list."""
     mesh, solid = model.mesh, model.solid
     fixed = model.core_bone >= 0
-    cb = np.maximum(model.core_bone, 0)
     x = mesh.X.copy()
     done = 0.0
     out, reports = [], []
+    state = [x]
     for target in angles:
-        n = max(1, int(np.ceil((target - done) / step_deg - 1e-9)))
-        for k in range(1, n + 1):
-            a0 = done + (target - done) * (k - 1) / n
-            a1 = done + (target - done) * k / n
-            Mp, Mt = np.asarray(pose_at(a0), float), np.asarray(pose_at(a1), float)
-            # predictor: each free node moved by the blend of the two sides' increments
-            inc_a = Mt[joint_bone - 1] @ np.linalg.inv(Mp[joint_bone - 1])
-            inc_b = Mt[joint_bone] @ np.linalg.inv(Mp[joint_bone])
-            w = model.blend[:, None]
-            guess = (1 - w) * apply(inc_a, x) + w * apply(inc_b, x)
-            xf = np.einsum("nij,nj->ni", Mt[cb, :3, :3], mesh.X) + Mt[cb, :3, 3]
+        for a1, Mt, guess, xf in load_steps(model, pose_at, joint_bone, state, done, target, step_deg):
             cont = None
             if contact:
                 Jp, nrm = bisector(Mt, model.joint, parent_dir, child_dir, joint_bone)
                 cont = Contact(model.contact_nodes, model.contact_sigma, Jp, nrm, model.kappa,
                                eps=0.005 * solid.h)
             x, rep = solve(solid, guess, fixed, xf[fixed], cont, tol=tol)
+            state[0] = x
             if log:
                 log(f"    {a1:6.1f} deg: {rep.iterations} Newton iterations, residual {rep.residual:.1e}")
         done = target

@@ -93,22 +93,12 @@ def bend(model, pose_at, angles, joint_bone: int, step_deg=5.0, order=2, log=Non
         arr[:] = (pos - X)[node]
         f.x.scatter_forward()
 
-    cb = np.maximum(model.core_bone, 0)
-    x = X.copy()
+    import fem
+    state = [X.copy()]
     done = 0.0
     out = []
     for target in angles:
-        n = max(1, int(np.ceil((target - done) / step_deg - 1e-9)))
-        for k in range(1, n + 1):
-            a0 = done + (target - done) * (k - 1) / n
-            a1 = done + (target - done) * k / n
-            Mp, Mt = np.asarray(pose_at(a0), float), np.asarray(pose_at(a1), float)
-            inc_a = Mt[joint_bone - 1] @ np.linalg.inv(Mp[joint_bone - 1])
-            inc_b = Mt[joint_bone] @ np.linalg.inv(Mp[joint_bone])
-            w = model.blend[:, None]
-            ap = lambda T, P: P @ T[:3, :3].T + T[:3, 3]  # noqa: E731
-            guess = (1 - w) * ap(inc_a, x) + w * ap(inc_b, x)
-            xf = np.einsum("nij,nj->ni", Mt[cb, :3, :3], X) + Mt[cb, :3, 3]
+        for a1, Mt, guess, xf in fem.load_steps(model, pose_at, joint_bone, state, done, target, step_deg):
             guess[core] = xf[core]
             set_positions(u, guess)
             set_positions(g, np.where(core[:, None], xf, X))
@@ -122,7 +112,8 @@ def bend(model, pose_at, angles, joint_bone: int, step_deg=5.0, order=2, log=Non
             arr = u.x.array.reshape(-1, bs)
             x = X.copy()
             x[node] = X[node] + arr
+            state[0] = x
         done = target
-        out.append(x.copy())
+        out.append(state[0].copy())
     return out
 
