@@ -1,19 +1,21 @@
 """A physical reference for the joint: the limb as a solid FEM around rigid bones.
 
-    python bench/bench_physics.py [--out bench/results] [--quick]
+    python bench/bench_physics.py [--out bench/results] [--fresh | --no-solve]
+    python bench/bench_physics.py --level 16|24|32 | --hock-level 16|24 | --case NAME | --crosscheck
 
-A quasi-static, compressible neo-Hookean solid (Poisson 0.45; bench/fem.py) of the two-bone
-bench limb and of the three sample joints, meshed inside their skin rings (each ring vertex a
-surface node), with rigid bone cores (the inner quarter of the radius, stopping one local
-radius short of each joint) moved by the bones, and frictionless contact across the plane
-that bisects the bent joint (a penalty on each node near the joint; say which side it is on
-at rest).  Bent to 30, 60, 90 and 120 degrees by load steps of 5 degrees, Newton to a force
+A quasi-static, compressible neo-Hookean solid (Poisson 0.45; bench/fem.py) of quadratic
+tetrahedra, of the two-bone bench limb, the three sample joints and the MakeHuman elbow and
+knee, meshed inside their skin rings (each ring vertex a surface node), with rigid bone cores
+(a quarter of the ring, from one local radius off each joint) moved by the bones, and
+frictionless contact across the plane that bisects the bent joint, its penalty continued to
+its limit.  Bent to 30, 60, 90 and 120 degrees by load steps of 5 degrees, Newton to a force
 residual below 1e-8 mu h^2 per degree of freedom.
 
-Checks printed before the results: a patch test (affine boundary -> affine interior), uniaxial
-stretch against the closed form, a rigid motion of every core costs no energy, convergence of
-the 90 degree bend under mesh refinement, and the spread between Poisson 0.45 and 0.3.
-The bent surfaces are cached in bench/results/fem/*.npz for bench_quality.py.
+Printed: the checks (patch tests, uniaxial stretch against the closed form, a rigid motion
+costs no energy), the refinement of the bench limb and the hock, the penalty's continuation,
+the cross-check against DOLFINx, and the solves.  Each solve is cached in
+bench/results/fem/ (the quality tables read the *.npz there); the single-solve options
+solve one and stop, --no-solve makes the tables from what is cached.
 """
 from __future__ import annotations
 
