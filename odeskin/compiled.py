@@ -159,6 +159,9 @@ SAMPLES_PER_KEY = 8
 SAMPLES_MIN = 200
 CHECK_POSES = 12  # sampled poses kept on the skin with their fit error
 AT_REST = 0.25  # share of the sampled poses in which a joint is left straight
+# a hinge's ring shapes folded into one key when no point strays further than this share of the
+# mesh's size (1 mm on a 1.7 m body: half the 2 mm that compiled playback may differ from live)
+FOLD_TOLERANCE = 6e-4
 OUTLIER = 5.0  # a pose whose live skin is this many times further from blending than the median is a failed solve
 
 
@@ -309,6 +312,9 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     if len(moved):
         B[:, moved], ridge, valid, plain = cc.fit_validated(Wk, deltas[:, moved], Ms[:, moved],
                                                             (P - Ls)[:, moved], seed=seed)
+    # a hinge whose ring shapes are one shape growing with the angle: one key for its range
+    size = float(np.ptp(rest_all if t.character else rest, axis=0).max()) if len(rest) else 1.0
+    specs, Wk, B = _fold(t, B, chans, FOLD_TOLERANCE * size)
     # what the fit leaves, in posed space (M times the rest-space residual)
     resid = np.einsum("nvij,nvj->nvi", Ms, deltas - np.einsum("nk,kvi->nvi", Wk, B))
     err = np.linalg.norm(resid, axis=2)
@@ -317,10 +323,9 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
         full[:, region] = B
         B, rest = full, rest_all
     # keys that move nothing are left out (a joint the skin does not bend, a twist it ignores)
-    size = float(np.ptp(rest, axis=0).max()) if len(rest) else 1.0
     keep = np.abs(B).max(axis=(1, 2)) > 1e-6 * max(size, 1e-9)
     say(0.9, f"'{obj.name}': writing {int(keep.sum())} shape keys")
-    _write(context, t, arm, rest, W, names, B, keep)
+    _write(context, t, arm, rest, W, names, specs, B, keep)
     # a few of the sampled poses, with what the fit left at each: the compiled skin is the live
     # one there to that error (a check anyone can repeat: tests/blender/test_compiled.py)
     checks = np.linspace(0, len(R) - 1, min(len(R), CHECK_POSES)).round().astype(int)
@@ -365,7 +370,31 @@ def _key_name(skin, child, tag) -> str:
     return name
 
 
-def _write(context, t: _Target, arm, rest, W, names, B, keep):
+def _fold(t: _Target, B, chans, tolerance):
+    """The keys to write: per joint its hat basis's keys, or for a hinge whose ring shapes are
+    one shape to `tolerance` (core HingeMode) that one key.  Returns (specs, W, B): per key
+    (skin, child bone, tag, driver variables, expression, F-curve points or None), the keys'
+    weights at the samples (N, K') and their shapes (K', V, 3)."""
+    specs, cols, shapes = [], [], []
+    k = 0
+    for j, ((skin, _p, child), b) in enumerate(zip(t.joints, t.bases)):
+        n = len(b)
+        folded = cc.hinge_mode(b, B[k:k + n], tolerance)
+        if folded is not None:
+            mode, shape = folded
+            specs.append((skin, child, f"M{np.degrees(b.swing_limit):.0f}", ("w",), "w", mode.points()))
+            cols.append(mode.weights(chans[:, j]))
+            shapes.append(shape[None])
+        else:
+            for key, expr in zip(b.keys(), b.expressions()):
+                specs.append((skin, child, b.tag(key), b.variables(key[0]), expr, None))
+            cols.append(b.weights(chans[:, j]))
+            shapes.append(B[k:k + n])
+        k += n
+    return specs, np.concatenate(cols, axis=1), np.concatenate(shapes)
+
+
+def _write(context, t: _Target, arm, rest, W, names, specs, B, keep):
     obj = t.obj
     for skin in t.skins:
         remove_keys(obj, skin)
@@ -376,33 +405,37 @@ def _write(context, t: _Target, arm, rest, W, names, B, keep):
     if not t.character:
         adapter.write_block(ref, rest)  # the rest skin under the Armature modifier
         _skin_armature(obj, arm, W, names)
-    k = 0
-    for (skin, _p, child), b in zip(t.joints, t.bases):
-        exprs = b.expressions()
-        for key, expr in zip(b.keys(), exprs):
-            kind = key[0]
-            if keep[k]:
-                kb = obj.shape_key_add(name=_key_name(skin, child, b.tag(key)), from_mix=False)
-                kb.relative_key = ref
-                kb.slider_min, kb.slider_max = 0.0, 1.0
-                adapter.write_block(kb, rest + B[k])
-                fc = kb.driver_add("value")
-                drv = fc.driver
-                drv.type = "SCRIPTED"
-                for var in b.variables(kind):
-                    chan = CHANNELS[var]
-                    v = drv.variables.new()
-                    v.name, v.type = var, "TRANSFORMS"
-                    tg = v.targets[0]
-                    tg.id = arm
-                    tg.bone_target = child
-                    tg.transform_type = chan
-                    tg.rotation_mode = "SWING_TWIST_Y"
-                    tg.transform_space = "LOCAL_SPACE"
-                drv.expression = expr
-                for mod in list(fc.modifiers):
-                    fc.modifiers.remove(mod)
-            k += 1
+    for k, (skin, child, tag, variables, expr, points) in enumerate(specs):
+        if not keep[k]:
+            continue
+        kb = obj.shape_key_add(name=_key_name(skin, child, tag), from_mix=False)
+        kb.relative_key = ref
+        kb.slider_min, kb.slider_max = (0.0 if points is None else -1.0), 1.0
+        adapter.write_block(kb, rest + B[k])
+        fc = kb.driver_add("value")
+        drv = fc.driver
+        drv.type = "SCRIPTED"
+        for var in variables:
+            v = drv.variables.new()
+            v.name, v.type = var, "TRANSFORMS"
+            tg = v.targets[0]
+            tg.id = arm
+            tg.bone_target = child
+            tg.transform_type = CHANNELS[var]
+            tg.rotation_mode = "SWING_TWIST_Y"
+            tg.transform_space = "LOCAL_SPACE"
+        drv.expression = expr
+        for mod in list(fc.modifiers):  # Blender 4.5 starts a driver with a Generator,
+            fc.modifiers.remove(mod)
+        while len(fc.keyframe_points):  # 5.x with the points (0, 0), (1, 1): the value as it is
+            fc.keyframe_points.remove(fc.keyframe_points[0], fast=True)
+        if points is not None:  # the driver's value (the swing) mapped by the curve: native
+            fc.keyframe_points.add(len(points))
+            for kp, co in zip(fc.keyframe_points, points):
+                kp.co = co
+                kp.interpolation = "LINEAR"
+            fc.extrapolation = "CONSTANT"
+            fc.update()
 
 
 def _skin_armature(obj, arm, W, names):

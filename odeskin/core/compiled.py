@@ -201,6 +201,58 @@ class Basis:
         return s + (f"T{np.degrees(t):+.0f}" if len(self.twists) else "")
 
 
+# ----------------------------------------------------------------- a hinge's one shape
+@dataclass(frozen=True)
+class HingeMode:
+    """A hinge joint's whole swing range as one shape key: the ring shapes B_i of its hat basis
+    (Basis with one direction and no twist) replaced by c_i U, their best rank-one
+    approximation, so the key U is weighted by the piecewise-linear function through (0, 0) and
+    (ring_i, c_i), held at its last value beyond the last ring (the hats' clamp).  Blender evaluates that function
+    natively: the key's driver returns the swing angle w and the driver's F-curve, linear between
+    these points with constant extrapolation, maps it to the weight.
+
+    Why: a dense shape key costs the same whatever it moves, and between two rings a hinge's hats
+    make two keys not zero; a finger's knuckle bends one crease deeper as it closes (one shape
+    growing with the angle), so one key does what two did.  `rings` and `values` are float32, as
+    the F-curve stores them; the mode is the hats' sum at every angle to their 2 ppm."""
+    rings: tuple
+    values: tuple
+
+    def points(self) -> list[tuple[float, float]]:
+        """The F-curve's points (angle, weight), the rest pose first."""
+        return [(0.0, 0.0)] + [(float(a), float(v)) for a, v in zip(self.rings, self.values)]
+
+    def weights(self, ch: np.ndarray) -> np.ndarray:
+        """The key's weight (N, 1) for channels (N, 4) from swing_twist_channels."""
+        ch = np.atleast_2d(ch)
+        a, v = zip(*self.points())
+        return np.interp(ch[:, 3], a, v)[:, None]
+
+
+def hinge_mode(basis: Basis, shapes: np.ndarray, tolerance: float):
+    """The HingeMode and its shape (V, 3) standing for a hinge's ring shapes (n, V, 3), if the
+    rank-one approximation leaves no point of any ring shape further than `tolerance` from it
+    (the weights interpolate between rings, so no angle is further either); else None.  The
+    shape is scaled so that the largest weight is 1 (a shape key's value stays within +-1)."""
+    if basis.directions != 1 or len(basis.twists) or len(shapes) < 2:
+        return None
+    n = len(shapes)
+    D = shapes.reshape(n, -1)
+    U, S, Vt = np.linalg.svd(D, full_matrices=False)
+    c, mode = U[:, 0] * S[0], Vt[0]
+    big = float(np.abs(c).max())
+    if big <= 0.0:
+        return None
+    sign = 1.0 if c[np.argmax(np.abs(c))] > 0 else -1.0
+    c, mode = c * sign / big, mode * sign * big
+    resid = np.linalg.norm((D - np.outer(c, mode)).reshape(n, -1, 3), axis=2)
+    if float(resid.max()) > tolerance:
+        return None
+    # as the F-curve stores them (float32)
+    rings = tuple(float(x) for x in np.float32([k[2] for k in basis._constants()]))
+    return HingeMode(rings, tuple(float(x) for x in np.float32(c))), mode.reshape(shapes.shape[1:])
+
+
 # ----------------------------------------------------------------- the fit
 def lbs(rest: np.ndarray, weights: np.ndarray, motions: np.ndarray):
     """Blender's Armature modifier (linear blend) in numpy: the posed points (V, 3) and each

@@ -148,6 +148,35 @@ def test_playback_switches_both_ways_and_compiled_costs_the_handlers_nothing(sce
         assert np.abs(scenes.skin_vertices(skin) - got[f]).max() <= 1e-6
 
 
+def test_a_hinge_compiled_from_its_animation_is_one_key_whose_curve_maps_the_swing(scene, monkeypatch):
+    """The animated limb bends about one axis; with the tolerance opened (this tube's crease
+    changes its form by more than the default allows) its ring shapes fold into one key.  At every
+    frame Blender's value of that key is its F-curve's piecewise-linear function of the child
+    bone's swing angle (the angle its Y axis turned through, read from the pose here), the
+    only key of the joint not zero, and the compiled skin is the live one to the fit error."""
+    arm, curve, names = scenes.animated_limb(scene, n_rings=13, n_points=16, angle=1.2)
+    skin = scenes.bind(arm, curve, names, subdivisions=2)
+    monkeypatch.setattr(_mod("compiled"), "FOLD_TOLERANCE", 0.05)
+    live = {}
+    for f in range(1, 21):
+        scene.frame_set(f)
+        live[f] = scenes.skin_vertices(skin)
+    _compile(skin, use_animation=True)
+    keys = [kb for kb in skin.data.shape_keys.key_blocks if kb.name.startswith("ode:")]
+    assert [kb.name.rsplit(":", 1)[1] for kb in keys] == ["M69"]  # the swing's range, 1.2 rad
+    fc = skin.data.shape_keys.animation_data.drivers.find(f'key_blocks["{keys[0].name}"].value')
+    assert fc.driver.is_simple_expression and fc.extrapolation == "CONSTANT"
+    pts = np.array([kp.co[:] for kp in fc.keyframe_points])
+    assert pts[0].tolist() == [0.0, 0.0] and np.all(np.diff(pts[:, 0]) > 0)
+    assert all(kp.interpolation == "LINEAR" for kp in fc.keyframe_points)
+    for f in range(1, 21):
+        scene.frame_set(f)
+        y = np.array(arm.pose.bones[names[1]].matrix_basis)[:3, 1]
+        swing = np.arccos(np.clip(y[1], -1, 1))
+        assert keys[0].value == pytest.approx(np.interp(swing, pts[:, 0], pts[:, 1]), abs=1e-4), f
+        assert np.abs(scenes.skin_vertices(skin) - live[f]).max() <= 0.1, f  # the tolerance, posed
+
+
 def test_playback_compiled_before_a_compile_is_refused_with_a_message(limb):
     *_, skin = limb
     skin.odeskin.playback = "COMPILED"

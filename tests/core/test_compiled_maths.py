@@ -176,3 +176,41 @@ def test_the_whole_compile_in_numpy_reproduces_the_live_skin_at_rest_and_beats_b
     err_c = np.sqrt(np.mean(np.sum((Ct - Pt) ** 2, axis=-1)))
     err_l = np.sqrt(np.mean(np.sum((Lt - Pt) ** 2, axis=-1)))
     assert err_c <= 0.5 * err_l, (err_c, err_l)
+
+
+HINGE = cc.Basis(math.radians(85), math.radians(17), 1, 0.4, 0.0, 1.0)
+
+
+def _hinge_shapes(rng, n_points=50, spread=0.0):
+    """Ring shapes of a crease that deepens with the angle (s_i U), and a second shape mixed in
+    by `spread`: a hinge whose crease changes its form as it closes."""
+    U, V = rng.normal(size=(2, n_points, 3))
+    s = np.linspace(0.2, 1.0, len(HINGE))
+    return s[:, None, None] * U + spread * np.sin(3 * s)[:, None, None] * V
+
+
+@settings(max_examples=50, deadline=None)
+@given(w=st.floats(0.0, math.radians(120), allow_nan=False), seed=st.integers(0, 1000))
+def test_a_hinges_one_shape_is_its_rings_hats_where_they_are_one_shape(w, seed):
+    """Ring shapes that are multiples of one shape: the mode's single key, weighted by the
+    F-curve's piecewise-linear function of the swing, moves every point as the hats' keys do,
+    at every angle, beyond the last ring too (both hold the last shape)."""
+    shapes = _hinge_shapes(np.random.default_rng(seed))
+    mode, shape = cc.hinge_mode(HINGE, shapes, tolerance=1e-9 * np.abs(shapes).max())
+    ch = cc.swing_twist_channels(cc.from_swing_twist(0.4, w, 0.0)[None])
+    hats = np.einsum("nk,kvi->nvi", HINGE.weights(ch), shapes)
+    one = mode.weights(ch)[:, :, None, None] * shape[None, None]
+    assert np.abs(one[:, 0] - hats).max() <= 1e-5 * np.abs(shapes).max()
+    assert max(abs(v) for v in mode.values) == pytest.approx(1.0, abs=1e-7)  # a key's value within +-1
+
+
+def test_a_hinge_whose_crease_changes_form_keeps_its_hats():
+    """The second shape mixed in leaves points further than the tolerance from any one shape:
+    no mode, the hats stay (and a basis with directions or twist is never folded)."""
+    rng = np.random.default_rng(3)
+    shapes = _hinge_shapes(rng, spread=0.3)
+    assert cc.hinge_mode(HINGE, shapes, tolerance=0.01) is None
+    assert cc.hinge_mode(HINGE, shapes, tolerance=10.0) is not None
+    assert cc.hinge_mode(cc.Basis(), np.ones((len(cc.Basis()), 4, 3)), tolerance=10.0) is None
+    assert cc.hinge_mode(cc.Basis(math.radians(90), math.radians(30), 1, 0.0, math.radians(30), math.radians(30)),
+                         np.ones((6, 4, 3)), tolerance=10.0) is None
