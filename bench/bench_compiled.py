@@ -98,24 +98,29 @@ def human_frame():
     cs.rest_source = "ORCO"
     frames = list(range(scene.frame_start, scene.frame_end + 1))
 
-    def show(which, playback=None):
+    ours = [kb for kb in body.data.shape_keys.key_blocks[1:]]
+
+    def show(which, playback=None, muted=False):
         def setup():
             for ob in (body, plain, smooth):
                 ob.hide_viewport = ob is not which
             if playback is not None:
                 for s in rigs:
                     s.odeskin.playback = playback
+            for kb in ours:
+                kb.mute = muted
             bpy.context.view_layer.update()
         return setup
     rows = {"odeskin live (7 rigs solved a frame)": show(body, "LIVE"),
             "odeskin compiled (as shipped)": show(body, "COMPILED"),
+            MUTED: show(body, "COMPILED", muted=True),
             "Armature modifier alone": show(plain),
             "Armature + Corrective Smooth": show(smooth)}
     res = take_turns(scene, frames, rows)
+    show(body, "COMPILED")()
     base = res["Armature modifier alone"]
     keys = len(body.data.shape_keys.key_blocks) - 1
     nz = []
-    show(body, "COMPILED")()
     for f in frames:
         scene.frame_set(f)
         nz.append(sum(1 for kb in body.data.shape_keys.key_blocks[1:] if kb.value != 0 and not kb.mute))
@@ -124,7 +129,9 @@ def human_frame():
            f"{ROUNDS} rounds in turn)", "",
            markdown(["deformer", "best ms", "median ms", "best / Armature alone", "median / Armature alone"], table),
            "", markdown(["compiled body's shape keys", "not zero in a frame: fewest", "most", "mean"],
-                        [[keys, min(nz), max(nz), f"{np.mean(nz):.1f}"]]), ""]
+                        [[keys, min(nz), max(nz), f"{np.mean(nz):.1f}"]]), "",
+           *where_time_goes(res, "odeskin compiled (as shipped)", "Armature modifier alone", keys,
+                            float(np.mean(nz)), len(body.data.vertices))]
     return out
 
 
@@ -158,20 +165,50 @@ def limb_frame():
     lbs.shape_key_clear()
     lbs.odeskin.is_bound = False
     frames = list(range(1, 31))
+    ours = [kb for kb in skin.data.shape_keys.key_blocks[1:]]
 
-    def show(which):
+    def show(which, muted=False):
         def setup():
             for ob in (skin, lbs):
                 ob.hide_viewport = ob is not which
+            for kb in ours:
+                kb.mute = muted
             bpy.context.view_layer.update()
         return setup
-    res = take_turns(scene, frames, {"odeskin compiled": show(skin), "LBS (Armature modifier alone)": show(lbs)})
+    res = take_turns(scene, frames, {"odeskin compiled": show(skin), MUTED: show(skin, muted=True),
+                                     "LBS (Armature modifier alone)": show(lbs)})
+    show(skin)()
+    nz = []
+    for f in frames:
+        scene.frame_set(f)
+        nz.append(sum(1 for kb in ours if kb.value != 0))
     base = res["LBS (Armature modifier alone)"]
     keys = len(skin.data.shape_keys.key_blocks) - 1
     table = [[n, f"{b:.3f}", f"{m:.3f}", f"{b / base[0]:.2f}x", f"{m / base[1]:.2f}x"] for n, (b, m) in res.items()]
     return [f"### The bench limb's frame ({len(skin.data.vertices):,} vertices, compiled with the defaults: "
             f"{keys} shape keys, compiled in {t_compile:.1f} s)", "",
-            markdown(["deformer", "best ms", "median ms", "best / LBS", "median / LBS"], table), ""]
+            markdown(["deformer", "best ms", "median ms", "best / LBS", "median / LBS"], table), "",
+            *where_time_goes(res, "odeskin compiled", "LBS (Armature modifier alone)", keys, float(np.mean(nz)),
+                             len(skin.data.vertices))]
+
+
+MUTED = "odeskin compiled, every key muted (drivers and the Basis only)"
+
+
+def where_time_goes(res, compiled_row, base_row, n_keys, nonzero, n_verts):
+    """From the best times: what the drivers cost (every key muted, its driver still run) and
+    what the keys not zero cost (compiled less that), each per driver and per key; and how many
+    keys a frame could have not zero within 1.5x of the Armature modifier at that price."""
+    base, comp, muted = res[base_row][0], res[compiled_row][0], res[MUTED][0]
+    per_driver = 1000 * (muted - base) / max(n_keys, 1)
+    per_key = 1000 * (comp - muted) / max(nonzero, 1e-9)
+    room = (1.5 * base - muted) * 1000 / max(per_key, 1e-9)
+    return ["Where the compiled frame's time goes (best times):", "",
+            markdown(["drivers and Basis, over the Armature modifier", "per driver",
+                      "keys not zero (mean a frame)", "per key not zero", "per key per 10k vertices",
+                      "keys not zero that 1.5x would allow, at these drivers"],
+                     [[f"{1000 * (muted - base):.0f} us", f"{per_driver:.2f} us", f"{nonzero:.1f}",
+                       f"{per_key:.1f} us", f"{per_key * 1e4 / n_verts:.1f} us", f"{room:.1f}"]]), ""]
 
 
 # ---------------------------------------------------------------- 3. held-out poses
