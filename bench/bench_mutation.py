@@ -1,6 +1,6 @@
 """Mutation testing of odeskin/core with mutmut: how many deliberate bugs the core tests catch.
 
-    python bench/bench_mutation.py [--max-children 2]
+    python bench/bench_mutation.py [--max-children 2] [--only odeskin/core/slicing.py]
 
 Runs mutmut (a bench-only dependency) in a scratch copy of the project, so the checkout is
 left alone, with the core tests (tests/core, no Blender) as the judges. Prints the score and
@@ -25,6 +25,8 @@ pytest_add_cli_args_test_selection = tests/core
 pytest_add_cli_args = -p no:cacheprovider -q
 also_copy = odeskin/__init__.py
     pytest.ini
+    bench
+    sample_blends
 """
 
 
@@ -36,12 +38,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-children", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--keep", action="store_true", help="keep the scratch copy (its path is printed)")
+    ap.add_argument("--only", action="append", default=[],
+                    help="mutate only these files (glob patterns, e.g. odeskin/core/slicing.py); repeatable")
     a = ap.parse_args(argv)
     mutmut = shutil.which("mutmut", path=str(Path(sys.executable).parent)) or shutil.which("mutmut")
     if mutmut is None:
         raise SystemExit("mutmut is not installed: python -m pip install mutmut")
     work = Path(tempfile.mkdtemp(prefix="odeskin-mutation-"))
-    for part in ("odeskin", "tests/core", "tests/kit", "pytest.ini"):
+    for part in ("odeskin", "tests/core", "tests/kit", "bench/fem.py", "bench/fem_dolfinx.py", "sample_blends/makehuman", "pytest.ini"):
         src = ROOT / part
         dst = work / part
         if src.is_dir():
@@ -49,7 +53,8 @@ def main(argv=None):
         else:
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dst)
-    (work / "setup.cfg").write_text(SETUP_CFG)
+    cfg = SETUP_CFG + ("only_mutate =\n" + "".join(f"    {p}\n" for p in a.only) if a.only else "")
+    (work / "setup.cfg").write_text(cfg)
     p = run([mutmut, "run", "--max-children", str(a.max_children)], work)
     if p.returncode != 0:
         print(p.stdout[-3000:], p.stderr[-3000:])
@@ -65,7 +70,8 @@ def main(argv=None):
         counts[s] = counts.get(s, 0) + 1
     killed = counts.get("killed", 0)
     judged = sum(v for k, v in counts.items() if k in ("killed", "survived", "timeout"))
-    print("### Mutation testing of odeskin/core (mutmut, judged by tests/core)\n")
+    what = ", ".join(a.only) if a.only else "odeskin/core"
+    print(f"### Mutation testing of {what} (mutmut, judged by tests/core)\n")
     print("| mutants | killed | survived | timeout | other | score (killed or timed out / judged) |")
     print("| --- | --- | --- | --- | --- | --- |")
     other = len(status) - judged

@@ -307,6 +307,26 @@ def test_human_sample_ships_compiled_and_plays_the_same_without_odeskin(addon):
         assert np.abs(np.array(out["frames"][str(f)]) - co).max() <= tol, f
 
 
+def test_the_human_samples_finger_joints_are_one_key_each(addon):
+    """The sample's fingers bend in one plane each (From Animation: hinges), their creases one
+    shape growing as they close: each of the fifteen finger joints is one shape key, so a
+    frame pays for one dense key per bent finger joint, not two."""
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    keys = bpy.data.objects["Human"].data.shape_keys
+    per_joint = {}
+    for kb in keys.key_blocks:
+        if kb.name.startswith("ode:Human.Finger"):
+            per_joint.setdefault(kb.name.split(":")[2], []).append(kb)
+    assert len(per_joint) == 15 and all(len(v) == 1 for v in per_joint.values()), \
+        {b: [k.name for k in v] for b, v in per_joint.items()}
+    sc = bpy.context.scene
+    bent = 0
+    for f in range(sc.frame_start, sc.frame_end + 1):
+        sc.frame_set(f)
+        bent += sum(v[0].value != 0 for v in per_joint.values())
+    assert bent > 0  # the animation closes the hand: the keys are used
+
+
 def test_compiled_ring_skin_saved_plays_the_same_without_odeskin(scene, tmp_path):
     arm, curve, names = scenes.animated_limb(scene, n_rings=13, n_points=16, angle=1.2)
     skin = scenes.bind(arm, curve, names, subdivisions=2)
