@@ -172,3 +172,73 @@ def test_a_fin_between_the_probes_is_found_whatever_the_ring_count(n_rings):
     # the same tube without the fin slices from end to end
     clean = slicing.rings_from_mesh(V, T, *arc_bones(3), n_rings, 16)
     assert np.arctan2(clean.rings[..., 2], clean.rings[..., 0]).min() < np.radians(10.0)
+
+
+# ------------------------------------------------------------------ limb_weights
+def _straight_rings(K=11, M=16, length=1.0, radius=0.1):
+    """Rings of a straight tube along Z, z from 0 to `length`, of one radius."""
+    z = np.linspace(0.0, length, K)
+    t = 2 * np.pi * np.arange(M) / M
+    return np.stack([radius * np.cos(t)[None].repeat(K, 0), radius * np.sin(t)[None].repeat(K, 0),
+                     z[:, None].repeat(M, 1)], axis=-1)
+
+
+def test_limb_weights_are_one_in_the_limb_and_zero_away_from_it():
+    """Drive Mesh's weights, from the user's view of a straight 1 m limb of radius 0.1: a body
+    point inside the limb's middle follows the skin fully; one at or past the first or the last
+    ring, or further than 2.6 radii off the centre line, keeps its own deformation; a point 1.3
+    radii off the line (the limb's own surface and a little beyond) is still fully on the skin."""
+    rings = _straight_rings()
+    P = np.array([[0.0, 0.0, 0.5], [0.05, 0.0, 0.5], [0.13, 0.0, 0.5],  # inside, on the skin's reach
+                  [0.0, 0.0, -0.16], [0.0, 0.0, 1.11],  # past the root, past the tip
+                  [0.27, 0.0, 0.5], [0.0, -0.5, 0.5]])  # far off the line
+    w = slicing.limb_weights(P, rings)
+    assert np.allclose(w[:3], 1.0, atol=1e-12)
+    assert np.allclose(w[3:], 0.0, atol=1e-12)
+
+
+def test_limb_weights_fade_smoothly_and_monotonically():
+    """Between the limb and the body around it the weight falls without a step: off the centre
+    line from 1.3 to 2.6 radii, and along it over the 1.5 radii inside the first ring and the 1
+    radius inside the last; a smoothstep, so flat at both ends (no crease where the fade starts
+    or ends)."""
+    rings = _straight_rings()
+    off = np.linspace(0.13, 0.26, 201)
+    w = slicing.limb_weights(np.stack([off, 0 * off, 0.5 + 0 * off], axis=1), rings)
+    assert w[0] == pytest.approx(1.0) and w[-1] == pytest.approx(0.0, abs=1e-12)
+    assert np.all(np.diff(w) <= 1e-15) and np.abs(np.diff(w)).max() < 0.02
+    assert w[100] == pytest.approx(0.5, abs=1e-9)  # half way, by symmetry of the smoothstep
+    assert abs(w[1] - w[0]) < 1e-3 and abs(w[-1] - w[-2]) < 1e-3  # flat at both ends
+    z = np.linspace(-0.15, 0.0, 151)  # from the first ring (0) to 1.5 radii inside it (1)...
+    wr = slicing.limb_weights(np.stack([0 * z, 0 * z, z + 0.15], axis=1), rings)
+    assert wr[0] == pytest.approx(0.0, abs=1e-12) and wr[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(wr) >= -1e-15) and wr[75] == pytest.approx(0.5, abs=1e-9)
+    zt = np.linspace(0.9, 1.0, 101)  # ...and from 1 radius inside the last ring (1) to it (0)
+    wt = slicing.limb_weights(np.stack([0 * zt, 0 * zt, zt], axis=1), rings)
+    assert wt[0] == pytest.approx(1.0) and wt[-1] == pytest.approx(0.0, abs=1e-12)
+    assert np.all(np.diff(wt) <= 1e-15) and wt[50] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_limb_weights_follow_the_limb_round_a_bend_and_scale_with_it():
+    """The fade is measured along the limb's centre line and in its own radii: the rings of a
+    bent limb give the same weights to points placed the same way relative to it, and a limb
+    scaled by s gives the same weights to points scaled by s; the region multiplies, clipped
+    to [0, 1]."""
+    rings = _straight_rings()
+    rng = np.random.default_rng(0)
+    P = rng.uniform([-0.3, -0.3, -0.3], [0.3, 0.3, 1.3], (400, 3))
+    w = slicing.limb_weights(P, rings)
+    for s in (0.01, 100.0):
+        assert np.allclose(slicing.limb_weights(P * s, rings * s), w, atol=1e-12)
+    # turned and moved: the same weights
+    c, si = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, 0, si], [0, 1, 0], [-si, 0, c]])
+    assert np.allclose(slicing.limb_weights(P @ R.T + 2.0, rings @ R.T + 2.0), w, atol=1e-12)
+    region = rng.uniform(-0.5, 1.5, len(P))
+    assert np.allclose(slicing.limb_weights(P, rings, region), w * np.clip(region, 0, 1), atol=1e-15)
+    # a wider limb part reaches further: the fade is in the local radius
+    wide = rings.copy()
+    wide[:, :, :2] *= np.linspace(1.0, 2.0, len(rings))[:, None, None]
+    q = np.array([[0.2, 0.0, 0.2], [0.2, 0.0, 0.8]])
+    wq = slicing.limb_weights(q, wide)
+    assert wq[1] > wq[0]
