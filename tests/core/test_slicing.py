@@ -242,3 +242,51 @@ def test_limb_weights_follow_the_limb_round_a_bend_and_scale_with_it():
     q = np.array([[0.2, 0.0, 0.2], [0.2, 0.0, 0.8]])
     wq = slicing.limb_weights(q, wide)
     assert wq[1] > wq[0]
+
+
+# ------------------------------------------------------------------ the chain
+def _L_chain():
+    """Two bones: 1 m up Z from the origin, then 2 m along X (a right angle at (0, 0, 1))."""
+    return slicing.Chain.from_bones([[0, 0, 0], [0, 0, 1]], [[0, 0, 1], [2, 0, 1]])
+
+
+def test_the_chain_is_its_bones_polyline_by_arc_length():
+    ch = _L_chain()
+    assert ch.length == pytest.approx(3.0) and np.allclose(ch.s, [0, 1, 3])
+    s = np.array([-1.0, 0.0, 0.25, 1.0, 2.0, 3.0, 4.0])
+    P, D = ch.at(s)
+    assert np.allclose(P, [[0, 0, 0], [0, 0, 0], [0, 0, 0.25], [0, 0, 1], [1, 0, 1], [2, 0, 1], [2, 0, 1]])
+    # unit directions of the bone each point lies on (beyond the ends: the end bones')
+    assert np.allclose(D, [[0, 0, 1]] * 3 + [[1, 0, 0]] * 4)
+    # arc lengths back from the nearest points, and the distances to them
+    q = np.array([[0.3, 0.0, 0.5], [1.5, -0.4, 1.0], [-0.2, 0.0, 1.2], [3.0, 0.0, 1.0]])
+    sq, dq = ch.project(q)
+    assert np.allclose(sq, [0.5, 2.5, 1.0, 3.0]) and np.allclose(dq, [0.3, 0.4, np.hypot(0.2, 0.2), 1.0])
+
+
+def test_the_chains_direction_turns_smoothly_over_the_blend_at_a_joint():
+    """With a blend of 0.2 m the direction turns from the first bone's to the second's over
+    0.8-1.2 m of arc length, linearly then renormalised: half way at the joint, unit
+    everywhere, unchanged outside the blend, and no step anywhere along it."""
+    ch = _L_chain()
+    s = np.linspace(0.5, 1.5, 1001)
+    _, D = ch.at(s, blend=0.2)
+    assert np.allclose(np.linalg.norm(D, axis=1), 1.0)
+    up, along = np.array([0, 0, 1.0]), np.array([1.0, 0, 0])
+    assert np.allclose(D[s < 0.8 - 1e-9], up) and np.allclose(D[s > 1.2 + 1e-9], along)
+    mid = np.argmin(np.abs(s - 1.0))
+    assert np.allclose(D[mid], (up + along) / np.sqrt(2))
+    q = np.argmin(np.abs(s - 0.9))  # a quarter of the way: (3 up + 1 along) / |.|
+    assert np.allclose(D[q], (0.75 * up + 0.25 * along) / np.hypot(0.75, 0.25))
+    assert np.abs(np.diff(D, axis=0)).max() < 0.01
+    # the points themselves do not move with the blend
+    assert np.allclose(ch.at(s, blend=0.2)[0], ch.at(s)[0])
+
+
+def test_a_chain_whose_bones_start_at_one_point_is_refused():
+    with pytest.raises(LayoutError, match="same point"):
+        slicing.Chain.from_bones([[0, 0, 0], [0, 0, 0]], [[0, 0, 0], [0, 0, 1]])
+    with pytest.raises(LayoutError, match="same point"):  # at any scale
+        slicing.Chain.from_bones([[0, 0, 0], [0, 0, 1e-6]], [[0, 0, 1e-6], [0, 0, 1e-6 + 1e-16]])
+    for L in (1e-6, 1e-10):  # a small chain is fine: the test is relative to its bones
+        slicing.Chain.from_bones([[0, 0, 0], [0, 0, L]], [[0, 0, L], [0, 0, 2 * L]])
