@@ -290,3 +290,86 @@ def test_a_chain_whose_bones_start_at_one_point_is_refused():
         slicing.Chain.from_bones([[0, 0, 0], [0, 0, 1e-6]], [[0, 0, 1e-6], [0, 0, 1e-6 + 1e-16]])
     for L in (1e-6, 1e-10):  # a small chain is fine: the test is relative to its bones
         slicing.Chain.from_bones([[0, 0, 0], [0, 0, L]], [[0, 0, L], [0, 0, 2 * L]])
+
+
+# ------------------------------------------------------------------ cuts, winding, resampling
+def _box_tube(n=8, h=1.0):
+    """An open square tube (side 2, along Z from 0 to h) of n x n quads a side, as triangles."""
+    t = np.linspace(0, 1, n + 1)[:-1]
+    square = np.concatenate([np.stack([-1 + 2 * t, -np.ones_like(t)], 1), np.stack([np.ones_like(t), -1 + 2 * t], 1),
+                             np.stack([1 - 2 * t, np.ones_like(t)], 1), np.stack([-np.ones_like(t), 1 - 2 * t], 1)])
+    m = len(square)
+    z = np.linspace(0.0, h, n + 1)
+    V = np.array([[x, y, zz] for zz in z for x, y in square])
+    T = []
+    for k in range(n):
+        for j in range(m):
+            a, b, c, d = k * m + j, k * m + (j + 1) % m, (k + 1) * m + (j + 1) % m, (k + 1) * m + j
+            T += [(a, b, c), (a, c, d)]
+    return V, np.array(T)
+
+
+def test_a_plane_across_a_tube_cuts_one_closed_loop_on_it():
+    V, T = _box_tube()
+    for z in (0.31, 0.5, 0.77):
+        cuts = slicing.sections(V, T, np.array([0.0, 0.0, z]), np.array([0.0, 0.0, 1.0]))
+        assert len(cuts) == 1
+        pts, closed, manifold = cuts[0]
+        assert closed and manifold
+        assert np.allclose(pts[:, 2], z)
+        assert np.allclose(np.abs(pts[:, :2]).max(axis=1), 1.0)  # on the square's sides
+        q = pts[:, :2]
+        assert abs(abs(slicing._winding(q)) - 1.0) < 1e-9  # once round the axis
+        assert abs(slicing._winding(q + 5.0)) < 1e-9  # and not round a point outside it
+        assert abs(slicing._winding(np.vstack([q, q]))) == pytest.approx(2.0)  # twice round, twice
+    assert slicing.sections(V, T, np.array([0.0, 0.0, 2.0]), np.array([0.0, 0.0, 1.0])) == []  # misses it
+
+
+def test_a_plane_along_a_tube_cuts_open_chains_and_a_cut_through_a_fin_is_not_manifold():
+    V, T = _box_tube()
+    cuts = slicing.sections(V, T, np.array([0.3, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]))
+    assert len(cuts) == 2 and all(not closed and manifold for _, closed, manifold in cuts)
+    for pts, _, _ in cuts:  # along the tube's front and back, end to end
+        assert np.allclose(pts[:, 0], 0.3) and np.allclose(np.abs(pts[:, 1]), 1.0)
+        assert {round(float(pts[0, 2]), 9), round(float(pts[-1, 2]), 9)} == {0.0, 1.0}
+    # a fin: a third face on an edge of the tube along its length (first ring to second)
+    e0, e1 = T[1][0], T[1][2]
+    Vf = np.vstack([V, [[V[e0, 0], -1.5, 0.06]]])
+    Tf = np.vstack([T, [[e0, e1, len(V)]]])
+    cuts = slicing.sections(Vf, Tf, np.array([0.0, 0.0, 0.05]), np.array([0.0, 0.0, 1.0]))
+    assert any(not manifold for _, _, manifold in cuts)
+    mid = slicing.nonmanifold_points(Vf, Tf)
+    assert np.allclose(mid, [(V[e0] + V[e1]) / 2])
+    assert slicing.nonmanifold_points(V, T).shape == (0, 3) and slicing.nonmanifold_points(V, T[:0]).shape == (0, 3)
+
+
+def test_resampling_a_loop_spreads_its_points_evenly_counter_clockwise_from_the_start_direction():
+    """A square loop of side 2 (perimeter 8), given clockwise and from anywhere: 16 points 0.5
+    apart along it, counter-clockwise about +Z, the first where the loop crosses the
+    half-line along (1, 0.5, 0) from the centre, i.e. at (1, 0.5)."""
+    V, T = _box_tube()
+    pts = slicing.sections(V, T, np.array([0.0, 0.0, 0.5]), np.array([0.0, 0.0, 1.0]))[0][0]
+    for loop in (pts, pts[::-1], np.roll(pts, 5, axis=0)):
+        ring = slicing.resample(loop, np.array([0.0, 0.0, 0.5]), np.array([0.0, 0.0, 1.0]),
+                                np.array([1.0, 0.5, 0.3]), 16)
+        assert np.allclose(ring[0], [1.0, 0.5, 0.5])
+        assert np.allclose(ring[1], [1.0, 1.0, 0.5]) and np.allclose(ring[2], [0.5, 1.0, 0.5])  # counter-clockwise
+        step = np.linalg.norm(np.diff(np.vstack([ring, ring[:1]]), axis=0), axis=1)
+        assert np.allclose(step[np.abs(np.diff(np.sign(np.vstack([ring, ring[:1]])[:, :2]), axis=0)).sum(1) == 0], 0.5)
+        assert slicing._winding(ring[:, :2]) == pytest.approx(1.0)
+    with pytest.raises(LayoutError, match="wind"):  # a loop that does not go round the origin
+        slicing.resample(pts + [5.0, 0.0, 0.0], np.array([0.0, 0.0, 0.5]), np.array([0.0, 0.0, 1.0]),
+                         np.array([-1.0, 0.0, 0.0]), 16)
+
+
+def test_a_plane_through_vertices_or_near_a_corner_still_cuts_closed_loops():
+    """A vertex on the plane counts as above it: the plane through the tube's open end (its
+    last ring of vertices) cuts the loop of that ring; a plane near a tetrahedron's corner cuts
+    a closed loop of three points (the smallest loop)."""
+    V, T = _box_tube()
+    cuts = slicing.sections(V, T, np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]))
+    assert len(cuts) == 1 and cuts[0][1] and np.allclose(cuts[0][0][:, 2], 1.0)
+    tet = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [-0.5, 0.8, 0.0], [-0.5, -0.8, 0.0]])
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]])
+    (pts, closed, manifold), = slicing.sections(tet, faces, np.array([0.0, 0.0, 0.9]), np.array([0.0, 0.0, 1.0]))
+    assert closed and manifold and len(pts) == 3 and np.allclose(pts[:, 2], 0.9)
