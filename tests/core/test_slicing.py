@@ -373,3 +373,65 @@ def test_a_plane_through_vertices_or_near_a_corner_still_cuts_closed_loops():
     faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]])
     (pts, closed, manifold), = slicing.sections(tet, faces, np.array([0.0, 0.0, 0.9]), np.array([0.0, 0.0, 1.0]))
     assert closed and manifold and len(pts) == 3 and np.allclose(pts[:, 2], 0.9)
+
+
+def test_a_section_is_the_loop_round_its_point_or_says_why_there_is_none():
+    """section(): the closed loop round the plane's point; a loop beside it within reach when
+    none is round it (the bones off the limb's centre), the nearer of two; and a clear reason
+    where there is no loop: an open cut within reach, a fin, or nothing cut at all."""
+    V, T = _box_tube()
+    z, up = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.55])
+    sec = slicing.section(V, T, up, z, reach=0.1)
+    assert sec.why == "" and np.allclose(sec.loop[:, 2], 0.55) and np.allclose(np.abs(sec.loop[:, :2]).max(1), 1.0)
+    # the point 1.4 off the tube's axis: outside it, 0.4 from its side
+    off = np.array([1.4, 0.0, 0.55])
+    assert slicing.section(V, T, off, z, reach=0.39).loop is None
+    assert slicing.section(V, T, off, z, reach=0.41).loop is not None
+    # two tubes: the nearer one's loop
+    V2 = np.vstack([V, V + [6.0, 0.0, 0.0]])
+    T2 = np.vstack([T, T + len(V)])
+    near = slicing.section(V2, T2, np.array([4.2, 0.0, 0.55]), z, reach=5.0).loop
+    assert near[:, 0].min() > 4.9  # the second tube, 0.8 away (the first is 3.2 away)
+    far = slicing.section(V2, T2, np.array([1.8, 0.0, 0.55]), z, reach=5.0).loop
+    assert far[:, 0].max() < 1.1
+    # an open cut within reach: the section runs out of the sliced part
+    half = T[(V[T][:, :, 0] >= -1e-9).all(axis=1)]  # the tube cut open along its length
+    assert "runs out" in slicing.section(V, half, up, z, reach=1.5).why
+    # a fin on the loop: not manifold
+    e0, e1 = T[1][0], T[1][2]
+    Vf = np.vstack([V, [[V[e0, 0], -1.5, 0.06]]])
+    Tf = np.vstack([T, [[e0, e1, len(V)]]])
+    assert "not manifold" in slicing.section(Vf, Tf, np.array([0.0, 0.0, 0.05]), z, reach=1.5).why
+    assert "does not cut" in slicing.section(V, T, np.array([0.0, 0.0, 3.0]), z, reach=0.5).why
+
+
+def test_the_reference_direction_is_carried_along_a_curve_without_twist():
+    """The double-reflection step (Wang et al. 2008) along a helix: the carried direction stays
+    a unit vector normal to the tangent, and its turn about the tangent from step to step is
+    what the helix's torsion gives (no twist added): for a rotation-minimising frame the
+    total turn over a length l of a helix of torsion tau relative to its Frenet frame is
+    -tau l."""
+    a, b = 1.0, 0.4  # x = a cos t, y = a sin t, z = b t: torsion b / (a^2 + b^2)
+    t = np.linspace(0.0, 2 * np.pi, 2001)
+    X = np.stack([a * np.cos(t), a * np.sin(t), b * t], axis=1)
+    T_ = np.stack([-a * np.sin(t), a * np.cos(t), np.full_like(t, b)], axis=1) / np.hypot(a, b)
+    N = np.stack([-np.cos(t), -np.sin(t), 0 * t], axis=1)  # the Frenet normal
+    B = np.cross(T_, N)
+    r = N[0].copy()
+    angles = [0.0]
+    for j in range(1, len(t)):
+        r = slicing._transport(r, X[j - 1], T_[j - 1], X[j], T_[j])
+        assert abs(np.linalg.norm(r) - 1.0) < 1e-12 and abs(r @ T_[j]) < 1e-12
+        angles.append(np.arctan2(r @ B[j], r @ N[j]))
+    turn = np.unwrap(angles)[-1]
+    length = 2 * np.pi * np.hypot(a, b)
+    assert turn == pytest.approx(-b / (a * a + b * b) * length, rel=1e-4)
+    # a step of no length carries nothing
+    assert np.array_equal(slicing._transport(N[0], X[0], T_[0], X[0], T_[0]), N[0])
+    # the centre of a loop's outline
+    sq = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0]], float)
+    assert np.allclose(slicing._centre(sq), [1.0, 0.5, 0.0])
+    thin = np.array([[0, 0, 0], [4, 0, 0], [4, 0.1, 0], [3.9, 0.1, 0]], float)  # by edge length, not vertex
+    lengths = np.array([4.0, 0.1, 0.1, np.hypot(3.9, 0.1)])
+    mids = np.array([[2.0, 0.0, 0], [4.0, 0.05, 0], [3.95, 0.1, 0], [1.95, 0.05, 0]])
+    assert np.allclose(slicing._centre(thin), (lengths[:, None] * mids).sum(0) / lengths.sum(), atol=1e-12)
