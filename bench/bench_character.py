@@ -88,21 +88,22 @@ def bend(arm, parent, child, fallback):
     return k.normalized(), np.degrees(u.angle(f))
 
 
-def pose(arm, case, angle):
-    """Rest, then one joint bent to `angle` degrees from straight."""
+def pose(arm, case, angle, side="L"):
+    """Rest, then one joint bent to `angle` degrees from straight (the elbow and the knee of
+    either side, the left hand's fingers)."""
     for pb in arm.pose.bones:
         pb.rotation_mode = "QUATERNION"
         pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
     if case == "elbow":
-        k, rest = bend(arm, "upperarm02.L", "lowerarm01.L", (0, -1, 0))
-        turn(arm, "lowerarm01.L", k, angle - rest)
+        k, rest = bend(arm, f"upperarm02.{side}", f"lowerarm01.{side}", (0, -1, 0))
+        turn(arm, f"lowerarm01.{side}", k, angle - rest)
     elif case == "knee":
         # backwards about the thigh crossed with the body's front-to-back axis, by the turn
         # that leaves the shin `angle` degrees from the thigh's line (the rest knee is bent a
         # few degrees out of that plane, so the turn is not the angle less the rest bend)
-        thigh, shin = direction(arm, "upperleg02.L"), direction(arm, "lowerleg01.L")
+        thigh, shin = direction(arm, f"upperleg02.{side}"), direction(arm, f"lowerleg01.{side}")
         k = thigh.cross(Vector((0.0, 1.0, 0.0))).normalized()
-        turn(arm, "lowerleg01.L", k, -mh.turn_to_angle(thigh, shin, -k, angle))
+        turn(arm, f"lowerleg01.{side}", k, -mh.turn_to_angle(thigh, shin, -k, angle))
     elif case == "fingers":
         bones = arm.data.bones
         across = bones["finger2-1.L"].head_local - bones["finger5-1.L"].head_local

@@ -13,8 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from common import ROOT, bpy, enable_addon, markdown, run_main, world_vertices
-from bench_character import bend, crossings, direction, turn
-from mathutils import Vector  # noqa: E402  (mathutils comes with bpy)
+from bench_character import crossings, pose
 
 from tests.kit import makehuman as mh
 
@@ -22,21 +21,6 @@ LIMBS = (("right arm", "upperarm01.R", "lowerarm02.R", "elbow"),
          ("right leg", "upperleg01.R", "lowerleg02.R", "knee"))
 ANGLES = (90, 120)
 RESOLUTIONS = (2, 4)
-
-
-def pose(arm, case, angle):
-    """Rest, then the right elbow or knee bent `angle` degrees between its bones."""
-    for pb in arm.pose.bones:
-        pb.rotation_mode = "QUATERNION"
-        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
-    if case == "elbow":
-        k, rest = bend(arm, "upperarm02.R", "lowerarm01.R", (0, -1, 0))
-        turn(arm, "lowerarm01.R", k, angle - rest)
-    else:
-        thigh, shin = direction(arm, "upperleg02.R"), direction(arm, "lowerleg01.R")
-        k = thigh.cross(Vector((0.0, 1.0, 0.0))).normalized()
-        turn(arm, "lowerleg01.R", k, -mh.turn_to_angle(thigh, shin, -k, angle))
-    bpy.context.view_layer.update()
 
 
 def triangles(me, keep=None):
@@ -69,7 +53,7 @@ def main():
             stris = triangles(skin.data)
             got = []
             for a in ANGLES:
-                pose(arm, case, a)
+                pose(arm, case, a, side="R")
                 got.append((crossings(world_vertices(skin), stris), crossings(world_vertices(body), faces)))
             rows.append([label, f"{K} x {M}", res, " / ".join(str(g[0]) for g in got),
                          " / ".join(str(g[1]) for g in got)])
