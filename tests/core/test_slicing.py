@@ -435,3 +435,56 @@ def test_the_reference_direction_is_carried_along_a_curve_without_twist():
     lengths = np.array([4.0, 0.1, 0.1, np.hypot(3.9, 0.1)])
     mids = np.array([[2.0, 0.0, 0], [4.0, 0.05, 0], [3.95, 0.1, 0], [1.95, 0.05, 0]])
     assert np.allclose(slicing._centre(thin), (lengths[:, None] * mids).sum(0) / lengths.sum(), atol=1e-12)
+
+
+def test_rings_from_mesh_refuses_too_few_rings_or_points_and_an_empty_mesh():
+    V, T = arc_tube(n_along=60)
+    bones = arc_bones(2)
+    for k, m in ((3, 16), (12, 2)):
+        with pytest.raises(LayoutError, match="at least 4 rings of at least 3 points"):
+            slicing.rings_from_mesh(V, T, *bones, k, m)
+    assert slicing.rings_from_mesh(V, T, *bones, 4, 3).rings.shape == (4, 3, 3)  # the least it takes
+    with pytest.raises(LayoutError, match="no faces"):
+        slicing.rings_from_mesh(V, T[:0], *bones, 12, 16)
+
+
+def test_rings_start_where_the_start_direction_points_and_spread_evenly_along_the_limb():
+    """Each ring's first point is where the ring crosses the start direction carried along the
+    limb without twist: on the arc's outside for start (1, 0, 0) at the root, on its upper
+    side for (0, 1, 0), and the same with a start direction not normal to the limb (its part
+    along the limb is dropped) or nearly along it (then any direction, with no error); the
+    rings' centres are evenly spaced along the arc."""
+    V, T = arc_tube()
+    bones = arc_bones(2)
+    for start, want in (((1.0, 0.0, 0.0), "out"), ((0.0, 1.0, 0.0), "up"), ((1.0, 0.0, 5.0), "out")):
+        R = slicing.rings_from_mesh(V, T, *bones, 10, 24, start_dir=np.array(start)).rings
+        c = R.mean(axis=1)
+        first = R[:, 0] - c
+        first /= np.linalg.norm(first, axis=1, keepdims=True)
+        radial = np.stack([c[:, 0], 0 * c[:, 0], c[:, 2]], axis=1)
+        radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+        if want == "out":
+            assert np.all(np.einsum("ki,ki->k", first, radial) > np.cos(np.radians(8.0)))
+        else:
+            assert np.all(first[:, 1] > np.cos(np.radians(8.0)))
+        gaps = np.linalg.norm(np.diff(c, axis=0), axis=1)
+        assert gaps.max() / gaps.min() < 1.02
+    along = slicing.rings_from_mesh(V, T, *bones, 10, 24, start_dir=np.array([0.0, 0.0, 1.0])).rings
+    assert np.isfinite(along).all() and along.shape == (10, 24, 3)
+
+
+def test_slicing_says_when_the_mesh_stops_short_of_the_chains_tip():
+    """Bones running on past the mesh's end: the rings stop at the mesh, and the result says
+    how far short of the tip (the bones reach 0.2 m further than the tube of arc 80 degrees)."""
+    V, T = arc_tube()
+    heads, tails = arc_bones(2)
+    end = tails[-1]
+    d = (end - heads[-1]) / np.linalg.norm(end - heads[-1])
+    res = slicing.rings_from_mesh(V, T, heads, np.vstack([tails[:-1], [end + 0.2 * d]]), 12, 16)
+    assert "short of the chain's tip" in res.stopped
+    short = float(res.stopped.split("the tip end is ")[1].split(" ")[0])
+    # 0.2, and the plane normal to the last bone (a chord, 20 degrees off the tube's end) meets
+    # the open end up to a radius x tan(20 degrees) sooner, plus a probe step
+    assert 0.2 <= short <= 0.2 + RADIUS
+    ang = np.arctan2(res.rings[..., 2], res.rings[..., 0])
+    assert ang.max() <= ARC + 1e-9
