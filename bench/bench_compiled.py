@@ -203,7 +203,7 @@ def where_time_goes(res, compiled_row, base_row, n_keys, nonzero, n_verts):
     per_driver = 1000 * (muted - base) / max(n_keys, 1)
     per_key = 1000 * (comp - muted) / max(nonzero, 1e-9)
     room = (1.5 * base - muted) * 1000 / max(per_key, 1e-9)
-    return ["Where the compiled frame's time goes (best times):", "",
+    return ["#### Where the compiled frame's time goes (best times)", "",
             markdown(["drivers and Basis, over the Armature modifier", "per driver",
                       "keys not zero (mean a frame)", "per key not zero", "per key per 10k vertices",
                       "keys not zero that 1.5x would allow, at these drivers"],
