@@ -314,7 +314,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
                                                             (P - Ls)[:, moved], seed=seed)
     # a hinge whose ring shapes are one shape growing with the angle: one key for its range
     size = float(np.ptp(rest_all if t.character else rest, axis=0).max()) if len(rest) else 1.0
-    specs, Wk, B = _fold(t, B, chans, FOLD_TOLERANCE * size)
+    specs, Wk, B = _fold(t, B, Wk, chans, FOLD_TOLERANCE * size)
     # what the fit leaves, in posed space (M times the rest-space residual)
     resid = np.einsum("nvij,nvj->nvi", Ms, deltas - np.einsum("nk,kvi->nvi", Wk, B))
     err = np.linalg.norm(resid, axis=2)
@@ -370,11 +370,12 @@ def _key_name(skin, child, tag) -> str:
     return name
 
 
-def _fold(t: _Target, B, chans, tolerance):
-    """The keys to write: per joint its hat basis's keys, or for a hinge whose ring shapes are
-    one shape to `tolerance` (core HingeMode) that one key.  Returns (specs, W, B): per key
-    (skin, child bone, tag, driver variables, expression, F-curve points or None), the keys'
-    weights at the samples (N, K') and their shapes (K', V, 3)."""
+def _fold(t: _Target, B, W, chans, tolerance):
+    """The keys to write: per joint its hat basis's keys (their weights W at the samples, their
+    shapes B), or for a hinge whose ring shapes are one shape to `tolerance` (core HingeMode)
+    that one key.  Returns (specs, W, B): per key (skin, child bone, tag, driver variables,
+    expression, F-curve points or None), the keys' weights at the samples (N, K') and their
+    shapes (K', V, 3)."""
     specs, cols, shapes = [], [], []
     k = 0
     for j, ((skin, _p, child), b) in enumerate(zip(t.joints, t.bases)):
@@ -388,7 +389,7 @@ def _fold(t: _Target, B, chans, tolerance):
         else:
             for key, expr in zip(b.keys(), b.expressions()):
                 specs.append((skin, child, b.tag(key), b.variables(key[0]), expr, None))
-            cols.append(b.weights(chans[:, j]))
+            cols.append(W[:, k:k + n])
             shapes.append(B[k:k + n])
         k += n
     return specs, np.concatenate(cols, axis=1), np.concatenate(shapes)
