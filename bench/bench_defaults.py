@@ -14,6 +14,7 @@ import numpy as np
 
 from common import ROOT, bpy, enable_addon, markdown, run_main, world_vertices
 from bench_character import crossings, pose
+from bench_compiled import triangles
 
 from tests.kit import makehuman as mh
 
@@ -21,12 +22,6 @@ LIMBS = (("right arm", "upperarm01.R", "lowerarm02.R", "elbow"),
          ("right leg", "upperleg01.R", "lowerleg02.R", "knee"))
 ANGLES = (90, 120)
 RESOLUTIONS = (2, 4)
-
-
-def triangles(me, keep=None):
-    me.calc_loop_triangles()
-    t = np.array([tuple(lt.vertices) for lt in me.loop_triangles])
-    return t if keep is None else t[keep[t].any(axis=1)]
 
 
 def main():
@@ -49,8 +44,10 @@ def main():
             from odeskin import live
             K, M = live.evaluator(skin).rig.rest_rings.shape[:2]
             chain = [root, root.replace("01", "02"), tip.replace("02", "01"), tip]
-            faces = triangles(body.data, mh.load().chain_weight(chain) > 0.05)
-            stris = triangles(skin.data)
+            near = mh.load().chain_weight(chain) > 0.05
+            faces = triangles(body)
+            faces = faces[near[faces].any(axis=1)]
+            stris = triangles(skin)
             got = []
             for a in ANGLES:
                 pose(arm, case, a, side="R")

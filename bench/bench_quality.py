@@ -212,9 +212,9 @@ FEM_ANGLES = (30, 60, 90, 120)
 def fem_reference(name):
     """The cached FEM surfaces by angle, and their rest (the FEM's skin rings)."""
     path = ROOT / "bench" / "results" / "fem" / f"{name}.npz"
-    if not path.exists() or "penalty" not in np.load(path).files:  # none, or not this reference's
+    d = np.load(path) if path.exists() else None
+    if d is None or "penalty" not in d.files:  # none, or not this reference's
         return None, None
-    d = np.load(path)
     return {int(a): s for a, s in zip(d["angles"], d["surface"])}, d["rest"]
 
 
