@@ -211,6 +211,12 @@ def test_a_hinge_whose_crease_changes_form_keeps_its_hats():
     shapes = _hinge_shapes(rng, spread=0.3)
     assert cc.hinge_mode(HINGE, shapes, tolerance=0.01) is None
     assert cc.hinge_mode(HINGE, shapes, tolerance=10.0) is not None
+    # the same decision and weights for a limb at any scale (the tolerance scales with it)
+    mode, shape = cc.hinge_mode(HINGE, shapes, tolerance=10.0)
+    for k in (0.01, 100.0):
+        assert cc.hinge_mode(HINGE, shapes * k, tolerance=0.01 * k) is None
+        mk, sk = cc.hinge_mode(HINGE, shapes * k, tolerance=10.0 * k)
+        assert np.allclose(mk.values, mode.values, rtol=0, atol=1e-6) and np.allclose(sk, shape * k, rtol=1e-6, atol=0)
     assert cc.hinge_mode(cc.Basis(), np.ones((len(cc.Basis()), 4, 3)), tolerance=10.0) is None
     assert cc.hinge_mode(cc.Basis(math.radians(90), math.radians(30), 1, 0.0, math.radians(30), math.radians(30)),
                          np.ones((6, 4, 3)), tolerance=10.0) is None
