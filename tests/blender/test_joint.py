@@ -129,8 +129,8 @@ def test_bones_stay_inside(bent_limb, deg):
 
 def test_the_core_crossing_counter_agrees_with_blenders_bvh_tree():
     """tests/kit/contact.py counts crossing faces in numpy for the core's tests; on skins that
-    cross (the elliptic bench limb bent 90 degrees about a tilted axis) and ones that do not,
-    it counts what BVHTree.overlap counts."""
+    cross (the elliptic bench limb bent 90 degrees and twisted 60) and ones that do not (bent
+    about a tilted axis), it counts what BVHTree.overlap counts."""
     from odeskin.core import Evaluator, Rig
     from tests.kit import contact, limbs
 
@@ -147,6 +147,13 @@ def test_the_core_crossing_counter_agrees_with_blenders_bvh_tree():
     folded[child] = rings[child] @ R[:3, :3].T + R[:3, 3]
     skins = [folded, rings] + [ev.evaluate(limbs.bend_pose(m, h, [0.0, np.radians(d)], axis=(1.0, 0.6, 0.0)))
                                for d in (60, 90, 150)]
+    # bent 90 degrees and twisted 60 about the child's own axis (the bone's Y): its crease
+    # crosses a little
+    twisted = limbs.bend_pose(m, h, [0.0, np.radians(90.0)])
+    T = np.eye(4)
+    T[:3, :3] = [[0.5, 0.0, np.sqrt(0.75)], [0.0, 1.0, 0.0], [-np.sqrt(0.75), 0.0, 0.5]]
+    twisted[1] = twisted[1] @ T
+    skins.append(ev.evaluate(twisted))
     counts = []
     for X in skins:
         tris = contact.grid_triangles(X.shape[0], X.shape[1])
@@ -155,4 +162,4 @@ def test_the_core_crossing_counter_agrees_with_blenders_bvh_tree():
     # along a whole half-ring of coplanar-touching faces, crosses by both (the two differ on
     # faces that only touch there)
     assert all(a == b for a, b in counts[1:]), counts
-    assert min(counts[0]) > 100 and counts[1][0] == 0 and counts[3][0] > 0
+    assert min(counts[0]) > 100 and counts[1][0] == 0 and counts[-1][0] > 0

@@ -104,3 +104,43 @@ def test_a_twist_is_taken_the_short_way_round():
     a = ev.evaluate(pose_of(m, h, 40.0, 20.0, 270.0))
     b = ev.evaluate(pose_of(m, h, 40.0, 20.0, -90.0))
     assert np.abs(a - b).max() <= 1e-9 * ev.rig.size
+
+
+@settings(max_examples=40, deadline=None)
+@given(axis=st.floats(0.0, 180.0), bend=st.floats(0.0, 160.0), n_rings=st.integers(13, 40),
+       n_points=st.integers(12, 40), ellipse=st.sampled_from([1.0, 1.4, 1.8]),
+       phase=st.floats(0.0, 2 * np.pi), sub=st.sampled_from([1, 2, 4]))
+def test_a_joint_bent_any_way_does_not_cross_itself(axis, bend, n_rings, n_points, ellipse, phase, sub):
+    """Skin does not pass through itself, whatever the bend direction against the rings'
+    points: any axis in the plane normal to the bone, any bend to 160 degrees, any ring count,
+    points per ring and Resolution, round or elliptic, the rings' first point anywhere."""
+    ev = elbow(*make_limb(n_rings=n_rings, n_points=n_points, ellipse=ellipse, phase=phase), sub)
+    X = ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, bend, axis))
+    assert contact.grid_crossings(X) == 0
+
+
+@pytest.mark.parametrize("n_rings, n_points, sub", [(33, 32, 2), (17, 24, 4), (24, 20, 2)])
+@pytest.mark.parametrize("bend", [80.0, 90.0, 100.0])
+def test_an_elliptic_joint_bent_about_each_axis_does_not_cross_itself(n_rings, n_points, sub, bend):
+    """The elliptic limb (axes 1.8 : 1) bent about 12 axes 15 degrees apart: the crease's
+    skin, pressed flat on the wall, is a sheet whose rows and rings run slant to the bend, and
+    it does not fold over itself at any of them."""
+    ev = elbow(*make_limb(n_rings=n_rings, n_points=n_points, ellipse=1.8), sub)
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    assert [contact.grid_crossings(ev.evaluate(pose_of(m, h, bend, a))) for a in range(0, 180, 15)] == [0] * 12
+
+
+@pytest.mark.parametrize("ellipse", [1.0, 1.8])
+@pytest.mark.parametrize("axis", [0.0, 31.0, 60.0, 90.0])
+def test_the_skin_bends_smoothly_to_160_degrees_about_any_axis(ellipse, axis):
+    """Bent half a degree at a time from 0 to 160 degrees, in the plane of the rings' first
+    point or off it, no vertex jumps: in every 10-degree window the largest step is within 5
+    times the median one (a crease vertex sent across a bone moves by a good part of the
+    radius in one step)."""
+    ev = elbow(*make_limb(ellipse=ellipse))
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    X = np.stack([ev.evaluate(pose_of(m, h, b, axis)) for b in np.arange(0.0, 160.25, 0.5)])
+    steps = np.abs(np.diff(X, axis=0)).max(axis=(1, 2, 3))
+    for w in range(16):
+        s = steps[20 * w:20 * w + 20]
+        assert s.max() <= 5.0 * np.median(s), (10 * w, s.max() / np.median(s))

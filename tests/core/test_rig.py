@@ -613,9 +613,7 @@ def _bend_sweep(lo, hi, step):
     return max(moves), float(np.median(moves))
 
 
-@pytest.mark.parametrize("lo, hi", [(0, 65), (65, 125), pytest.param(125, 145, marks=pytest.mark.xfail(
-    strict=True, reason="from about 130 degrees a push off one bone of the joint can carry a crease vertex "
-                        "onto or across the other bone, and the next push sends it out on the wrong side"))])
+@pytest.mark.parametrize("lo, hi", [(0, 65), (65, 125), (125, 145), (145, 160)])
 def test_elbow_skin_moves_smoothly_as_the_joint_bends(lo, hi):
     """Bent a quarter of a degree at a time, no vertex of the skin jumps: the largest move
     from one step to the next stays within a few times the typical one (a vertex the contact

@@ -1,5 +1,5 @@
 """The Elbow's constants and its per-frame solve, the steps in order: the joints' patches,
-their twist, the pressure, the plane step, the bones' keep-out, the order."""
+their twist, the pressure, the plane step, the bones' keep-out, the order, the membrane."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,6 +7,7 @@ import numpy as np
 from .. import beam, transforms as tf
 from .common import _cm, _run, _segment_distance, _unit, _volume
 from .keepout import KeepOut
+from .membrane import Membrane
 from .order import ORDER_STEP, Order
 from .pressure import SECANT_COLUMNS, SECANT_ROWS, Pressure
 from .tangents import Tangents
@@ -14,7 +15,7 @@ from .twist import Twist
 from .wall import CONTACT_REACH, CREASE_GAP, WALL_WIDTH, Wall, _Side
 
 
-class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order):
+class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
     """Per-evaluator constants of the elbow formulation and its per-frame solve.
 
     Only the active rows (the joints' patches and the contact rows) are solved, pressed and
@@ -346,6 +347,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order):
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)
         self._order(XA, f)
+        self._slide(XA, f)
         oA = out[A]  # a coordinate at a time: twice as fast as one transposed copy
         for c in range(3):
             oA[:, :, c] = XA[c, :, :-1]

@@ -1,0 +1,85 @@
+"""Membrane: the skin pressed on the wall slides on it, in tension, and does not fold.
+
+Skin squeezed into a crease is held against the other side by the contact's normal force but
+is free to slide along it (the two sides are skin on skin: next to no friction).  A stretched
+membrane free to slide in a plane takes the equilibrium of its in-plane tension, each point
+at the mean of its neighbours: a discrete harmonic map, which from a disc onto a convex
+region is one to one (Tutte's embedding theorem), so the pressed sheet does not fold over
+itself wherever the bend's plane cuts the rings.  The step takes MEMBRANE_STEPS damped Jacobi
+steps (rate MEMBRANE_RATE) of that relaxation, in the wall's plane only (the distance from
+the wall, and so the wall and the order along its normal, stay), each vertex moved by its
+depth in the wall: 0 a wall width short of it and 1 at it, so skin out of contact does not
+move and the skin moves continuously with the pose.  Rows at the joint, drawn to the plane
+from both sides, take their depth from their distance to the plane.  The flesh between skin
+and bone holds the membrane off the bones: it does not slide within the bones' keep-out
+(keepout.py), and slides fully from twice as far, until the bones close past RELEASE_FROM.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .keepout import BONE_CLEARANCE
+
+MEMBRANE_STEPS = 8  # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's sheets)
+MEMBRANE_RATE = 0.5  # each step moves a vertex this share of the way to its neighbours' mean (damped: no checkerboard)
+# the membrane is held off the bones by their keep-out while the bones stand apart; from
+# RELEASE_FROM to RELEASE_TO degrees between the bones it is let go: there the bones' inner
+# sides meet near the wall (the bench limb's crease holds skin nearer them than the keep-out
+# from about 115 degrees), the skin cannot be both on the wall and clear of both bones, and
+# the pushes off one bone and then the other would send a crease vertex across the joint
+RELEASE_FROM, RELEASE_TO = 115.0, 125.0
+
+
+class Membrane:
+    """The Elbow's membrane step (a mixin of Elbow)."""
+
+    @staticmethod
+    def _slide(X, f):
+        """The pressed skin of each side of X (3, rows, M + 1), in place, relaxed in the wall's
+        plane towards the mean of its four neighbours along the lines and round the rings."""
+        for i, s in enumerate(f["sides"]):
+            if not f["touched"][i]:
+                continue  # out of contact: nothing pressed
+            whole = X[:, s.rows]
+            n, sc = f["n"][i], f["scale"][i]
+            a = s.width * sc
+            P = whole[:, :, :-1]  # the ring points, not the closing copy
+            dist = np.einsum("i,irm->rm", n, P) - n @ f["J"][i]
+            # depth in the wall: 0 a wall width short of it, 1 at it
+            h = np.minimum(np.maximum((s.sig * dist - s.wall[:, :-1] * sc) * (1.0 / a) + 1.0, 0.0), 1.0)
+            if s.two is not None:  # rows at the joint: by their distance to the plane
+                h[s.two] = np.maximum(1.0 - np.abs(dist[s.two]) * (1.0 / a), 0.0)
+            h[0] = h[-1] = 0.0  # the side's end rows have no neighbour beyond: they hold the sheet
+            h *= MEMBRANE_RATE * f["fade"][i]
+            act = np.flatnonzero(h.any(axis=1))
+            if not len(act):
+                continue
+            lo, hi = max(int(act[0]) - 1, 0), min(int(act[-1]) + 2, len(h))  # and their neighbours
+            Q, hq = P[:, lo:hi], h[lo:hi, None].transpose(1, 0, 2)
+            need = BONE_CLEARANCE * s.clearance * sc
+            ends = f["bones"][i]
+            da, db = ends[0, 1] - ends[0, 0], ends[1, 1] - ends[1, 0]
+            theta = np.degrees(np.arccos(np.clip(da @ db / np.sqrt((da @ da) * (db @ db)), -1, 1)))
+            release = min(max((theta - RELEASE_FROM) / (RELEASE_TO - RELEASE_FROM), 0.0), 1.0)
+            for _ in range(MEMBRANE_STEPS):
+                # held off the bones: no slide within the keep-out, all of it from twice as far
+                c = np.full(Q.shape[1:], 1.0)
+                for k in range(2):
+                    hb, ab = ends[k, 0], ends[k, 1] - ends[k, 0]
+                    q = Q - hb[:, None, None]
+                    u = np.clip(np.einsum("i,irm->rm", ab, q) / max(float(ab @ ab), 1e-300), 0.0, 1.0)
+                    e = q - ab[:, None, None] * u
+                    dk = np.sqrt(np.einsum("irm,irm->rm", e, e))
+                    np.minimum(c, dk * (1.0 / max(need[k], 1e-300)) - 1.0, out=c)
+                c = np.minimum(np.maximum(c, release), 1.0)
+                d = np.roll(Q, 1, axis=2)
+                d += np.roll(Q, -1, axis=2)
+                d[:, 1:-1] += Q[:, :-2] + Q[:, 2:]
+                d *= 0.25  # (the end rows, whose weight is 0, are not moved)
+                d -= Q
+                d -= n[:, None, None] * np.einsum("i,irm->rm", n, d)  # in the wall's plane
+                d *= hq * c
+                Q += d
+            whole[:, :, -1] = whole[:, :, 0]
+            if not isinstance(s.rows, slice):
+                X[:, s.rows] = whole
