@@ -350,6 +350,24 @@ def test_rings_from_a_non_manifold_limb_say_so(human):
     assert np.array_equal(_rest_coords(fin), before)
 
 
+def _flex(arm, parent, child, joint, degrees):
+    """Bend an elbow or a knee of the MakeHuman rig to `degrees` between its bones.  The elbow
+    bends forward about the cross product of its bones; the knee, nearly straight at rest (and
+    bent a few degrees out of the plane it bends in), backwards about the thigh crossed with
+    the body's front-to-back axis, by the turn that leaves it at the angle."""
+    from mathutils import Quaternion, Vector
+    bones = arm.data.bones
+    up = (bones[parent].tail_local - bones[parent].head_local).normalized()
+    fore = (bones[child].tail_local - bones[child].head_local).normalized()
+    axis = up.cross(fore).normalized() if joint == "elbow" else -up.cross(Vector((0.0, 1.0, 0.0))).normalized()
+    R = (arm.matrix_world.to_3x3() @ bones[child].matrix_local.to_3x3()).normalized()
+    pb = arm.pose.bones[child]
+    pb.rotation_mode = "QUATERNION"
+    pb.rotation_quaternion = Quaternion(
+        (R.inverted() @ axis).normalized(), np.radians(mh.turn_to_angle(up, fore, axis, degrees)))
+    bpy.context.view_layer.update()
+
+
 @pytest.mark.parametrize("joint", ["elbow", "knee"])
 def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, joint):
     """The MakeHuman body as the human sample drives it, the left elbow bent to 120 degrees
@@ -357,7 +375,6 @@ def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, j
     modifier alone, with the MakeHuman weights, crosses 44 and 28 pairs there), and the
     limb's bones keep at least half their rest distance from the surface."""
     from conftest import ROOT
-    from mathutils import Quaternion, Vector
 
     chain, parent, child, degrees = {"elbow": (mh.ARM, "upperarm02.L", "lowerarm01.L", 120.0),
                                      "knee": (mh.LEG, "upperleg02.L", "lowerleg01.L", 110.0)}[joint]
@@ -391,16 +408,7 @@ def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, j
                    for n in chain for s in np.linspace(0.0, 1.0, 21))
 
     rest = clearance(surface())
-    bones = arm.data.bones
-    up = (bones[parent].tail_local - bones[parent].head_local).normalized()
-    fore = (bones[child].tail_local - bones[child].head_local).normalized()
-    # the elbow bends forward about the cross product of its bones; the knee, nearly straight
-    # at rest (and bent a few degrees out of the plane it bends in), backwards about the thigh
-    # crossed with the body's front-to-back axis, by the turn that leaves it at the angle
-    axis = up.cross(fore).normalized() if joint == "elbow" else -up.cross(Vector((0.0, 1.0, 0.0))).normalized()
-    R = (arm.matrix_world.to_3x3() @ bones[child].matrix_local.to_3x3()).normalized()
-    arm.pose.bones[child].rotation_quaternion = Quaternion(
-        (R.inverted() @ axis).normalized(), np.radians(mh.turn_to_angle(up, fore, axis, degrees)))
+    _flex(arm, parent, child, joint, degrees)
     tree = surface()
     pu, pf = arm.pose.bones[parent], arm.pose.bones[child]
     assert abs(np.degrees((pu.tail - pu.head).angle(pf.tail - pf.head)) - degrees) < 0.5
@@ -409,12 +417,12 @@ def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, j
     assert clearance(tree) >= 0.5 * rest
 
 
-def test_the_sliced_arm_bent_90_to_142_degrees_keeps_its_crease_nearly_clear():
+def test_the_sliced_arm_bent_90_to_142_degrees_keeps_its_crease_clear():
     """The default Elbow on the MakeHuman arm as Rings from Mesh slices it (24 rings of 32
     points, resolution 3), the elbow bent from 90 to 142 degrees between its bones: the skin
-    squeezed against the crease's wall is kept in order along the wall too, so its lines do not
-    loop back over each other there.  At most 3 pairs of faces cross at any of these angles
-    (at 94-98 degrees, beside the crease; without the order along the wall, up to 22)."""
+    squeezed against the crease's wall is kept in order along the wall and slides on it as a
+    membrane, so its lines do not loop back over each other there: no two faces cross at any
+    of these angles (without the membrane, 3 pairs at 94-98 degrees, beside the crease)."""
     from odeskin.core import grid as skin_grid
     ev, elbow = mh.sliced_arm()
     loops, _, _ = skin_grid.topology(ev.n_rows, 32, False, False)
@@ -425,7 +433,51 @@ def test_the_sliced_arm_bent_90_to_142_degrees_keeps_its_crease_nearly_clear():
         X = ev.evaluate(elbow(deg)).reshape(-1, 3)
         tree = BVHTree.FromPolygons([tuple(p) for p in X], tris, all_triangles=True)
         worst = max(worst, sum(1 for i, j in tree.overlap(tree) if i < j and not set(tris[i]) & set(tris[j])))
-    assert worst <= 3
+    assert worst == 0
+
+
+@pytest.mark.parametrize("subdivisions", [2, 4])
+@pytest.mark.parametrize("joint", ["elbow", "knee"])
+def test_the_readmes_script_on_the_right_arm_and_leg_gives_skins_that_do_not_cross(addon, joint, subdivisions):
+    """The README's "Skin a character's arm" as a script, on limbs no sample was tuned on (the
+    MakeHuman body's right arm and right leg, with Rings from Mesh's own ring count), at
+    Resolution 2 and 4: bent to 90 and 120 degrees between the bones, no two faces of the
+    hidden skin cross, nor two of the body's faces that the chain moves."""
+    from conftest import ROOT
+
+    chain = [n.replace(".L", ".R") for n in (mh.ARM if joint == "elbow" else mh.LEG)]
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    scene = bpy.context.scene
+    arm, body = bpy.data.objects["HumanRig"], bpy.data.objects["Human"]
+    if arm.animation_data:
+        arm.animation_data.action = None
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "QUATERNION"
+        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+    assert bpy.ops.odeskin.rings_from_mesh(mesh="Human", armature="HumanRig", root_bone=chain[0],
+                                           tip_bone=chain[-1]) == {"FINISHED"}
+    assert bpy.ops.odeskin.bind(subdivisions=subdivisions) == {"FINISHED"}
+    skin = bpy.data.objects[scene.odeskin.curve.name + ".skin"]
+    assert bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh="Human") == {"FINISHED"}
+    tris = mh.load().triangles()
+    w = mh.load().chain_weight(chain)
+    faces = [tuple(t) for t in tris[(w[tris] > 0.05).any(axis=1)]]
+    skin_faces = [tuple(p.vertices) for p in skin.data.polygons]
+    skin_faces = [f for q in skin_faces for f in ((q[0], q[1], q[2]), (q[0], q[2], q[3]))]
+
+    def crossing(ob, tri):
+        scene.frame_set(1)
+        dg = bpy.context.evaluated_depsgraph_get()
+        me = ob.evaluated_get(dg).to_mesh()
+        co = np.empty(len(me.vertices) * 3)
+        me.vertices.foreach_get("co", co)
+        ob.evaluated_get(dg).to_mesh_clear()
+        tree = BVHTree.FromPolygons([tuple(v) for v in co.reshape(-1, 3)], tri, all_triangles=True)
+        return sum(1 for i, j in tree.overlap(tree) if i < j and not set(tri[i]) & set(tri[j]))
+
+    for degrees in (90.0, 120.0):
+        _flex(arm, chain[1], chain[2], joint, degrees)
+        assert (crossing(skin, skin_faces), crossing(body, faces)) == (0, 0), degrees
 
 
 def _drive_arm(ob, arm, scene, bend=None, crease_room=None):

@@ -54,19 +54,25 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   further from the plane than the rows beyond it, the rows at the joint between the two
   sides), and the skin at the wall in order along the plane too (nearer the joint across the
   bend as it comes nearer the joint along the limb): the inner side squeezed against the wall
-  otherwise folds over itself in the crease.
+  otherwise folds over itself in the crease.  Then the pressed skin slides on the wall as a membrane in
+  tension would (membrane.py): a few damped steps of its in-plane relaxation towards the
+  mean of its neighbours, a map that does not fold, held off the bones by their keep-out until
+  the bones close past 115 degrees, so the crease neither folds at a bend axis slant to the
+  rings nor snaps past 130 degrees.
 
 With a model that has a pose shape, the tangent lengthening, the pressure and the contact fade
 out as the joint's ratio goes from 0 to 1, so the rest, final and adjacent shapes come back exactly.
 
 The steps, each in its own module with its physical reason and its constants: tangents.py,
-twist.py, pressure.py, wall.py (the contact plane and its give), keepout.py, order.py; solve.py
+twist.py, pressure.py, wall.py (the contact plane and its give), keepout.py, order.py,
+membrane.py; solve.py
 puts them together.
 """
 from __future__ import annotations
 
 from .common import _cm, _run, _segment_distance, _unit, _volume
 from .keepout import BONE_CLEARANCE, KEEP_OUT_PASSES
+from .membrane import MEMBRANE_RATE, MEMBRANE_STEPS, RELEASE_FROM, RELEASE_TO
 from .order import ORDER_STEP
 from .pressure import ACROSS_ONSET, PRESSURE_ACROSS, SECANT_COLUMNS, SECANT_ROWS, SLOPE_RANGE
 from .solve import Elbow
@@ -75,6 +81,6 @@ from .twist import TWIST_ONSET
 from .wall import CONTACT_REACH, CREASE_GAP, GIVE_ONSET, RESTORE_CLEAR, WALL_WIDTH, _Side
 
 __all__ = ["Elbow", "ACROSS_ONSET", "BONE_CLEARANCE", "CONTACT_REACH", "CREASE_GAP", "GIVE_ONSET",
-           "KEEP_OUT_PASSES", "MAX_TANGENT_SCALE", "ORDER_STEP", "PRESSURE_ACROSS", "RESTORE_CLEAR",
+           "KEEP_OUT_PASSES", "MAX_TANGENT_SCALE", "MEMBRANE_RATE", "MEMBRANE_STEPS", "ORDER_STEP", "PRESSURE_ACROSS", "RELEASE_FROM", "RELEASE_TO", "RESTORE_CLEAR",
            "SECANT_COLUMNS", "SECANT_ROWS", "SLOPE_RANGE", "TWIST_ONSET", "WALL_WIDTH",
            "_Side", "_cm", "_run", "_segment_distance", "_unit", "_volume"]

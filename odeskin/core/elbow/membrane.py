@@ -10,7 +10,9 @@ steps (rate MEMBRANE_RATE) of that relaxation, in the wall's plane only (the dis
 the wall, and so the wall and the order along its normal, stay), each vertex moved by its
 depth in the wall: 0 a wall width short of it and 1 at it, so skin out of contact does not
 move and the skin moves continuously with the pose.  Rows at the joint, drawn to the plane
-from both sides, take their depth from their distance to the plane.  The flesh between skin
+from both sides, slide as far as the less pressed of their neighbours.  Each neighbour weighs the
+same (Tutte's own weights: any positive weights give a map that does not fold; weights by the
+rest spacings let a fine Resolution's close rows overtake each other on the wall).  The flesh between skin
 and bone holds the membrane off the bones: it does not slide within the bones' keep-out
 (keepout.py), and slides fully from twice as far, until the bones close past RELEASE_FROM.
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from .keepout import BONE_CLEARANCE
+from .wall import RESTORE_CLEAR
 
 MEMBRANE_STEPS = 8  # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's sheets)
 MEMBRANE_RATE = 0.5  # each step moves a vertex this share of the way to its neighbours' mean (damped: no checkerboard)
@@ -36,7 +39,9 @@ class Membrane:
     @staticmethod
     def _slide(X, f):
         """The pressed skin of each side of X (3, rows, M + 1), in place, relaxed in the wall's
-        plane towards the mean of its four neighbours along the lines and round the rings."""
+        plane towards the mean of its four neighbours along the lines and round the rings.
+        Returns where the skin is clear of the walls (rows, M + 1), 0 to 1, if any slid, else None."""
+        free = None
         for i, s in enumerate(f["sides"]):
             if not f["touched"][i]:
                 continue  # out of contact: nothing pressed
@@ -47,13 +52,25 @@ class Membrane:
             dist = np.einsum("i,irm->rm", n, P) - n @ f["J"][i]
             # depth in the wall: 0 a wall width short of it, 1 at it
             h = np.minimum(np.maximum((s.sig * dist - s.wall[:, :-1] * sc) * (1.0 / a) + 1.0, 0.0), 1.0)
-            if s.two is not None:  # rows at the joint: by their distance to the plane
-                h[s.two] = np.maximum(1.0 - np.abs(dist[s.two]) * (1.0 / a), 0.0)
+            if s.two is not None:
+                # rows at the joint, drawn to the plane from both sides, lie between the two
+                # sides' pressed sheets: they slide as far as the less pressed of their neighbours
+                # (on their own they would overtake the rows stacked beside them on the wall)
+                tw = s.two.nonzero()[0]
+                tw = tw[(tw > 0) & (tw < len(h) - 1)]
+                h[tw] = np.minimum(h[tw - 1], h[tw + 1])
             h[0] = h[-1] = 0.0  # the side's end rows have no neighbour beyond: they hold the sheet
-            h *= MEMBRANE_RATE * f["fade"][i]
             act = np.flatnonzero(h.any(axis=1))
             if not len(act):
                 continue
+            if free is None:
+                free = np.ones(X.shape[1:])
+            # where the flesh the slide draws in may bulge: as the wall's give, the skin
+            # RESTORE_CLEAR to twice that wall widths and more clear of the wall
+            t = (s.sig * dist - s.wall[:, :-1] * sc) * (1.0 / a)
+            at = np.arange(X.shape[1])[s.rows]
+            free[at, :-1] = np.minimum(free[at, :-1], np.minimum(np.maximum(-t * (1.0 / RESTORE_CLEAR) - 1.0, 0.0), 1.0))
+            h *= MEMBRANE_RATE * f["fade"][i]
             lo, hi = max(int(act[0]) - 1, 0), min(int(act[-1]) + 2, len(h))  # and their neighbours
             Q, hq = P[:, lo:hi], h[lo:hi, None].transpose(1, 0, 2)
             need = BONE_CLEARANCE * s.clearance * sc
@@ -83,3 +100,6 @@ class Membrane:
             whole[:, :, -1] = whole[:, :, 0]
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = whole
+        if free is not None:
+            free[:, -1] = free[:, 0]
+        return free
