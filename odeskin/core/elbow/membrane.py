@@ -10,11 +10,14 @@ steps (rate MEMBRANE_RATE) of that relaxation, in the wall's plane only (the dis
 the wall, and so the wall and the order along its normal, stay), each vertex moved by its
 depth in the wall: 0 a wall width short of it and 1 at it, so skin out of contact does not
 move and the skin moves continuously with the pose.  Rows at the joint, drawn to the plane
-from both sides, slide as far as the less pressed of their neighbours.  Each neighbour weighs the
-same (Tutte's own weights: any positive weights give a map that does not fold; weights by the
-rest spacings let a fine Resolution's close rows overtake each other on the wall).  The flesh between skin
-and bone holds the membrane off the bones: it does not slide within the bones' keep-out
-(keepout.py), and slides fully from twice as far, until the bones close past RELEASE_FROM.
+from both sides, slide as far as the less pressed of their neighbours.  Each neighbour
+weighs the same (Tutte's own weights: any positive weights give a map that does not fold;
+weights by the rest spacings let a fine Resolution's close rows overtake each other on the
+wall).  The flesh between skin and bone holds the membrane off the bones: it does not slide
+within the bones' keep-out (keepout.py), and slides fully from twice as far, until the bones
+close past RELEASE_FROM.  The slide draws flesh in towards the joint; that volume bulges back
+where the skin is clear of the wall (solve.py), as the wall's give does (wall.py), so the
+joint keeps the volume its pressure found.
 """
 from __future__ import annotations
 

@@ -347,7 +347,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)
         self._order(XA, f)
-        before = [_volume(XA[:, sl], J[i]) for i, sl in enumerate(d["segs"])]
+        before = [_volume(XA[:, sl], J[i]) for i, sl in enumerate(d["segs"])] if any(f["touched"]) else None
         free = self._slide(XA, f)
         if free is not None:  # the flesh the slide draws in bulges where the skin is free
             for i, sl in enumerate(d["segs"]):
