@@ -25,9 +25,9 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   round its outside, and the physical reference's joint widens far less on its sides than a
   uniform pressure makes it (the horse rear leg's hock at 90 degrees: 16 % wider than at rest,
   where a uniform pressure made it 54 % and this weight makes it 33 %).
-* Contact.  Near a joint (within 6 joint radii, or, for skin that stands further from its
-  bone, within 6 times its own distance from the bone's line: all the skin that meets the
-  other side of a joint bent up to 160 degrees), skin of the parent side may
+* Contact.  Near a joint (within 5 joint radii, or, for skin that stands further from its
+  bone, within 5 times its own distance from the bone's line: the skin that meets the other
+  side of a joint bent up to 157 degrees), skin of the parent side may
   not cross the plane that bisects the bent joint, nor skin of the child side (the crease on
   the inside of a bend), and no skin comes nearer a bone of the joint than half that bone's
   rest clearance.  The plane is a soft wall, half a row spacing wide (or the crease room, the

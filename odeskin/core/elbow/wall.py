@@ -25,9 +25,10 @@ from .pressure import SECANT_COLUMNS, SECANT_ROWS, _spread
 
 # contact acts on skin within this many joint radii of the joint (see above): a point h from
 # its bone's line and d along it from the joint reaches the bisecting plane once
-# d < h tan(beta / 2), so skin out to tan(80 degrees) = 5.67 radii meets the other side when
-# the joint bends 160 degrees (5 radii covered bends to 157 degrees only)
-CONTACT_REACH = 6.0
+# d < h tan(beta / 2), so 5 radii hold the skin that meets the other side of a joint bent up
+# to 2 atan(5) = 157 degrees (further, the neighbouring joints' patches would be reached: on
+# the horse rear leg a straight joint's side then reached into the hock's crease)
+CONTACT_REACH = 5.0
 WALL_WIDTH = 0.5  # the soft wall's width, in row spacings
 CREASE_GAP = 0.2  # the gap each side of a crease keeps short of the plane, in row spacings
 GIVE_ONSET = 0.1  # the give acts on rings the wall moves by more than this many wall widths
