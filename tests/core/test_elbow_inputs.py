@@ -146,3 +146,32 @@ def test_the_skin_bends_smoothly_to_160_degrees_about_any_axis(ellipse, axis):
     for w in range(16):
         s = steps[20 * w:20 * w + 20]
         assert s.max() <= 5.0 * np.median(s), (10 * w, s.max() / np.median(s))
+
+
+def test_a_limb_of_three_bones_bent_at_its_second_joint_does_not_cross_itself():
+    """A chain of three bones, straight at its first joint and bent 90 degrees at its second
+    about each of 12 axes: the second joint's crease does not fold (the straight joint's
+    contact, untouched, leaves the next joint's to do its work)."""
+    rings, h, t, m = limbs.tube([1.0, 1.0, 1.0], n_rings=49, n_points=32, radius=0.15, bulge=0.3)
+    rings = rings.copy()
+    rings[..., 0] *= np.sqrt(1.8)
+    rings[..., 1] /= np.sqrt(1.8)
+    ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
+    for axis in np.radians(np.arange(0, 180, 15)):
+        pose = limbs.bend_pose(m, h, [0.0, 0.0, np.radians(90.0)], axis=(np.cos(axis), np.sin(axis), 0.0))
+        assert contact.grid_crossings(ev.evaluate(pose)) == 0, np.degrees(axis)
+
+
+@pytest.mark.parametrize("scale", [0.25, 4.0])
+def test_a_scaled_armature_scales_a_pressed_crease(scale):
+    """Every bone scaled by the same similarity (an armature object scaled in the scene): the
+    skin of a joint pressed into its crease, bent 120 degrees about a slant axis, is the
+    unscaled skin moved by that similarity."""
+    ev = elbow(*make_limb(ellipse=1.8))
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    G = np.eye(4)
+    G[:3, :3] = tf.exp_rotation(np.array([0.3, -0.2, 0.5])) * scale
+    G[:3, 3] = (0.4, -1.0, 2.0)
+    pose = pose_of(m, h, 120.0, 31.0)
+    a, b = ev.evaluate(pose), ev.evaluate(G @ pose)
+    assert np.abs(tf.apply(G, a) - b).max() <= 1e-9 * ev.rig.size * max(scale, 1.0)
