@@ -42,6 +42,25 @@ def main():
         print(f"| {'round' if ell == 1.0 else 'elliptic'} | {nr} x {npt} | {sub} | " + " | ".join(cells) + " |",
               flush=True)
 
+    print("\n### Bent half a degree at a time from 0 to 160 degrees: the largest step of any vertex over the "
+          "median step, in each 10-degree window (the worst window named), and the smallest ring area over "
+          "rest at 150 degrees\n")
+    print("| section | bend axis | worst window | its largest / median step | every window's ratio, 0-160 | "
+          "smallest ring area at 150 deg |")
+    print("|---|---|---|---|---|---|")
+    for ell in (1.0, 1.8):
+        ev = elbow(*make_limb(ellipse=ell))
+        m, h = ev.rig.rest_pose, ev.rig.heads
+        A0 = metrics.ring_areas(ev.evaluate(m))
+        for axis in (0.0, 31.0, 60.0, 90.0):
+            X = np.stack([ev.evaluate(pose_of(m, h, b, axis)) for b in np.arange(0.0, 160.25, 0.5)])
+            steps = np.abs(np.diff(X, axis=0)).max(axis=(1, 2, 3))
+            ratio = [float(steps[20 * w:20 * w + 20].max() / np.median(steps[20 * w:20 * w + 20])) for w in range(16)]
+            w = int(np.argmax(ratio))
+            area = (metrics.ring_areas(ev.evaluate(pose_of(m, h, 150.0, axis))) / A0).min()
+            print(f"| {'round' if ell == 1.0 else 'elliptic'} | {axis:g} deg | {10 * w}-{10 * w + 10} deg | "
+                  f"{ratio[w]:.1f} | " + " ".join(f"{r:.1f}" for r in ratio) + f" | {area:.2f} |", flush=True)
+
     print("\n### Twist of the child about its own axis: smallest ring area over rest / crossing pairs\n")
     twists = (45, 90, 135, 170, 180, 190, 270, 359)
     ev = elbow(*make_limb())
