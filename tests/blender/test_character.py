@@ -350,6 +350,26 @@ def test_rings_from_a_non_manifold_limb_say_so(human):
     assert np.array_equal(_rest_coords(fin), before)
 
 
+def _human_at_rest():
+    """The human sample opened, its animation off and every bone at rest: (scene, body, rig)."""
+    from conftest import ROOT
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    arm = bpy.data.objects["HumanRig"]
+    if arm.animation_data:
+        arm.animation_data.action = None
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "QUATERNION"
+        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+    return bpy.context.scene, bpy.data.objects["Human"], arm
+
+
+def _limb_faces(chain):
+    """The body's triangles that the chain's weights move (any corner above 0.05)."""
+    tris = mh.load().triangles()
+    w = mh.load().chain_weight(chain)
+    return [tuple(t) for t in tris[(w[tris] > 0.05).any(axis=1)]]
+
+
 def _flex(arm, parent, child, joint, degrees):
     """Bend an elbow or a knee of the MakeHuman rig to `degrees` between its bones.  The elbow
     bends forward about the cross product of its bones; the knee, nearly straight at rest (and
@@ -374,32 +394,15 @@ def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, j
     from straight or the left knee to 110: no two faces of the limb cross (the Armature
     modifier alone, with the MakeHuman weights, crosses 44 and 28 pairs there), and the
     limb's bones keep at least half their rest distance from the surface."""
-    from conftest import ROOT
-
     chain, parent, child, degrees = {"elbow": (mh.ARM, "upperarm02.L", "lowerarm01.L", 120.0),
                                      "knee": (mh.LEG, "upperleg02.L", "lowerleg01.L", 110.0)}[joint]
-    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
-    scene = bpy.context.scene
-    body, arm = bpy.data.objects["Human"], bpy.data.objects["HumanRig"]
-    if arm.animation_data:
-        arm.animation_data.action = None
-    for pb in arm.pose.bones:
-        pb.rotation_mode = "QUATERNION"
-        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
-    tris = mh.load().triangles()
-    w = mh.load().chain_weight(chain)
-    faces = [tuple(t) for t in tris[(w[tris] > 0.05).any(axis=1)]]
+    scene, body, arm = _human_at_rest()
+    faces = _limb_faces(chain)
 
     def surface():
         bpy.context.view_layer.update()
         scene.frame_set(1)
-        dg = bpy.context.evaluated_depsgraph_get()
-        me = body.evaluated_get(dg).to_mesh()
-        co = np.empty(len(me.vertices) * 3)
-        me.vertices.foreach_get("co", co)
-        body.evaluated_get(dg).to_mesh_clear()
-        mw = np.array(body.matrix_world)
-        V = co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
+        V = _world(body, _evaluated(body))
         return BVHTree.FromPolygons([tuple(v) for v in V], faces, all_triangles=True)
 
     def clearance(tree):
@@ -443,36 +446,20 @@ def test_the_readmes_script_on_the_right_arm_and_leg_gives_skins_that_do_not_cro
     MakeHuman body's right arm and right leg, with Rings from Mesh's own ring count), at
     Resolution 2 and 4: bent to 90 and 120 degrees between the bones, no two faces of the
     hidden skin cross, nor two of the body's faces that the chain moves."""
-    from conftest import ROOT
-
     chain = [n.replace(".L", ".R") for n in (mh.ARM if joint == "elbow" else mh.LEG)]
-    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
-    scene = bpy.context.scene
-    arm, body = bpy.data.objects["HumanRig"], bpy.data.objects["Human"]
-    if arm.animation_data:
-        arm.animation_data.action = None
-    for pb in arm.pose.bones:
-        pb.rotation_mode = "QUATERNION"
-        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+    scene, body, arm = _human_at_rest()
     assert bpy.ops.odeskin.rings_from_mesh(mesh="Human", armature="HumanRig", root_bone=chain[0],
                                            tip_bone=chain[-1]) == {"FINISHED"}
     assert bpy.ops.odeskin.bind(subdivisions=subdivisions) == {"FINISHED"}
     skin = bpy.data.objects[scene.odeskin.curve.name + ".skin"]
     assert bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh="Human") == {"FINISHED"}
-    tris = mh.load().triangles()
-    w = mh.load().chain_weight(chain)
-    faces = [tuple(t) for t in tris[(w[tris] > 0.05).any(axis=1)]]
+    faces = _limb_faces(chain)
     skin_faces = [tuple(p.vertices) for p in skin.data.polygons]
     skin_faces = [f for q in skin_faces for f in ((q[0], q[1], q[2]), (q[0], q[2], q[3]))]
 
     def crossing(ob, tri):
         scene.frame_set(1)
-        dg = bpy.context.evaluated_depsgraph_get()
-        me = ob.evaluated_get(dg).to_mesh()
-        co = np.empty(len(me.vertices) * 3)
-        me.vertices.foreach_get("co", co)
-        ob.evaluated_get(dg).to_mesh_clear()
-        tree = BVHTree.FromPolygons([tuple(v) for v in co.reshape(-1, 3)], tri, all_triangles=True)
+        tree = BVHTree.FromPolygons([tuple(v) for v in _evaluated(ob)], tri, all_triangles=True)
         return sum(1 for i, j in tree.overlap(tree) if i < j and not set(tri[i]) & set(tri[j]))
 
     for degrees in (90.0, 120.0):

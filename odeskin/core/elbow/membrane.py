@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .common import _segment_distance, _volume
 from .keepout import BONE_CLEARANCE
 from .wall import RESTORE_CLEAR
 
@@ -38,6 +39,27 @@ RELEASE_FROM, RELEASE_TO = 115.0, 125.0
 
 class Membrane:
     """The Elbow's membrane step (a mixin of Elbow)."""
+
+    def _membrane(self, X, f, segs, J):
+        """The membrane step on X (3, rows, M + 1), in place: the slide, then the volume it
+        drew in from each joint's segment (segs, J: the joints' rows and points) given back
+        as an offset outward from each ring's centre where the skin is clear of the walls,
+        scaled to the volume lost."""
+        if not any(f["touched"]):
+            return
+        before = [_volume(X[:, sl], J[i]) for i, sl in enumerate(segs)]
+        free = self._slide(X, f)
+        if free is None:
+            return
+        for i, sl in enumerate(segs):
+            after = _volume(X[:, sl], J[i])
+            if after >= before[i]:
+                continue
+            Y = X[:, sl]
+            R = (Y - Y[:, :, :-1].mean(axis=2, keepdims=True)) * free[sl]
+            rate = (_volume(Y + 1e-3 * R, J[i]) - after) * 1e3  # the volume's rate along R
+            if rate > 1e-12 * abs(before[i]):
+                X[:, sl] += R * ((before[i] - after) / rate)
 
     @staticmethod
     def _slide(X, f):
@@ -83,13 +105,10 @@ class Membrane:
             release = min(max((theta - RELEASE_FROM) / (RELEASE_TO - RELEASE_FROM), 0.0), 1.0)
             for _ in range(MEMBRANE_STEPS):
                 # held off the bones: no slide within the keep-out, all of it from twice as far
+                Qp = np.moveaxis(Q, 0, -1)
                 c = np.full(Q.shape[1:], 1.0)
                 for k in range(2):
-                    hb, ab = ends[k, 0], ends[k, 1] - ends[k, 0]
-                    q = Q - hb[:, None, None]
-                    u = np.clip(np.einsum("i,irm->rm", ab, q) / max(float(ab @ ab), 1e-300), 0.0, 1.0)
-                    e = q - ab[:, None, None] * u
-                    dk = np.sqrt(np.einsum("irm,irm->rm", e, e))
+                    dk = _segment_distance(Qp, ends[k, 0], ends[k, 1])[0]
                     np.minimum(c, dk * (1.0 / max(need[k], 1e-300)) - 1.0, out=c)
                 c = np.minimum(np.maximum(c, release), 1.0)
                 d = np.roll(Q, 1, axis=2)

@@ -347,18 +347,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)
         self._order(XA, f)
-        before = [_volume(XA[:, sl], J[i]) for i, sl in enumerate(d["segs"])] if any(f["touched"]) else None
-        free = self._slide(XA, f)
-        if free is not None:  # the flesh the slide draws in bulges where the skin is free
-            for i, sl in enumerate(d["segs"]):
-                after = _volume(XA[:, sl], J[i])
-                if after >= before[i]:
-                    continue
-                Y = XA[:, sl]
-                R = (Y - Y[:, :, :-1].mean(axis=2, keepdims=True)) * free[sl]  # outward from each ring's centre
-                dV = (_volume(Y + 1e-3 * R, J[i]) - after) * 1e3  # the volume's rate along R
-                if dV > 1e-12 * abs(before[i]):
-                    XA[:, sl] += R * ((before[i] - after) / dV)
+        self._membrane(XA, f, d["segs"], J)
         oA = out[A]  # a coordinate at a time: twice as fast as one transposed copy
         for c in range(3):
             oA[:, :, c] = XA[c, :, :-1]
