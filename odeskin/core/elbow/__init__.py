@@ -27,9 +27,9 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   where a uniform pressure made it 54 % and this weight makes it 33 %).
 * Contact.  Near a joint (within 5 joint radii, or, for skin that stands further from its
   bone, within 5 times its own distance from the bone's line: the skin that meets the other
-  side of a joint bent up to 157 degrees), skin of the parent side may
-  not cross the plane that bisects the bent joint, nor skin of the child side (the crease on
-  the inside of a bend), and no skin comes nearer a bone of the joint than half that bone's
+  side of a joint bent up to 157 degrees), skin of the parent side may not cross the plane
+  that bisects the bent joint, nor skin of the child side (the crease on the inside of a
+  bend), and no skin comes nearer a bone of the joint than half that bone's
   rest clearance.  The plane is a soft wall, half a row spacing wide (or the crease room, the
   edge length of a coarser mesh the skin drives, where that is wider): along its normal, each
   side is mapped by a strictly increasing
@@ -55,19 +55,19 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   further from the plane than the rows beyond it, the rows at the joint between the two
   sides), and the skin at the wall in order along the plane too (nearer the joint across the
   bend as it comes nearer the joint along the limb): the inner side squeezed against the wall
-  otherwise folds over itself in the crease.  Then the pressed skin slides on the wall as a membrane in
-  tension would (membrane.py): a few damped steps of its in-plane relaxation towards the
-  mean of its neighbours, a map that does not fold, held off the bones by their keep-out until
-  the bones close past 115 degrees, so the crease neither folds at a bend axis slant to the
-  rings nor snaps past 130 degrees.
+  otherwise folds over itself in the crease.  Then the pressed skin slides on the wall as a
+  membrane in tension would (membrane.py): a few damped steps of its in-plane relaxation
+  towards the mean of its neighbours, a map that does not fold, held off the bones by their
+  keep-out until the bones close past 115 degrees, so the crease neither folds at a bend axis
+  slant to the rings nor snaps past 130 degrees; the volume the slide draws in bulges back
+  where the skin is clear of the wall.
 
 With a model that has a pose shape, the tangent lengthening, the pressure and the contact fade
 out as the joint's ratio goes from 0 to 1, so the rest, final and adjacent shapes come back exactly.
 
 The steps, each in its own module with its physical reason and its constants: tangents.py,
 twist.py, pressure.py, wall.py (the contact plane and its give), keepout.py, order.py,
-membrane.py; solve.py
-puts them together.
+membrane.py; solve.py puts them together.
 """
 from __future__ import annotations
 
@@ -82,6 +82,7 @@ from .twist import TWIST_ONSET
 from .wall import CONTACT_REACH, CREASE_GAP, GIVE_ONSET, RESTORE_CLEAR, WALL_WIDTH, _Side
 
 __all__ = ["Elbow", "ACROSS_ONSET", "BONE_CLEARANCE", "CONTACT_REACH", "CREASE_GAP", "GIVE_ONSET",
-           "KEEP_OUT_PASSES", "MAX_TANGENT_SCALE", "MEMBRANE_RATE", "MEMBRANE_STEPS", "ORDER_STEP", "PRESSURE_ACROSS", "RELEASE_FROM", "RELEASE_TO", "RESTORE_CLEAR",
+           "KEEP_OUT_PASSES", "MAX_TANGENT_SCALE", "MEMBRANE_RATE", "MEMBRANE_STEPS", "ORDER_STEP",
+           "PRESSURE_ACROSS", "RELEASE_FROM", "RELEASE_TO", "RESTORE_CLEAR",
            "SECANT_COLUMNS", "SECANT_ROWS", "SLOPE_RANGE", "TWIST_ONSET", "WALL_WIDTH",
            "_Side", "_cm", "_run", "_segment_distance", "_unit", "_volume"]

@@ -27,8 +27,12 @@ from .common import _segment_distance, _volume
 from .keepout import BONE_CLEARANCE
 from .wall import RESTORE_CLEAR
 
-MEMBRANE_STEPS = 8  # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's sheets)
-MEMBRANE_RATE = 0.5  # each step moves a vertex this share of the way to its neighbours' mean (damped: no checkerboard)
+# damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's
+# sheets bent about slant axes; 8 leave room)
+MEMBRANE_STEPS = 8
+# each step moves a vertex this share of the way to its neighbours' mean (damped: a full step
+# would flip a checkerboard pattern back and forth)
+MEMBRANE_RATE = 0.5
 # the membrane is held off the bones by their keep-out while the bones stand apart; from
 # RELEASE_FROM to RELEASE_TO degrees between the bones it is let go: there the bones' inner
 # sides meet near the wall (the bench limb's crease holds skin nearer them than the keep-out
@@ -94,7 +98,8 @@ class Membrane:
             # RESTORE_CLEAR to twice that wall widths and more clear of the wall
             t = (s.sig * dist - s.wall[:, :-1] * sc) * (1.0 / a)
             at = np.arange(X.shape[1])[s.rows]
-            free[at, :-1] = np.minimum(free[at, :-1], np.minimum(np.maximum(-t * (1.0 / RESTORE_CLEAR) - 1.0, 0.0), 1.0))
+            clear = np.minimum(np.maximum(-t * (1.0 / RESTORE_CLEAR) - 1.0, 0.0), 1.0)
+            free[at, :-1] = np.minimum(free[at, :-1], clear)
             h *= MEMBRANE_RATE * f["fade"][i]
             lo, hi = max(int(act[0]) - 1, 0), min(int(act[-1]) + 2, len(h))  # and their neighbours
             Q, hq = P[:, lo:hi], h[lo:hi, None].transpose(1, 0, 2)
