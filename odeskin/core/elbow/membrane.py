@@ -108,22 +108,32 @@ class Membrane:
             da, db = ends[0, 1] - ends[0, 0], ends[1, 1] - ends[1, 0]
             theta = np.degrees(np.arccos(np.clip(da @ db / np.sqrt((da @ da) * (db @ db)), -1, 1)))
             release = min(max((theta - RELEASE_FROM) / (RELEASE_TO - RELEASE_FROM), 0.0), 1.0)
+            # held off the bones: no slide within the keep-out, all of it from twice as far
+            # (by where the skin stands before the slide, which moves it by a fraction of that)
+            Qp = np.moveaxis(Q, 0, -1)
+            c = np.full(Q.shape[1:], 1.0)
+            for k in range(2):
+                dk = _segment_distance(Qp, ends[k, 0], ends[k, 1])[0]
+                np.minimum(c, dk * (1.0 / max(need[k], 1e-300)) - 1.0, out=c)
+            hq = hq * np.minimum(np.maximum(c, release), 1.0)
+            # in the wall's plane: two unit directions across n, the points' coordinates along
+            # them, each ring padded with its neighbours across the seam
+            e1 = np.cross(n, np.eye(3)[int(np.argmin(np.abs(n)))])
+            e1 /= np.sqrt(e1 @ e1)
+            E = np.array((e1, np.cross(n, e1)))
+            B = np.empty((2, Q.shape[1], Q.shape[2] + 2))
+            Z = B[:, :, 1:-1]
+            Z[...] = np.einsum("ji,irm->jrm", E, Q)
+            Z0 = Z.copy()
             for _ in range(MEMBRANE_STEPS):
-                # held off the bones: no slide within the keep-out, all of it from twice as far
-                Qp = np.moveaxis(Q, 0, -1)
-                c = np.full(Q.shape[1:], 1.0)
-                for k in range(2):
-                    dk = _segment_distance(Qp, ends[k, 0], ends[k, 1])[0]
-                    np.minimum(c, dk * (1.0 / max(need[k], 1e-300)) - 1.0, out=c)
-                c = np.minimum(np.maximum(c, release), 1.0)
-                d = np.roll(Q, 1, axis=2)
-                d += np.roll(Q, -1, axis=2)
-                d[:, 1:-1] += Q[:, :-2] + Q[:, 2:]
+                B[:, :, 0], B[:, :, -1] = Z[:, :, -1], Z[:, :, 0]
+                d = B[:, :, :-2] + B[:, :, 2:]
+                d[:, 1:-1] += Z[:, :-2] + Z[:, 2:]
                 d *= 0.25  # (the end rows, whose weight is 0, are not moved)
-                d -= Q
-                d -= n[:, None, None] * np.einsum("i,irm->rm", n, d)  # in the wall's plane
-                d *= hq * c
-                Q += d
+                d -= Z
+                d *= hq
+                Z += d
+            Q += np.einsum("ji,jrm->irm", E, Z - Z0)
             whole[:, :, -1] = whole[:, :, 0]
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = whole
