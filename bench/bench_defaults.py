@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from common import ROOT, bpy, enable_addon, markdown, run_main, world_vertices
+from common import bpy, markdown, run_main, world_vertices
 from bench_character import crossings, pose
-from bench_compiled import triangles
+from bench_compiled import open_sample, triangles
 
 from tests.kit import makehuman as mh
 
@@ -28,9 +28,7 @@ def main():
     rows = []
     for label, root, tip, case in LIMBS:
         for res in RESOLUTIONS:
-            bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
-            enable_addon()
-            scene = bpy.context.scene
+            scene, body, _ = open_sample()
             arm = bpy.data.objects["HumanRig"]
             if arm.animation_data:
                 arm.animation_data.action = None
@@ -40,7 +38,6 @@ def main():
             assert bpy.ops.odeskin.bind(subdivisions=res) == {"FINISHED"}
             skin = bpy.data.objects[scene.odeskin.curve.name + ".skin"]
             assert bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh="Human") == {"FINISHED"}
-            body = bpy.data.objects["Human"]
             from odeskin import live
             K, M = live.evaluator(skin).rig.rest_rings.shape[:2]
             chain = [root, root.replace("01", "02"), tip.replace("02", "01"), tip]

@@ -79,8 +79,9 @@ class Membrane:
             a = s.width * sc
             P = whole[:, :, :-1]  # the ring points, not the closing copy
             dist = np.einsum("i,irm->rm", n, P) - n @ f["J"][i]
+            t = (s.sig * dist - s.wall[:, :-1] * sc) * (1.0 / a)  # how far past its wall, in wall widths
             # depth in the wall: 0 a wall width short of it, 1 at it
-            h = np.minimum(np.maximum((s.sig * dist - s.wall[:, :-1] * sc) * (1.0 / a) + 1.0, 0.0), 1.0)
+            h = np.minimum(np.maximum(t + 1.0, 0.0), 1.0)
             if s.two is not None:
                 # rows at the joint, drawn to the plane from both sides, lie between the two
                 # sides' pressed sheets: they slide as far as the less pressed of their neighbours
@@ -96,7 +97,6 @@ class Membrane:
                 free = np.ones(X.shape[1:])
             # where the flesh the slide draws in may bulge: as the wall's give, the skin
             # RESTORE_CLEAR to twice that wall widths and more clear of the wall
-            t = (s.sig * dist - s.wall[:, :-1] * sc) * (1.0 / a)
             at = np.arange(X.shape[1])[s.rows]
             clear = np.minimum(np.maximum(-t * (1.0 / RESTORE_CLEAR) - 1.0, 0.0), 1.0)
             free[at, :-1] = np.minimum(free[at, :-1], clear)
