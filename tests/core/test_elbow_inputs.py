@@ -175,3 +175,41 @@ def test_a_scaled_armature_scales_a_pressed_crease(scale):
     pose = pose_of(m, h, 120.0, 31.0)
     a, b = ev.evaluate(pose), ev.evaluate(G @ pose)
     assert np.abs(tf.apply(G, a) - b).max() <= 1e-9 * ev.rig.size * max(scale, 1.0)
+
+
+def _with_and_without_the_membrane(monkeypatch, ev, pose):
+    """The skin at pose, and the skin with the membrane's slide switched off."""
+    from odeskin.core.elbow import membrane
+    X = ev.evaluate(pose)
+    monkeypatch.setattr(membrane, "MEMBRANE_STEPS", 0)
+    X0 = ev.evaluate(pose)
+    monkeypatch.undo()
+    return X, X0
+
+
+@pytest.mark.parametrize("ellipse, bend, axis", [(1.0, 120.0, 0.0), (1.0, 140.0, 31.0), (1.8, 120.0, 60.0),
+                                                 (1.8, 150.0, 0.0), (1.0, 160.0, 90.0)])
+def test_the_crease_slides_along_its_wall_and_loses_no_flesh(monkeypatch, ellipse, bend, axis):
+    """Skin pressed into the crease slides along the other side (skin on skin, next to no
+    friction); sliding is tangential, so it neither pushes the skin through the wall nor off
+    it, and the flesh it draws towards the joint bulges back beside the crease: with the
+    slide and without it, the limb holds the same volume (to 0.1 % of the joint's own patch,
+    1.25 radii either side), and skin within 10 mm of the plane bisecting the bend stays as
+    far from that plane."""
+    ev = elbow(*make_limb(ellipse=ellipse))
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    pose = pose_of(m, h, bend, axis)
+    X, X0 = _with_and_without_the_membrane(monkeypatch, ev, pose)
+    assert np.abs(X - X0).max() > 0.002  # the slide does act here
+    rest = ev.evaluate(m)
+    z = rest.mean(axis=1)[:, 2]
+    patch = metrics.closed_volume(rest[np.abs(z - 1.0) <= 1.25 * 0.15 + 1e-6])
+    assert abs(metrics.closed_volume(X) - metrics.closed_volume(X0)) <= 1e-3 * patch
+    # the plane bisecting the bend: through the joint, normal to the sum of the bones' directions
+    up = np.array([0.0, 0.0, 1.0])
+    down = pose[1][:3, :3] @ np.linalg.solve(m[1][:3, :3], up)
+    n = (up + down) / np.linalg.norm(up + down)
+    d, d0 = (X - (0.0, 0.0, 1.0)) @ n, (X0 - (0.0, 0.0, 1.0)) @ n
+    near = np.abs(d0) <= 0.01
+    assert near.sum() >= 8
+    assert np.abs(d[near] - d0[near]).max() <= 1e-9

@@ -15,9 +15,12 @@ weighs the same (Tutte's own weights: any positive weights give a map that does 
 weights by the rest spacings let a fine Resolution's close rows overtake each other on the
 wall).  The flesh between skin and bone holds the membrane off the bones: it does not slide
 within the bones' keep-out (keepout.py), and slides fully from twice as far, until the bones
-close past RELEASE_FROM.  The slide draws flesh in towards the joint; that volume bulges back
-where the skin is clear of the wall (solve.py), as the wall's give does (wall.py), so the
-joint keeps the volume its pressure found.
+close past RELEASE_FROM.  Sliding is tangential: it moves no flesh into or out of the limb.
+What volume the slide's facets change, over the rows it moves (the joint's contact rows,
+which reach past its key rings), bulges back where the skin is clear of the wall, as the
+wall's give does (wall.py), so the joint keeps the volume its pressure found.  (Measured
+over the joint's segment alone, flesh slid across a key ring counted as lost, and the give
+put back up to 5 % of the patch's volume at 160 degrees that the slide had not taken.)
 """
 from __future__ import annotations
 
@@ -44,24 +47,28 @@ RELEASE_FROM, RELEASE_TO = 115.0, 125.0
 class Membrane:
     """The Elbow's membrane step (a mixin of Elbow)."""
 
-    def _membrane(self, X, f, segs, J):
+    def _membrane(self, X, f, segs, spans, J):
         """The membrane step on X (3, rows, M + 1), in place: the slide, then the volume it
-        drew in from each joint's segment (segs, J: the joints' rows and points) given back
-        as an offset outward from each ring's centre where the skin is clear of the walls,
-        scaled to the volume lost."""
+        drew in from each joint's span (spans: its segment and contact rows, segs: its
+        segment, J: its point) given back as an offset outward from each ring's centre of
+        the segment where the skin is clear of the walls, scaled to the volume lost (or taken
+        back, inward, where the slide added some)."""
         if not any(f["touched"]):
             return
-        before = [_volume(X[:, sl], J[i]) for i, sl in enumerate(segs)]
+        before = [_volume(X[:, sp], J[i]) for i, sp in enumerate(spans)]
         free = self._slide(X, f)
         if free is None:
             return
-        for i, sl in enumerate(segs):
-            after = _volume(X[:, sl], J[i])
-            if after >= before[i]:
+        for i, (sl, sp) in enumerate(zip(segs, spans)):
+            after = _volume(X[:, sp], J[i])
+            if after == before[i]:
                 continue
             Y = X[:, sl]
             R = (Y - Y[:, :, :-1].mean(axis=2, keepdims=True)) * free[sl]
-            rate = (_volume(Y + 1e-3 * R, J[i]) - after) * 1e3  # the volume's rate along R
+            Z = X[:, sp].copy()  # the span with the segment moved 1e-3 of the way along R
+            at = slice(sl.start - sp.start, sl.stop - sp.start) if isinstance(sl, slice) else slice(None)
+            Z[:, at] += 1e-3 * R
+            rate = (_volume(Z, J[i]) - after) * 1e3  # the volume's rate along R
             if rate > 1e-12 * abs(before[i]):
                 X[:, sl] += R * ((before[i] - after) / rate)
 

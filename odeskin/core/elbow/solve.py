@@ -150,6 +150,16 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
             out_sides[-1].order = self._order_steps(sig, np.concatenate([dd, dd[:, :1]], axis=1),
                                                     ORDER_STEP * width)
         segs = [as_index(np.arange(r0, r1 + 1)) for (r0, r1) in self.seg]
+        # each joint's span: its segment and its contact rows, which reach past the key rings
+        # (the membrane's slide moves them all: its volume is measured over the span, so that
+        # flesh slid across a key ring is not counted as lost)
+        spans = []
+        for i, (r0, r1) in enumerate(self.seg):
+            rows = sides[i][0]
+            lo, hi = (min(r0, int(rows[0])), max(r1, int(rows[-1]))) if len(rows) else (r0, r1)
+            g = np.arange(lo, hi + 1)
+            sp = as_index(g) if active[g].all() else segs[i]
+            spans.append(sp if isinstance(sp, slice) and isinstance(segs[i], slice) else segs[i])
         twist_w = [np.append(self.ev.row_w[r0:r1], 1.0) for (r0, r1) in self.seg]
         # each joint's pressure is found on at most SECANT_ROWS rows of its segment (both key
         # rows kept), with its own plane step on them
@@ -177,7 +187,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
             rowj[S.row_patch == p] = i
         jpos = np.cumsum([0] + [r1 - r0 for (r0, r1) in self.seg])  # joint rows per joint
         d = dict(A=slice(int(A[0]), int(A[-1]) + 1) if np.all(np.diff(A) == 1) else A,
-                 sides=out_sides, segs=segs, twist_w=twist_w, subs=subs, seg_sides=seg_sides, volume=volume, cols=cols, radius=np.array(radii),
+                 sides=out_sides, segs=segs, spans=spans, twist_w=twist_w, subs=subs, seg_sides=seg_sides, volume=volume, cols=cols, radius=np.array(radii),
                  n_act=len(A), jspan=list(zip(jpos[:-1], jpos[1:])))
         # the rigid rows: each run of rows that one transform carries, into the output or the
         # active rows; and for a model without a pose shape the joint patches' bases
@@ -347,7 +357,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)
         self._order(XA, f)
-        self._membrane(XA, f, d["segs"], J)
+        self._membrane(XA, f, d["segs"], d["spans"], J)
         oA = out[A]  # a coordinate at a time: twice as fast as one transposed copy
         for c in range(3):
             oA[:, :, c] = XA[c, :, :-1]
