@@ -42,8 +42,11 @@ def drive_mesh(context, skin, mesh_obj, fade_root: float = 1.5, fade_tip: float 
     rings = ev.rig.rest_rings @ inv[:3, :3].T + inv[:3, 3]  # the rest rings in the mesh's space
     co = np.empty(len(mesh_obj.data.vertices) * 3)
     mesh_obj.data.vertices.foreach_get("co", co)
+    # the fades end where the skin starts to bend: a mesh that blends its own crease with the
+    # skin's folds (the MakeHuman ring finger's root fade reached over its middle joint)
+    ends = [None if e is None else e @ inv[:3, :3].T + inv[:3, 3] for e in ev.rigid_ends()]
     w = slicing.limb_weights(co.reshape(-1, 3), rings, adapter.group_weights(mesh_obj, chain),
-                             fade_root, fade_tip)
+                             fade_root, fade_tip, root_end=ends[0], tip_start=ends[1])
     if not np.any(w > 0):
         raise InputError(f"no vertex of '{mesh_obj.name}' is inside the skin '{skin.name}'")
     name = names(skin)

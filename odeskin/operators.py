@@ -318,10 +318,12 @@ class ODESKIN_OT_drive_mesh(_SkinOperator, bpy.types.Operator):
                                                   "that is not a skin)")
     fade_root: FloatProperty(name="Root Blend", min=0.0, max=10.0, default=1.5,
                              description="Length, in limb radii from the first ring, over which the mesh "
-                                         "goes from its own deformation to the skin's")
+                                         "goes from its own deformation to the skin's (at most up to where "
+                                         "the skin starts to bend at its first joint)")
     fade_tip: FloatProperty(name="Tip Blend", min=0.0, max=10.0, default=1.0,
                             description="Length, in limb radii before the last ring, over which the mesh "
-                                        "goes back to its own deformation")
+                                        "goes back to its own deformation (at most from where the skin "
+                                        "stops bending at its last joint)")
 
     def execute(self, context):
         ob = self._skin(context)

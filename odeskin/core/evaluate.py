@@ -67,6 +67,21 @@ class Evaluator:
         if self._elbow is not None:
             self._elbow.room = max(float(value), 0.0)
 
+    def rigid_ends(self):
+        """Where the skin rides on its first bone and on its last: the rest centres of the
+        rows where an Elbow's first joint patch starts and its last one ends (its key rings,
+        Joint Reach radii either side of the joint); None at an end where that patch reaches
+        the skin's first (or last) row, and for the other formulations, whose patches run
+        mid-bone to mid-bone.  (A mesh the skin drives blends into its own deformation there:
+        where both follow one bone they agree, while across a joint's patch the skin's
+        crease and the mesh's own do not, and a blend of the two folds.)"""
+        E = self._elbow
+        if E is None or not len(E.seg):
+            return None, None
+        centres = self.evaluate(self.rig.rest_pose).mean(axis=1)
+        r0, r1 = E.seg[0][0], E.seg[-1][1]
+        return (centres[r0] if r0 > 0 else None), (centres[r1] if r1 < len(centres) - 1 else None)
+
     @property
     def n_rows(self) -> int:
         return len(self.sampling.row_u)

@@ -341,31 +341,46 @@ def _transport(r, x0, t0, x1, t1):
 
 
 def limb_weights(P, rings, region=None, fade_root: float = 1.5, fade_tip: float = 1.0,
-                 reach: float = 1.3) -> np.ndarray:
+                 reach: float = 1.3, root_end=None, tip_start=None) -> np.ndarray:
     """How much each point P (n, 3) of a character mesh follows a limb skin whose rest rings
     are `rings` (K, M, 3), root to tip: 1 inside the limb, going smoothly to 0 within
     fade_root radii of the first ring and fade_tip radii of the last (so the rest of the body
     keeps its own deformation with no seam), and from reach to 2 x reach radii off the limb's
-    centre line; times `region` (n,), clipped to [0, 1], where given (the chain's weights)."""
+    centre line; times `region` (n,), clipped to [0, 1], where given (the chain's weights).
+    root_end and tip_start (3,), where given, are where the skin stops riding rigidly on its
+    first bone and starts riding on its last (Evaluator.rigid_ends): each fade is done by
+    then, so that the mesh does not blend its own crease with the skin's."""
     P = np.asarray(P, float)
     c = rings.mean(axis=1)
     r = np.linalg.norm(rings - c[:, None], axis=2).mean(axis=1)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
     a, ab = c[:-1], np.diff(c, axis=0)
-    t = np.clip(np.einsum("nki,ki->nk", P[:, None] - a, ab) / np.einsum("ki,ki->k", ab, ab), 0.0, 1.0)
-    d = np.linalg.norm(P[:, None] - (a + t[..., None] * ab), axis=2)
-    k = np.argmin(d, axis=1)
-    n = np.arange(len(P))
-    tk = t[n, k]
+
+    def along(Q):  # each point's nearest segment of the centre line, its parameter and distance
+        t = np.clip(np.einsum("nki,ki->nk", Q[:, None] - a, ab) / np.einsum("ki,ki->k", ab, ab), 0.0, 1.0)
+        d = np.linalg.norm(Q[:, None] - (a + t[..., None] * ab), axis=2)
+        k = np.argmin(d, axis=1)
+        n = np.arange(len(Q))
+        return k, t[n, k], d[n, k]
+
+    k, tk, dk = along(P)
     sp = s[k] + tk * (s[k + 1] - s[k])
     rp = r[k] + tk * (r[k + 1] - r[k])
+    lr, lt = fade_root * r[0], fade_tip * r[-1]
+    if root_end is not None:
+        ke, te, _ = along(np.asarray(root_end, float).reshape(1, 3))
+        lr = min(lr, float(s[ke[0]] + te[0] * (s[ke[0] + 1] - s[ke[0]])))
+    if tip_start is not None:
+        ke, te, _ = along(np.asarray(tip_start, float).reshape(1, 3))
+        lt = min(lt, float(s[-1] - (s[ke[0]] + te[0] * (s[ke[0] + 1] - s[ke[0]]))))
+    lr, lt = max(lr, 1e-9 * r[0]), max(lt, 1e-9 * r[-1])
 
     def smooth(x):
         x = np.clip(x, 0.0, 1.0)
         return x * x * (3.0 - 2.0 * x)
 
-    w = smooth((sp - s[0]) / (fade_root * r[0])) * smooth((s[-1] - sp) / (fade_tip * r[-1]))
-    w *= 1.0 - smooth((d[n, k] / rp - reach) / reach)
+    w = smooth(sp / lr) * smooth((s[-1] - sp) / lt)
+    w *= 1.0 - smooth((dk / rp - reach) / reach)
     if region is not None:
         w *= np.clip(np.asarray(region, float), 0.0, 1.0)
     return w

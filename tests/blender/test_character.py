@@ -567,3 +567,52 @@ def test_drive_mesh_keeps_a_larger_crease_room_the_user_set(human, room):
     assert skin.odeskin.crease_room == pytest.approx(want, rel=1e-5)
     ev = _addon_module("live").evaluator(skin)
     assert ev.crease_room == pytest.approx(want, rel=1e-5)  # and the joint's wall has that room
+
+
+@pytest.mark.parametrize("playback", ["LIVE", "COMPILED"])
+def test_the_human_samples_fist_does_not_fold_a_finger_through_itself(addon, playback):
+    """The human sample's left hand closed into a fist: live, each joint of the four fingers
+    turned 90 degrees towards the palm; compiled, the fist of the sample's own animation
+    (frame 24, 85 degrees a joint, within the range it was compiled from).  No finger's
+    faces cross each other (with the Armature modifier alone, the MakeHuman weights fold
+    157 pairs at 90).  Fingers meeting each other or the palm are contact between two
+    skins, which no one skin keeps clear: the test counts only a finger crossing itself.
+    (Each skin's drive fades into the body's own deformation before the skin's first joint:
+    the ring finger's reached over its middle joint, and the two creases blended there
+    crossed in 5 pairs.)"""
+    from mathutils import Quaternion, Vector
+    scene, body, arm = _human_at_rest()
+    tris = mh.load().triangles()
+    W = np.stack([mh.load().chain_weight(ch) for ch in mh.FINGERS[1:]], axis=1)  # (verts, 4)
+    Wf = W[tris].sum(axis=1)
+    finger = np.where(Wf.max(axis=1) >= 1.5, Wf.argmax(axis=1), -1)  # most of its corners' weight
+    faces = tris[finger >= 0]
+    finger = finger[finger >= 0]
+    if playback == "COMPILED":
+        bpy.ops.wm.open_mainfile(filepath=bpy.data.filepath)  # with its animation
+        body = bpy.data.objects["Human"]
+        bpy.context.scene.frame_set(24)
+    else:
+        compiled = _addon_module("compiled")
+        for o in bpy.data.objects:
+            if o.type == "MESH" and o.odeskin.is_bound:
+                compiled.uncompile(o)
+        bones = arm.data.bones
+        across = bones["finger2-1.L"].head_local - bones["finger5-1.L"].head_local
+        for chain in mh.FINGERS[1:]:
+            along = (bones[chain[-1]].tail_local - bones[chain[0]].head_local).normalized()
+            palm = across.cross(along).normalized()
+            palm = -palm if palm.x > 0 else palm
+            k = along.cross(palm).normalized()
+            for name in chain:
+                R = (arm.matrix_world.to_3x3() @ bones[name].matrix_local.to_3x3()).normalized()
+                pb = arm.pose.bones[name]
+                pb.rotation_mode = "QUATERNION"
+                pb.rotation_quaternion = Quaternion((R.inverted() @ Vector(k)).normalized(), np.radians(90.0))
+        bpy.context.view_layer.update()
+        scene.frame_set(1)
+    V = _world(body, _evaluated(body))
+    tree = BVHTree.FromPolygons([tuple(v) for v in V], faces.tolist(), all_triangles=True)
+    itself = [(i, j) for i, j in tree.overlap(tree)
+              if i < j and finger[i] == finger[j] and not set(faces[i]) & set(faces[j])]
+    assert itself == [], len(itself)

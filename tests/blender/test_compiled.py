@@ -307,23 +307,27 @@ def test_human_sample_ships_compiled_and_plays_the_same_without_odeskin(addon):
         assert np.abs(np.array(out["frames"][str(f)]) - co).max() <= tol, f
 
 
-def test_the_human_samples_finger_joints_are_one_key_each(addon):
-    """The sample's fingers bend in one plane each (From Animation: hinges), their creases one
-    shape growing as they close: each of the fifteen finger joints is one shape key, so a
-    frame pays for one dense key per bent finger joint, not two."""
+def test_the_human_samples_finger_joints_are_one_key_each_where_they_hinge(addon):
+    """The sample's fingers bend in one plane each (From Animation: hinges), most creases one
+    shape growing as they close: such a finger joint is one shape key, so a frame pays for one
+    dense key per bent finger joint, not two.  A joint whose crease changes form by more than
+    the compile's 1 mm as it closes keeps its hat keys, of which a frame uses at most two (the
+    index finger's middle joint, whose whole crease follows its skin, is one such)."""
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
     keys = bpy.data.objects["Human"].data.shape_keys
     per_joint = {}
     for kb in keys.key_blocks:
         if kb.name.startswith("ode:Human.Finger"):
             per_joint.setdefault(kb.name.split(":")[2], []).append(kb)
-    assert len(per_joint) == 15 and all(len(v) == 1 for v in per_joint.values()), \
+    assert len(per_joint) == 15
+    assert sum(len(v) == 1 for v in per_joint.values()) >= 12, \
         {b: [k.name for k in v] for b, v in per_joint.items()}
     sc = bpy.context.scene
     bent = 0
     for f in range(sc.frame_start, sc.frame_end + 1):
         sc.frame_set(f)
-        bent += sum(v[0].value != 0 for v in per_joint.values())
+        bent += sum(v[0].value != 0 for v in per_joint.values() if len(v) == 1)
+        assert all(sum(k.value != 0 for k in v) <= 2 for v in per_joint.values()), f
     assert bent > 0  # the animation closes the hand: the keys are used
 
 

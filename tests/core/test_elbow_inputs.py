@@ -213,3 +213,29 @@ def test_the_crease_slides_along_its_wall_and_loses_no_flesh(monkeypatch, ellips
     near = np.abs(d0) <= 0.01
     assert near.sum() >= 8
     assert np.abs(d[near] - d0[near]).max() <= 1e-9
+
+
+def test_the_skin_rides_on_its_end_bones_up_to_its_joints_key_rings():
+    """Evaluator.rigid_ends, where a driven mesh's fades must be done: on the bench limb (joint
+    at z = 1 m, Joint Reach 1.25 radii of 0.15 m) the key rings at z = 0.8125 and 1.1875.
+    Whatever way the joint bends up to a right angle, the skin before the first moves by less
+    than 2 mm, a hundredth of the limb's radius (the crease's give beside it), and past the
+    second it moves with the child bone to within that."""
+    ev = elbow(*make_limb())
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    root, tip = ev.rigid_ends()
+    assert root[2] == pytest.approx(1.0 - 1.25 * 0.15, abs=1e-9) and tip[2] == pytest.approx(1.0 + 1.25 * 0.15, abs=1e-9)
+    rest = ev.evaluate(m)
+    z = rest.mean(axis=1)[:, 2]
+    for bend, axis, twist in ((90.0, 31.0, 0.0), (90.0, 90.0, 40.0), (30.0, 0.0, -90.0), (60.0, 150.0, 70.0)):
+        pose = pose_of(m, h, bend, axis, twist)
+        X = ev.evaluate(pose)
+        assert np.abs(X[z <= root[2] + 1e-9] - rest[z <= root[2] + 1e-9]).max() <= 2e-3
+        T = pose[1] @ np.linalg.inv(m[1])
+        moved = rest @ T[:3, :3].T + T[:3, 3]
+        assert np.abs(X[z >= tip[2] - 1e-9] - moved[z >= tip[2] - 1e-9]).max() <= 2e-3
+
+
+def test_a_skin_on_one_bone_has_no_joint_to_blend_before():
+    rings, h, t, m = limbs.tube([1.0], n_rings=9, n_points=16, radius=0.15)
+    assert Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2).rigid_ends() == (None, None)

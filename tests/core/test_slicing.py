@@ -488,3 +488,21 @@ def test_slicing_says_when_the_mesh_stops_short_of_the_chains_tip():
     assert 0.2 <= short <= 0.2 + RADIUS
     ang = np.arctan2(res.rings[..., 2], res.rings[..., 0])
     assert ang.max() <= ARC + 1e-9
+
+
+def test_limb_weights_finish_their_fades_where_the_skin_starts_to_bend():
+    """Where the skin bends from near its first ring (its first joint's patch 0.05 m in, on a
+    limb of radius 0.1), the root fade is done there, not 1.5 radii (0.15 m) in: a body point
+    at or past that place follows the skin fully, one at the first ring keeps its own
+    deformation, and the weight still rises without a step in between.  Likewise at the tip."""
+    rings = _straight_rings()
+    z = np.linspace(0.0, 1.0, 1001)
+    P = np.stack([0 * z, 0 * z, z], axis=1)
+    w = slicing.limb_weights(P, rings, root_end=(0.0, 0.0, 0.05), tip_start=(0.0, 0.0, 0.97))
+    assert w[0] == pytest.approx(0.0, abs=1e-12) and w[-1] == pytest.approx(0.0, abs=1e-12)
+    assert np.allclose(w[(z >= 0.05) & (z <= 0.97)], 1.0, atol=1e-12)
+    assert w[25] == pytest.approx(0.5, abs=1e-9) and w[985] == pytest.approx(0.5, abs=1e-9)
+    assert np.all(np.diff(w[:60]) >= -1e-15) and np.all(np.diff(w[960:]) <= 1e-15)
+    # a place further in than the fade changes nothing
+    far = slicing.limb_weights(P, rings, root_end=(0.0, 0.0, 0.5), tip_start=(0.0, 0.0, 0.5))
+    assert np.array_equal(far, slicing.limb_weights(P, rings))
