@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from odeskin.core import Rig, Evaluator, RigError, transforms as tf
-from tests.kit import limbs
+from tests.kit import limbs, metrics
 from odeskin.core import LayoutError
 
 FORMS = ("JOINT_FRAME", "PLAIN", "ELBOW")
@@ -809,6 +809,26 @@ def test_elbow_presses_across_the_bend_more_than_along_the_joints_axis():
         ends = (w_slot < 1e-9) | (w_slot > 1 - 1e-9)
         assert E.weight[ends].max() <= 1.0 + k * np.cos(np.radians(deg)) + 1e-9
         assert E.weight.min() >= 1.0 - k - 1e-9
+
+
+def test_elbow_pressure_holds_as_a_strongly_bent_joint_closes():
+    """Flesh does not give up its volume as an elbow closes: bent from 110 to 150 degrees
+    between its bones, the MakeHuman arm's elbow keeps a pressure within a factor of two of
+    its value at 110, and its patch at least 80 % of its rest volume (where the crease's give
+    made the pressed volume grow faster than the secant's bounded slope allowed, the
+    pressure fell to 0 from 130 degrees and the patch kept 62 %)."""
+    from tests.kit import makehuman as mh
+    ev, elbow = mh.sliced_arm()
+    rest = ev.evaluate(ev.rig.rest_pose)
+    r0, r1 = ev._elbow.seg[1]
+    v0 = metrics.closed_volume(rest[r0:r1 + 1])
+    ev.evaluate(elbow(110))
+    p110 = ev._elbow.pressure[1]
+    assert p110 > 0.0
+    for deg in (120, 130, 140, 150):
+        X = ev.evaluate(elbow(deg))
+        assert 0.5 * p110 <= ev._elbow.pressure[1] <= 2.0 * p110, deg
+        assert metrics.closed_volume(X[r0:r1 + 1]) >= 0.8 * v0, deg
 
 
 def test_elbow_pressure_does_not_draw_a_strongly_bent_joint_in():

@@ -5,8 +5,8 @@ transformed like every other force): the ODE's answer to it is the beam's
 u^2 (1 - u)^2 / 24 bump, and p is chosen per joint each frame so that the closed volume
 between the patch's key rings stays at its rest value (two secant steps, with the joint's
 plane step applied in each, on at most SECANT_ROWS rows and SECANT_COLUMNS lines of the
-patch; where the target lies between the volumes the two steps are taken at, p stays between
-their pressures).  The weight w = 1 + k (2 cos^2 a - 1), a the angle of the normal from the
+patch; where the target lies between the volumes the two steps are taken at, p is the chord's
+root between their pressures).  The weight w = 1 + k (2 cos^2 a - 1), a the angle of the normal from the
 direction across the bend, k = PRESSURE_ACROSS: a bent limb's flesh is squeezed on the
 inside of the bend and stretched round its outside, so it widens far less on its sides than
 a uniform pressure makes it.
@@ -109,11 +109,14 @@ class Pressure:
             if p1 != 0.0 and abs(dV) > 1e-300:
                 slope = dV * min(max((V1 - V0) / (p1 * dV), SLOPE_RANGE[0]), SLOPE_RANGE[1])
             q = p1 + ((target[i] - V1) / slope if abs(slope) > 1e-300 else 0.0)
-            # where the target lies between V0 and V1 the root does too: between 0 and p1 (at a
-            # strong bend whose crease gives back more than the pressure adds, the bounded slope
-            # would step past 0, to a pressure that draws the elbow in)
+            # where the target lies between V0 and V1 the root does too, between 0 and p1: the
+            # chord through the two (false position) finds it there, bounded by the bracket
+            # itself, with no bound on the slope (where the crease's give makes the pressed
+            # volume grow faster than twice the free response, the bounded slope stepped past
+            # 0 and the bracket's clamp left no pressure at all: the MakeHuman elbow kept 60 %
+            # of its joint's volume at 130 degrees, and crossed itself)
             if (target[i] - V0) * (target[i] - V1) < 0.0:
-                q = min(max(q, min(p1, 0.0)), max(p1, 0.0))
+                q = p1 * (target[i] - V0) / (V1 - V0)
             p[i] = q * fade[i]
             XA[:, sl] += p[i] * X1s[i]
         return p
