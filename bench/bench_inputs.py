@@ -30,7 +30,7 @@ def main():
     print("### Bend axis: the bench limb (two 1 m bones, radius 150 mm), round or elliptic (1.8), bent about "
           "12 axes 15 degrees apart in the plane normal to the bone; the most crossing pairs over them "
           "(how many axes cross)\n")
-    bends = (60, 90, 120, 150)
+    bends = (60, 90, 120, 150, 160)
     print("| section | rings x points | resolution | " + " | ".join(f"{b} deg" for b in bends) + " |")
     print("|---|---|---|" + "---|" * len(bends))
     for ell, nr, npt, sub in LIMBS:
