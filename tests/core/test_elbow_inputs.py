@@ -133,6 +133,17 @@ def test_an_elliptic_joint_bent_about_each_axis_does_not_cross_itself(n_rings, n
 
 
 @pytest.mark.parametrize("ellipse", [1.0, 1.8])
+def test_a_joint_closed_to_160_degrees_lays_its_far_parts_on_each_other_without_crossing(ellipse):
+    """Bent 160 degrees about each of 12 axes, the bench limb's two bones are 20 degrees
+    apart: its round section meets itself 0.88 m from the joint (the bones' lines 0.30 m
+    apart there, the two radii 0.31 m), further out than a joint's usual contact reaches;
+    no two faces cross, there or in the crease."""
+    ev = elbow(*make_limb(ellipse=ellipse))
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    assert [contact.grid_crossings(ev.evaluate(pose_of(m, h, 160.0, a))) for a in range(0, 180, 15)] == [0] * 12
+
+
+@pytest.mark.parametrize("ellipse", [1.0, 1.8])
 @pytest.mark.parametrize("axis", [0.0, 31.0, 60.0, 90.0])
 def test_the_skin_bends_smoothly_to_160_degrees_about_any_axis(ellipse, axis):
     """Bent half a degree at a time from 0 to 160 degrees, in the plane of the rings' first

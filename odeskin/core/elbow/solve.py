@@ -12,7 +12,7 @@ from .order import ORDER_STEP, Order
 from .pressure import SECANT_COLUMNS, SECANT_ROWS, Pressure
 from .tangents import Tangents
 from .twist import Twist
-from .wall import CONTACT_REACH, CREASE_GAP, WALL_WIDTH, Wall, _Side
+from .wall import CONTACT_REACH, CREASE_GAP, FREE_REACH, WALL_WIDTH, Wall, _Side
 
 
 class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
@@ -95,6 +95,26 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
                     (S.row_patch > p) | ((S.row_patch == p) & (S.row_u > ju + 1e-9)))
 
         halves = [split(p) for p in jp]
+
+        def near(i, reach):
+            """Rows of joint i's contact: within `reach` joint radii of it, or with a point
+            within `reach` times its own distance from its bone's line.  Skin that reaches
+            further from its bone than the joint's radius meets the other side further from the
+            joint: at a bend beta, a point h from the bone's line and d along it from the joint
+            reaches the bisecting plane once d < h tan(beta / 2) (a thick limb on a thin joint,
+            a slanted ring)."""
+            before, after = halves[i]
+            at = ~before & ~after & (S.row_patch == jp[i])
+            jr = np.flatnonzero(S.row_patch == jp[i])
+            radius = np.linalg.norm(Xr[jr] - centre[jr][:, None], axis=2).mean()
+            axis = np.where((before | at)[:, None], self.dir_a[i], self.dir_b[i])  # (rows, 3)
+            rel = Xr - J[i]
+            along = np.einsum("rmi,ri->rm", rel, axis)
+            lateral = np.linalg.norm(rel - along[..., None] * axis[:, None], axis=2)
+            return ((np.linalg.norm(centre - J[i], axis=1) <= reach * radius)
+                    | np.any(np.abs(along) <= reach * lateral, axis=1)), radius
+
+        reached = [near(i, CONTACT_REACH)[0] for i in range(len(jp))]
         sides = []  # (global rows, sig, wall) per joint
         radii = []  # the joint patch's mean rest radius
         for i, p in enumerate(jp):
@@ -104,20 +124,15 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
             if i + 1 < len(jp):
                 after = after & halves[i + 1][0]
             at = ~before & ~after & (S.row_patch == p)
-            jr = np.flatnonzero(S.row_patch == p)
-            radius = np.linalg.norm(Xr[jr] - centre[jr][:, None], axis=2).mean()
-            # skin that reaches further from its bone than the joint's radius meets the other
-            # side further from the joint: at a bend beta, a point h from the bone's line and
-            # d along it from the joint reaches the bisecting plane once d < h tan(beta / 2),
-            # so a row is also near if any of its points is within CONTACT_REACH of its own
-            # distance from the bone's line (a thick limb on a thin joint, a slanted ring)
-            axis = np.where((before | at)[:, None], self.dir_a[i], self.dir_b[i])  # (rows, 3)
-            rel = Xr - J[i]
-            along = np.einsum("rmi,ri->rm", rel, axis)
-            lateral = np.linalg.norm(rel - along[..., None] * axis[:, None], axis=2)
-            near = ((np.linalg.norm(centre - J[i], axis=1) <= CONTACT_REACH * radius)
-                    | np.any(np.abs(along) <= CONTACT_REACH * lateral, axis=1))
-            rows = np.flatnonzero(near & (before | after | at))
+            close, radius = near(i, CONTACT_REACH)
+            # and on to FREE_REACH where no other joint's contact reaches: a limb closed
+            # past 2 atan(CONTACT_REACH) lays its forearm on its upper arm further out
+            others = np.zeros(nr, bool)
+            for j in range(len(jp)):
+                if j != i:
+                    others |= reached[j]
+            close |= near(i, FREE_REACH)[0] & ~others
+            rows = np.flatnonzero(close & (before | after | at))
             sig = np.where(before[rows], 1.0, np.where(after[rows], -1.0, 0.0))
             dd = np.einsum("rmi,i->rm", Xr[rows] - J[i], n[i])
             # each side stays a small gap short of the plane, so the two sides of a crease

@@ -1,7 +1,8 @@
 """Contact: the soft wall on the plane bisecting the bend, and its give.
 
 Near a joint (within CONTACT_REACH joint radii, or, for skin that stands further from its
-bone, within that many times its own distance from the bone's line), skin of the parent side
+bone, within that many times its own distance from the bone's line; FREE_REACH where no other
+joint's contact reaches that skin), skin of the parent side
 may not cross the plane that bisects the bent joint, nor skin of the child side (the crease
 on the inside of a bend).  The plane is a soft wall, WALL_WIDTH row spacings wide (or the
 crease room, where that is wider): along its normal, each side is mapped by a strictly
@@ -29,6 +30,10 @@ from .pressure import SECANT_COLUMNS, SECANT_ROWS, _spread
 # to 2 atan(5) = 157 degrees (further, the neighbouring joints' patches would be reached: on
 # the horse rear leg a straight joint's side then reached into the hock's crease)
 CONTACT_REACH = 5.0
+# where no other joint's contact reaches, it goes on to this many: a joint bent to
+# 2 atan(6) = 161 degrees lays the limb's far parts on each other (the bench limb's round
+# section, bent 160 degrees, met itself 0.88 m from the joint, 5.9 radii, and crossed there)
+FREE_REACH = 6.0
 WALL_WIDTH = 0.5  # the soft wall's width, in row spacings
 CREASE_GAP = 0.2  # the gap each side of a crease keeps short of the plane, in row spacings
 GIVE_ONSET = 0.1  # the give acts on rings the wall moves by more than this many wall widths
