@@ -128,9 +128,18 @@ def sample_case(name):
     rig = live.evaluator(skin).rig
     rest = np.array(rig.rest_pose)
 
+    if "turn" in limb:
+        # the load path in turns from rest, linear between the rest (turn 0 at the bones' rest
+        # angle) and each measured angle's turn: a joint bent at rest out of the plane it bends
+        # in passes its least angle on the way, where an angle does not name one pose
+        knots = sorted([(limb["rest_deg"], 0.0)] + [(a, limb["turn_for"](a)) for a in SCULPT_ANGLES + ANGLES])
+        ka, kt = np.array(knots).T
+
     def pose_at(deg):
         import math
-        if "pose" in limb:
+        if "turn" in limb:
+            limb["turn"](float(np.interp(deg, ka, kt)))
+        elif "pose" in limb:
             limb["pose"](deg)
         else:
             for n in names:
@@ -143,7 +152,8 @@ def sample_case(name):
         return P @ np.linalg.inv(rest)
 
     return dict(name=name, label=limb["label"], rings=np.array(rig.rest_rings), heads=np.array(rig.heads),
-                tails=np.array(rig.tails), bone=bone, pose_at=pose_at, poisson=0.45)
+                tails=np.array(rig.tails), bone=bone, pose_at=pose_at, poisson=0.45,
+                rest_deg=limb.get("rest_deg", 0.0))
 
 
 def run_case(case, angles=ANGLES, contact=True, order=2, step_deg=5.0, log=None):
@@ -154,7 +164,8 @@ def run_case(case, angles=ANGLES, contact=True, order=2, step_deg=5.0, log=None)
     db = (t[case["bone"]] - h[case["bone"]])
     t0 = time.perf_counter()
     xs, reps = fem.bend_series(model, case["pose_at"], angles, case["bone"], da / np.linalg.norm(da),
-                               db / np.linalg.norm(db), contact=contact, step_deg=step_deg, log=log)
+                               db / np.linalg.norm(db), contact=contact, step_deg=step_deg, log=log,
+                               start=case.get("rest_deg", 0.0))
     dt = time.perf_counter() - t0
     surf = np.stack([x[model.mesh.surface] for x in xs])
     return model, surf, reps, dt
@@ -233,12 +244,13 @@ def solve_level(out, M, K, order=2):
 def solve_and_cache(case, out):
     """Solve a case at ANGLES and cache its surfaces in out/fem/<name>.npz."""
     log(f"{case['label']}")
-    m_, surf, reps, dt = run_case(case)
+    m_, surf, reps, dt = run_case(case, log=log)
     res = [r.residual for r in reps]
     pen = [r.penetration for r in reps]
     np.savez_compressed(out / "fem" / f"{case['name']}.npz", angles=np.array(ANGLES), surface=surf,
                         rest=case["rings"], residual=np.array(res), poisson=case["poisson"],
-                        penalty=penalty_log(reps), time=dt, nodes=len(m_.mesh.X), order=2)
+                        penalty=penalty_log(reps), time=dt, nodes=len(m_.mesh.X), order=2,
+                        rest_deg=case.get("rest_deg", 0.0))
     log(f"  {len(m_.mesh.X)} nodes, {len(m_.mesh.tets)} tetrahedra, {dt:.0f} s; residual "
         + " ".join(f"{r:.1e}" for r in res) + f"; deepest contact crossing {1000 * max(pen):.2f} mm")
     case["time"] = dt
@@ -480,6 +492,9 @@ def main(argv=None):
         srows.append([n, f"{int(d['nodes'])}", f"{float(d['time']):.0f}", f"{np.max(d['residual']):.1e}",
                       f"{1000 * max(last):.4f}"])
     lines += ["## Solves (30, 60, 90, 120 degrees; 5 degree load steps)", "",
+              "The MakeHuman joints' angles are between their bones, from straight (the arm rests bent 49 "
+              "degrees, the leg 7, out of the plane it bends in: its load path runs in turns from rest); the "
+              "other samples' are turns from rest.", "",
               markdown(["case", "nodes", "time, s", "largest residual (force / mu h^2)",
                         "deepest contact crossing left, mm"], srows), ""]
     (out / "physics.md").write_text("\n".join(lines))

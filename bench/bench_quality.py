@@ -280,7 +280,8 @@ def quality(limb):
     fem_clear = {}
     area0 = metrics.ring_areas(rest)
     radius = np.linalg.norm(rest - rest.mean(axis=1, keepdims=True), axis=2).mean(axis=1)
-    poses = [(f"{b} deg bend", b, 0) for b in BENDS] + [("90 deg twist", 0, 90)]
+    rest_b = limb.get("rest_deg", 0.0)  # a MakeHuman joint's bend is its bones' angle, and it rests bent
+    poses = [(f"{b} deg bend", b, 0) for b in BENDS] + [("90 deg twist", rest_b, 90)]
     table = {k: {} for k in labels}
     physics = {k: {} for k in labels}
     for name, b, tw in poses:
@@ -883,7 +884,8 @@ def main(argv=None):
     for joint in HUMAN_JOINTS:  # the MakeHuman body's ring skins, beside the tubes
         h_limb = human_limb(joint)
         _, h_table, h_poses, h_dev, _, _, h_info = quality(h_limb)
-        print(f"\n### Joint quality, {h_limb['label']} ({h_info})\n")
+        print(f"\n### Joint quality, {h_limb['label']} ({h_info}; each bend is the angle between the "
+              f"bones, from straight: it rests at {h_limb['rest_deg']:.0f} degrees)\n")
         print(physics_table(h_limb["physics"]) + "\n")
         print(quality_tables(h_table, h_poses, h_dev, h_limb["fem_clear"]))
     sculpted = {name: sculpted_deviation(name) for name in SCULPTED}

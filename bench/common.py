@@ -177,8 +177,11 @@ def _still_sample(curve):
 
 def human_limb(name):
     """The MakeHuman sample's arm or leg ring skin (as Rings from Mesh cut it), posed by
-    flexing its elbow or knee about the anatomical axis: `pose(deg, twist)` turns the joint
-    `deg` degrees from rest (and twists the child about its own axis)."""
+    flexing its elbow or knee about the anatomical axis: `pose(deg, twist)` bends the joint
+    until its bones are `deg` degrees apart, from straight (and twists the child about its
+    own axis), as bench_character and the tests bend the body.  The MakeHuman arm rests bent
+    49 degrees and the leg 7 (`rest_deg`): a turn of `deg` from rest would take the elbow to
+    169 degrees at 120, past any elbow."""
     from mathutils import Quaternion, Vector
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
     enable_addon()
@@ -202,18 +205,27 @@ def human_limb(name):
     R = (arm.matrix_world.to_3x3() @ child.matrix_local.to_3x3()).normalized()
     k_local = (R.inverted() @ (arm.matrix_world.to_3x3() @ k)).normalized()
 
-    def pose(deg=0.0, twist=0.0):
+    from tests.kit import makehuman as mh
+
+    def turn(t=0.0, twist=0.0):  # the child turned t degrees about the axis from rest
         for n in names:
             pb = arm.pose.bones[n]
             pb.rotation_mode = "QUATERNION"
             pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
-        q = Quaternion(k_local, math.radians(deg)) @ Quaternion((0.0, 1.0, 0.0), math.radians(twist))
+        q = Quaternion(k_local, math.radians(t)) @ Quaternion((0.0, 1.0, 0.0), math.radians(twist))
         arm.pose.bones[bone].rotation_quaternion = q
         bpy.context.view_layer.update()
         bpy.context.view_layer.update()
 
+    def pose(deg=0.0, twist=0.0):
+        turn(turn_for(deg), twist)
+
+    def turn_for(deg):  # the turn that leaves the bones deg apart
+        return mh.turn_to_angle(up, fore, k, deg)
+
+    rest_deg = math.degrees(up.angle(fore))
     return dict(name=name, label=f"MakeHuman {case} ({bone} joint)", arm=arm, names=names, curve=curve,
-                bone=names.index(bone), sign=1.0, pose=pose)
+                bone=names.index(bone), sign=1.0, pose=pose, rest_deg=rest_deg, turn=turn, turn_for=turn_for)
 
 
 def sample_limb(name):

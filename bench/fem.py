@@ -558,7 +558,7 @@ def load_steps(model, pose_at, joint_bone, x, done, target, step_deg):
     increments from x[0]) and the cores' positions.  The caller puts each step's solution in
     x[0] (a one-item list) before the next."""
     cb = np.maximum(model.core_bone, 0)
-    n = max(1, int(np.ceil((target - done) / step_deg - 1e-9)))
+    n = max(1, int(np.ceil(abs(target - done) / step_deg - 1e-9)))  # (either way from the rest)
     for k in range(1, n + 1):
         a0 = done + (target - done) * (k - 1) / n
         a1 = done + (target - done) * k / n
@@ -572,18 +572,20 @@ def load_steps(model, pose_at, joint_bone, x, done, target, step_deg):
 
 
 def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, child_dir,
-                contact=True, step_deg=5.0, tol=1e-8, log=None, penalty_tol=1e-4, max_growth=4):
+                contact=True, step_deg=5.0, tol=1e-8, log=None, penalty_tol=1e-4, max_growth=4, start=0.0):
     """Equilibria at the bend angles `angles` (degrees, increasing), reached by load steps of
     at most `step_deg`; pose_at(deg) gives the bone matrices rest -> pose, Mrel (nb, 4, 4).
     With contact, each angle's equilibrium is continued in the penalty (x10 at a time, from
     the last solution) until no surface node moves more than `penalty_tol` (m) between the
     last two penalties: the limit of the penalty, not one value of it.  The load steps
     between angles go on from the base penalty's solution.  Returns the positions at each
-    angle and the report of its last solve; with contact, each report has a `penalty` list."""
+    angle and the report of its last solve; with contact, each report has a `penalty` list.
+    `start`: the angle at which pose_at gives the rest (a joint whose angle is counted between
+    its bones, from straight, and that rests bent)."""
     mesh, solid = model.mesh, model.solid
     fixed = model.core_bone >= 0
     x = mesh.X.copy()
-    done = 0.0
+    done = float(start)  # the rest pose's angle
     out, reports = [], []
     state = [x]
     for target in angles:

@@ -96,7 +96,9 @@ FINGERS = [[f"finger{i}-{j}.L" for j in (1, 2, 3)] for i in range(1, 6)]
 def turn_to_angle(parent_dir, child_dir, axis, degrees) -> float:
     """The turn (degrees) about the unit `axis` that leaves `child_dir` `degrees` from
     `parent_dir` (a joint bent at rest out of the plane it bends in is not at its rest angle
-    plus the turn): bisection over -90..180 degrees, where the angle grows with the turn."""
+    plus the turn): bisection from the turn that brings the child nearest the parent's line
+    (found by ternary search over -90..90) up to 180 degrees, where the angle grows with the
+    turn (below that turn the angle grows again, the joint bending the other way)."""
     u, f, k = (np.asarray(v, float) for v in (parent_dir, child_dir, axis))
     u, f = u / np.linalg.norm(u), f / np.linalg.norm(f)
 
@@ -104,7 +106,11 @@ def turn_to_angle(parent_dir, child_dir, axis, degrees) -> float:
         c, s = np.cos(np.radians(t)), np.sin(np.radians(t))
         g = f * c + np.cross(k, f) * s + k * (k @ f) * (1.0 - c)  # Rodrigues
         return np.degrees(np.arccos(np.clip(u @ g, -1.0, 1.0)))
-    lo, hi = -90.0, 180.0
+    lo, hi = -90.0, 90.0
+    for _ in range(100):
+        a, b = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
+        lo, hi = (lo, b) if bent(a) < bent(b) else (a, hi)
+    lo, hi = 0.5 * (lo + hi), 180.0
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if bent(mid) < degrees else (lo, mid)
