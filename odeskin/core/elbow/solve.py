@@ -114,7 +114,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
             return ((np.linalg.norm(centre - J[i], axis=1) <= reach * radius)
                     | np.any(np.abs(along) <= reach * lateral, axis=1)), radius
 
-        reached = [near(i, CONTACT_REACH)[0] for i in range(len(jp))]
+        reached = [near(i, CONTACT_REACH) for i in range(len(jp))]  # (rows, the joint's radius)
         sides = []  # (global rows, sig, wall) per joint
         radii = []  # the joint patch's mean rest radius
         for i, p in enumerate(jp):
@@ -124,14 +124,14 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
             if i + 1 < len(jp):
                 after = after & halves[i + 1][0]
             at = ~before & ~after & (S.row_patch == p)
-            close, radius = near(i, CONTACT_REACH)
+            close, radius = reached[i]
             # and on to FREE_REACH where no other joint's contact reaches: a limb closed
             # past 2 atan(CONTACT_REACH) lays its forearm on its upper arm further out
             others = np.zeros(nr, bool)
             for j in range(len(jp)):
                 if j != i:
-                    others |= reached[j]
-            close |= near(i, FREE_REACH)[0] & ~others
+                    others |= reached[j][0]
+            close = close | (near(i, FREE_REACH)[0] & ~others)
             rows = np.flatnonzero(close & (before | after | at))
             sig = np.where(before[rows], 1.0, np.where(after[rows], -1.0, 0.0))
             dd = np.einsum("rmi,i->rm", Xr[rows] - J[i], n[i])
