@@ -241,13 +241,12 @@ def test_the_default_joint_on_a_sample_does_not_cross_itself(addon, name, curve,
     assert _default_crossings(name, curve, bone, sign, (0, 90, 120)) == {0: 0, 90: 0, 120: 0}
 
 
-@pytest.mark.xfail(strict=True, reason="the hock folds in 1 to 4 pairs at some angles from 110 to 124 degrees "
-                                       "from rest (145 to 159 between its bones), where the crease's two sides "
-                                       "meet between two rows beside the seam (at 115, 116 and 123; before the "
-                                       "pressure's false position, at 111 and 113)")
 def test_the_rear_legs_hock_does_not_cross_itself_from_110_to_124_degrees(addon):
     """The rear leg's hock is bent 35 degrees at rest, so its 120 is 155 degrees between the
-    bones, where the crease presses the inner skin flat against the plane: every degree."""
+    bones, where the crease presses the inner skin flat against the plane: every degree.  Its
+    rings are slanted across the plane at rest, so one row's wall lies past the plane while the
+    rows either side of it are pressed (it folded at 115, 116 and 123 while that row held
+    still and its neighbours slid past it)."""
     got = _default_crossings("horse_rear_leg", "RearLeg.rest", "cannon", -1.0, range(110, 125))
     assert not any(got.values()), got
 
