@@ -10,20 +10,21 @@ steps (rate MEMBRANE_RATE) of that relaxation, in the wall's plane only (the dis
 the wall, and so the wall and the order along its normal, stay), each vertex moved by its
 depth in the wall: 0 a wall width short of it and 1 at it, so skin out of contact does not
 move and the skin moves continuously with the pose.  Rows at the joint, drawn to the plane
-from both sides, slide as far as the less pressed of their neighbours, and so, at least,
-does a vertex of a ring that stood across the plane at rest (its wall past the plane) between
-two pressed ones: it lies in their sheet, and held still they slide past it (the rear leg's
-hock at 145-159 degrees between its bones).  Each neighbour weighs the same (Tutte's own
-weights: any positive weights give a map that does not fold; weights by the rest spacings
-let a fine Resolution's close rows overtake each other on the wall).  The flesh between
-skin and bone holds the membrane off the bones: it does not slide within the bones' keep-out
-(keepout.py), and slides fully from twice as far, until the bones close past RELEASE_FROM.
-Sliding is tangential: it moves no flesh into or out of the limb.
-What volume the slide's facets change, over the rows it moves (the joint's contact rows,
-which reach past its key rings), bulges back where the skin is clear of the wall, as the
-wall's give does (wall.py), so the joint keeps the volume its pressure found.  (Measured
-over the joint's segment alone, flesh slid across a key ring counted as lost, and the give
-put back up to 5 % of the patch's volume at 160 degrees that the slide had not taken.)
+from both sides, slide as far as the less pressed of their neighbours, and so does a vertex
+that stood within a wall width of the plane at rest (its wall is past the plane) and is held
+more than a width out of that wall between two pressed ones: it lies in their sheet, and
+held still they slide past it (the rear leg's hock at 145-159 degrees between its bones).
+Each neighbour weighs the same (Tutte's own weights: any positive weights give a map that
+does not fold; weights by the rest spacings let a fine Resolution's close rows overtake each
+other on the wall).  The flesh between skin and bone holds the membrane off the bones: it
+does not slide within the bones' keep-out (keepout.py), and slides fully from twice as far,
+until the bones close past RELEASE_FROM.  Sliding is tangential: it moves no flesh into or
+out of the limb.  What volume the slide's facets change, over the rows it moves (the joint's
+contact rows, which reach past its key rings), bulges back where the skin is clear of the
+wall, as the wall's give does (wall.py), so the joint keeps the volume its pressure found.
+(Measured over the joint's segment alone, flesh slid across a key ring counted as lost, and
+the give put back up to 5 % of the patch's volume at 160 degrees that the slide had not
+taken.)
 """
 from __future__ import annotations
 
@@ -36,6 +37,11 @@ from .wall import RESTORE_CLEAR
 # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's
 # sheets bent about slant axes; 8 leave room)
 MEMBRANE_STEPS = 8
+# a vertex a wall width out of its own wall joins the slide of the pressed vertices either
+# side of it over a further HELD_RAMP wall widths (a ramp, so the skin moves continuously
+# with the pose; from 0 to half a width the rear leg's hock and the MakeHuman knee's driven
+# faces are alike)
+HELD_RAMP = 0.25
 # each step moves a vertex this share of the way to its neighbours' mean (damped: a full step
 # would flip a checkerboard pattern back and forth)
 MEMBRANE_RATE = 0.5
@@ -99,12 +105,14 @@ class Membrane:
                 tw = s.two.nonzero()[0]
                 tw = tw[(tw > 0) & (tw < len(h) - 1)]
                 h[tw] = np.minimum(h[tw - 1], h[tw + 1])
-            # a row between two pressed rows lies in the pressed sheet, whatever its own wall
-            # (a ring slanted across the plane at rest has its wall past the plane): it slides
-            # as far as the less pressed of them, or its neighbours slide past it
-            across = s.wall[1:-1, :-1] > 0.0
-            if across.any():
-                h[1:-1] = np.where(across, np.maximum(h[1:-1], np.minimum(h[:-2], h[2:])), h[1:-1])
+            # a vertex whose wall is past the plane (it stood within a wall width of the plane
+            # at rest) and that is held out of it, between two pressed ones, lies in their
+            # sheet: it slides as far as the less pressed of them, or they slide past it
+            relaxed = s.wall[1:-1, :-1] > 0.0
+            if relaxed.any():
+                held = np.minimum(np.maximum((-1.0 - t[1:-1]) * (1.0 / HELD_RAMP), 0.0), 1.0)
+                held = np.where(relaxed, held, 0.0)
+                h[1:-1] = np.maximum(h[1:-1], held * np.minimum(h[:-2], h[2:]))
             h[0] = h[-1] = 0.0  # the side's end rows have no neighbour beyond: they hold the sheet
             act = np.flatnonzero(h.any(axis=1))
             if not len(act):
