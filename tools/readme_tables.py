@@ -39,8 +39,34 @@ def summary() -> str:
     ])
 
 
+JOINTS = [  # (the README's label, how its section in quality.md starts)
+    ("bench limb (radius 150 mm)", "### Joint quality, two-bone limb"),
+    ("finger's middle joint", "### Joint quality, fingers sample"),
+    ("horse front leg's knee (carpus)", "### Joint quality, horse_front_leg sample"),
+    ("horse rear leg's hock", "### Joint quality, horse_rear_leg sample"),
+    ("MakeHuman knee (its Rings from Mesh skin; the angle between its bones)", "### Joint quality, MakeHuman knee"),
+]
+
+
+def joints() -> str:
+    """The default's whole-surface RMS distance to the FEM reference on each joint, beside the
+    best of Blender's deformers at each angle (bench/results/quality.md)."""
+    md = (RESULTS / "quality.md").read_text()
+    out = ["| joint | odeskin's default (Elbow) | best of Armature LBS, DQS and Centers of Rotation |",
+           "| --- | --- | --- |"]
+    for label, start in JOINTS:
+        section = md[md.index(start):]
+        section = section[section.index("#### RMS surface distance to the physical (FEM) reference, whole surface"):]
+        table = rows(section, "deformer")
+        mine = next(r for r in table if r[0] == "odeskin elbow (default)")[1:]
+        others = [r[1:] for r in table if r[0].startswith(("Armature", "Centers of Rotation"))]
+        best = [min(float(r[k]) for r in others) for k in range(len(mine))]
+        out.append(f"| {label} | " + " / ".join(mine) + " | " + " / ".join(f"{b:.2f}" for b in best) + " |")
+    return "\n".join(out)
+
+
 def tables():
-    return {"summary": summary()}
+    return {"summary": summary(), "joints": joints()}
 
 
 def main():
