@@ -21,8 +21,9 @@ def names(skin) -> str:
     return f"{PREFIX}{skin.name}"
 
 
-def drive_mesh(context, skin, mesh_obj, fade_root: float = 1.5, fade_tip: float = 1.0):
-    """Make mesh_obj follow the bound skin (see the module).  Returns the modifier."""
+def drive_mesh(context, skin, mesh_obj, fade_root: float, fade_tip: float):
+    """Make mesh_obj follow the bound skin (see the module), its weights fading over fade_root
+    and fade_tip limb radii (the operator's Root Blend and Tip Blend).  Returns the modifier."""
     if mesh_obj is None or mesh_obj.type != "MESH":
         raise InputError("choose the character mesh the skin should drive")
     if mesh_obj == skin:
@@ -110,17 +111,15 @@ def _bind_at_rest(context, mesh_obj, mod, arm, skin):
         live.evaluate(skin, context.evaluated_depsgraph_get())
 
 
-def release(skin) -> int:
+def release(skin) -> None:
     """Remove the modifiers and vertex groups made to drive meshes with this skin."""
-    name, n = names(skin), 0
+    name = names(skin)
     for ob in bpy.data.objects:
         if ob.type != "MESH" or ob.library is not None:
             continue
         mod = ob.modifiers.get(name)
         if mod is not None and mod.type == "SURFACE_DEFORM":
             ob.modifiers.remove(mod)
-            n += 1
             vg = ob.vertex_groups.get(name)
             if vg is not None:
                 ob.vertex_groups.remove(vg)
-    return n

@@ -7,7 +7,7 @@ from mathutils.bvhtree import BVHTree
 
 import character
 import scenes
-from conftest import MODULE
+from conftest import MODULE, ROOT
 from tests.kit import makehuman as mh
 
 
@@ -616,3 +616,107 @@ def test_the_human_samples_fist_does_not_fold_a_finger_through_itself(addon, pla
     itself = [(i, j) for i, j in tree.overlap(tree)
               if i < j and finger[i] == finger[j] and not set(faces[i]) & set(faces[j])]
     assert itself == [], len(itself)
+
+
+def _group_weights(ob, name):
+    w = np.zeros(len(ob.data.vertices))
+    vg = ob.vertex_groups[name]
+    for v in ob.data.vertices:
+        for g in v.groups:
+            if g.group == vg.index:
+                w[v.index] = g.weight
+    return w
+
+
+def test_drive_mesh_refuses_what_it_cannot_drive_and_changes_nothing(human):
+    """Drive Mesh given something it cannot drive says what is wrong, in the report and in the
+    skin's status, and leaves every object as it was: the armature or the skin itself as the
+    mesh, a mesh with no vertex inside the skin, a skin whose armature is gone, a mesh that is
+    not a bound skin, and (the human sample) a compiled skin."""
+    ob, arm = human
+    assert bpy.ops.odeskin.rings_from_mesh(mesh=ob.name, armature=arm.name, root_bone="upperarm01.L",
+                                           tip_bone="lowerarm02.L", rings=24, points=32) == {"FINISHED"}
+    assert bpy.ops.odeskin.bind(subdivisions=2) == {"FINISHED"}
+    skin = bpy.data.objects["Human.rings.skin"]
+    bpy.ops.mesh.primitive_cube_add(size=0.1, location=(5.0, 0.0, 0.0))
+    far = bpy.context.active_object
+
+    def state():
+        return [(o.name, [m.name for m in o.modifiers], [g.name for g in o.vertex_groups])
+                for o in (ob, far, skin, arm)]
+
+    before, room = state(), skin.odeskin.crease_room
+    for mesh, msg in ((arm.name, "choose the character mesh the skin should drive"),
+                      (skin.name, "a skin cannot drive itself"),
+                      (far.name, f"no vertex of '{far.name}' is inside the skin '{skin.name}'")):
+        with pytest.raises(RuntimeError, match=msg):
+            bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh=mesh)
+        assert skin.odeskin.status.startswith(f"Error: {msg}")
+        assert state() == before and skin.odeskin.crease_room == room
+    skin.odeskin.armature = None
+    with pytest.raises(RuntimeError, match=f"the armature of '{skin.name}' is gone"):
+        bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh=ob.name)
+    assert state() == before
+    drive, errors = _addon_module("drive"), _addon_module("errors")
+    with pytest.raises(errors.InputError, match=f"'{far.name}' is not bound"):
+        drive.drive_mesh(bpy.context, far, ob, 1.5, 1.0)
+    assert state() == before
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
+    body = bpy.data.objects["Human"]
+    mods = [m.name for m in body.modifiers]
+    bpy.context.view_layer.objects.active = bpy.data.objects["Human.Arm.rings.skin"]
+    with pytest.raises(RuntimeError, match="is compiled: set its Playback to Live, Drive Mesh, then compile again"):
+        bpy.ops.odeskin.drive_mesh(skin="Human.Arm.rings.skin", mesh="Human")
+    assert [m.name for m in body.modifiers] == mods
+
+
+def test_drive_mesh_again_rebinds_in_place_right_after_the_armature(human):
+    """The Surface Deform goes right after the mesh's Armature modifier, before the modifiers
+    the mesh has after it (here a Weighted Normal, which moves no vertex), binding only the
+    vertices the skin moves; Drive Mesh pressed again binds the same modifier and vertex group
+    again: one of each, bound, the same weights, and the mesh at rest as modelled."""
+    ob, arm = human
+    ob.modifiers.new("Normals", "WEIGHTED_NORMAL")
+    skin = _drive_arm(ob, arm, bpy.context.scene)
+    name = f"ODE Skin {skin.name}"
+    assert [m.type for m in ob.modifiers] == ["ARMATURE", "SURFACE_DEFORM", "WEIGHTED_NORMAL"]
+    w = _group_weights(ob, name)
+    for _ in range(2):
+        assert bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh=ob.name) == {"FINISHED"}
+        assert [m.name for m in ob.modifiers][1:] == [name, "Normals"]
+        assert [g.name for g in ob.vertex_groups].count(name) == 1
+        mod = ob.modifiers[name]
+        assert mod.is_bound and mod.use_sparse_bind and mod.target == skin and mod.vertex_group == name
+        assert np.array_equal(_group_weights(ob, name), w)
+        bpy.context.scene.frame_set(bpy.context.scene.frame_current)
+        rest = _rest_coords(ob)
+        assert np.abs(_evaluated(ob) - rest).max() <= 1e-5 * np.ptp(rest[:, 2])
+
+
+def test_root_and_tip_blend_set_how_far_the_mesh_fades_to_the_skin(human):
+    """Root Blend and Tip Blend are the lengths, in limb radii, over which the mesh goes from
+    its own deformation to the skin's at the limb's root and back at its tip: a shorter Root
+    Blend fades fewer vertices by the shoulder and a longer one more, leaving the wrist's as
+    they were, and a longer Tip Blend fades more by the wrist and leaves the shoulder's."""
+    ob, arm = human
+    skin = _drive_arm(ob, arm, bpy.context.scene)
+    name = f"ODE Skin {skin.name}"
+    rings = _addon_module("live").evaluator(skin).rig.rest_rings
+    rest = _world(ob, _rest_coords(ob))
+    root, tip = rings[0].mean(axis=0), rings[-1].mean(axis=0)
+    by_root = np.linalg.norm(rest - root, axis=1) < np.linalg.norm(rest - tip, axis=1)
+
+    def fading(**blend):
+        assert bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh=ob.name, **blend) == {"FINISHED"}
+        w = _group_weights(ob, name)
+        part = (w > 0.0) & (w < 0.999)
+        return int((part & by_root).sum()), int((part & ~by_root).sum())
+
+    at_root, at_tip = fading()
+    assert at_root > 20 and at_tip > 20
+    # (measured: 72 fading vertices by the shoulder at the default 1.5 radii, 40 at 0.3 and
+    # 147 at 3; 28 by the wrist at the default 1.0 and 51 at 3)
+    short_root, long_root = fading(fade_root=0.3), fading(fade_root=3.0)
+    assert short_root[0] < 0.7 * at_root < 0.7 * long_root[0] and short_root[1] == long_root[1] == at_tip
+    long_tip = fading(fade_tip=3.0)
+    assert long_tip[1] > 1.4 * at_tip and long_tip[0] == at_root
