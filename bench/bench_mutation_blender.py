@@ -80,6 +80,8 @@ def main(argv=None):
     ap.add_argument("--judges", action="append", default=[])
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--limit", type=int, default=0, help="only the first N mutants (a trial run)")
+    ap.add_argument("--resume", action="append", default=[],
+                    help="a progress log (stderr) of an earlier run of the same code: its verdicts are kept")
     a = ap.parse_args(argv)
     judges = a.judges or ["tests/blender/test_character.py"]
     original = (ROOT / a.module).read_text()
@@ -93,6 +95,12 @@ def main(argv=None):
     print(f"{len(todo)} mutants of {a.module}; the judges take {base:.0f} s", file=sys.stderr, flush=True)
     free = list(works)
     status = {}
+    for log in a.resume:
+        for line in Path(log).read_text().splitlines():
+            parts = line.split()
+            if len(parts) == 3 and parts[2] in ("killed", "survived", "timeout") and parts[1].endswith(":"):
+                status[parts[1][:-1]] = parts[2]
+    done = set(status)
 
     def one(item):
         name, src = item
@@ -107,7 +115,7 @@ def main(argv=None):
         print(f"  {len(status)}/{len(todo)} {name}: {status[name]}", file=sys.stderr, flush=True)
 
     with ThreadPoolExecutor(max_workers=len(works)) as pool:
-        list(pool.map(one, todo))
+        list(pool.map(one, [t for t in todo if t[0] not in done]))
     for w in works:
         shutil.rmtree(w.parent, ignore_errors=True)
     n = len(status)

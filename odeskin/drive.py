@@ -48,6 +48,7 @@ def drive_mesh(context, skin, mesh_obj, fade_root: float, fade_tip: float):
     ends = [None if e is None else e @ inv[:3, :3].T + inv[:3, 3] for e in ev.rigid_ends()]
     w = slicing.limb_weights(co.reshape(-1, 3), rings, adapter.group_weights(mesh_obj, chain),
                              fade_root, fade_tip, root_end=ends[0], tip_start=ends[1])
+    w = np.round(w, 6)  # as the vertex group stores them: a vertex at 0 is not in it
     if not np.any(w > 0):
         raise InputError(f"no vertex of '{mesh_obj.name}' is inside the skin '{skin.name}'")
     name = names(skin)
@@ -56,8 +57,8 @@ def drive_mesh(context, skin, mesh_obj, fade_root: float, fade_tip: float):
         mesh_obj.vertex_groups.remove(old)
     vg = mesh_obj.vertex_groups.new(name=name)
     idx = np.flatnonzero(w > 0)
-    for value in np.unique(np.round(w[idx], 6)):
-        vg.add(idx[np.round(w[idx], 6) == value].tolist(), float(value), "REPLACE")
+    for value in np.unique(w[idx]):
+        vg.add(idx[w[idx] == value].tolist(), float(value), "REPLACE")
     mod = mesh_obj.modifiers.get(name)
     if mod is None:
         mod = mesh_obj.modifiers.new(name, "SURFACE_DEFORM")

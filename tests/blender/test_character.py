@@ -688,6 +688,8 @@ def test_drive_mesh_again_rebinds_in_place_right_after_the_armature(human):
         mod = ob.modifiers[name]
         assert mod.is_bound and mod.use_sparse_bind and mod.target == skin and mod.vertex_group == name
         assert np.array_equal(_group_weights(ob, name), w)
+        members = sum(1 for v in ob.data.vertices for g in v.groups if g.group == ob.vertex_groups[name].index)
+        assert members == (w > 0).sum()  # the group holds only the vertices the skin moves
         bpy.context.scene.frame_set(bpy.context.scene.frame_current)
         rest = _rest_coords(ob)
         assert np.abs(_evaluated(ob) - rest).max() <= 1e-5 * np.ptp(rest[:, 2])
@@ -720,3 +722,26 @@ def test_root_and_tip_blend_set_how_far_the_mesh_fades_to_the_skin(human):
     assert short_root[0] < 0.7 * at_root < 0.7 * long_root[0] and short_root[1] == long_root[1] == at_tip
     long_tip = fading(fade_tip=3.0)
     assert long_tip[1] > 1.4 * at_tip and long_tip[0] == at_root
+    # however long, each blend is done where the skin starts to bend at the elbow: the mesh
+    # does not blend its own crease with the skin's (Evaluator.rigid_ends, the elbow's key rings)
+    root_end, tip_start = _addon_module("live").evaluator(skin).rigid_ends()
+    assert tip_start is not None  # (the arm's first joint, at the shoulder, starts at its first ring)
+
+    def weights(**blend):
+        assert bpy.ops.odeskin.drive_mesh(skin=skin.name, mesh=ob.name, **blend) == {"FINISHED"}
+        return _group_weights(ob, name)
+
+    for key, start, end in (("fade_root", root, root_end), ("fade_tip", tip, tip_start)):
+        if end is None:
+            continue
+        none, far, farther = weights(**{key: 0.0}), weights(**{key: 10.0}), weights(**{key: 30.0})
+        assert np.array_equal(far, farther)
+        faded = far != none
+        axis = (end - start) / np.linalg.norm(end - start)
+        assert faded.sum() > 50
+        assert ((rest[faded] - start) @ axis).max() <= np.linalg.norm(end - start) + 0.01
+    # and only the arm's own vertices follow the skin: none outside its bones' vertex groups
+    chain = skin.odeskin.bound_chain.split("\n")
+    own = _addon_module("adapter").group_weights(ob, chain)
+    assert own is not None and (own == 0).sum() > 10000
+    assert not (weights()[own == 0] > 0).any()
