@@ -745,3 +745,26 @@ def test_root_and_tip_blend_set_how_far_the_mesh_fades_to_the_skin(human):
     own = _addon_module("adapter").group_weights(ob, chain)
     assert own is not None and (own == 0).sum() > 10000
     assert not (weights()[own == 0] > 0).any()
+
+
+def test_drive_mesh_on_a_mesh_without_an_armature_modifier_and_unbind_after_other_objects(human):
+    """A mesh with no Armature modifier of its own gets the Surface Deform first, before its
+    other modifiers; Unbind removes it and its vertex group whatever objects come before the
+    mesh in the file (here an empty named to sort first); and a mesh with no edge inside the
+    skin asks for no crease room."""
+    ob, arm = human
+    for m in [m for m in ob.modifiers if m.type == "ARMATURE"]:
+        ob.modifiers.remove(m)
+    ob.modifiers.new("Normals", "WEIGHTED_NORMAL")
+    skin = _drive_arm(ob, arm, bpy.context.scene)
+    name = f"ODE Skin {skin.name}"
+    assert [m.name for m in ob.modifiers] == [name, "Normals"]
+    empty = bpy.data.objects.new("AAA first", None)
+    bpy.context.scene.collection.objects.link(empty)
+    assert next(iter(bpy.data.objects)) == empty
+    bpy.context.view_layer.objects.active = skin
+    assert bpy.ops.odeskin.unbind() == {"FINISHED"}
+    assert [m.name for m in ob.modifiers] == ["Normals"] and name not in ob.vertex_groups
+    drive = _addon_module("drive")
+    co = _rest_coords(ob)
+    assert drive.edge_length(ob, co, np.zeros(len(co), bool)) == 0.0
