@@ -785,14 +785,17 @@ def test_elbow_presses_across_the_bend_more_than_along_the_joints_axis():
     the ring at the joint, turned halfway, 1 + k on the inside and outside of the bend, 1 - k
     on its sides, near 1 on average (0.97, 0.93, 0.87 at 60, 90, 120 degrees); towards the
     key rings, whose normals lean out of the bisecting plane by up to half the bend, at most
-    1 + k cos(bend).  It comes in with the bend (all 1 on a straight limb)."""
+    1 + k cos(bend).  It comes in with the bend (all 1 on a straight limb), as the square of
+    the distance between the two bones' unit directions, all in by 30 degrees between them:
+    k sin^2(bend / 2) / sin^2(15 degrees) below 30."""
     rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15)
     ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
     E, k = ev._elbow, 0.4  # the documented share across the bend
     ev.evaluate(m)
     assert np.abs(E.weight - 1.0).max() <= 1e-12
-    for deg in (60.0, 90.0, 120.0):
+    for deg in (15.0, 40.0, 60.0, 90.0, 120.0):
         ev.evaluate(limbs.bend_pose(m, h, [0.0, np.radians(deg)]))  # about x: the bend plane is y-z
+        kd = k * min(np.sin(np.radians(deg) / 2) ** 2 / np.sin(np.radians(15.0)) ** 2, 1.0)
         w_slot = E.w_slot[E.jslots]
         mid = np.abs(w_slot - 0.5) < 1e-9  # the ring at the joint
         assert mid.any()
@@ -803,12 +806,12 @@ def test_elbow_presses_across_the_bend_more_than_along_the_joints_axis():
         # in the bend plane and those along the joint's axis, and bends the others)
         inout, sides = np.abs(np.abs(cos) - 1.0) < 1e-9, np.abs(cos) < 1e-9
         assert inout.sum() == 2 * len(radial) and sides.sum() == 2 * len(radial)
-        assert np.abs(E.weight[mid][inout] - (1.0 + k)).max() <= 1e-9
-        assert np.abs(E.weight[mid][sides] - (1.0 - k)).max() <= 1e-9
+        assert np.abs(E.weight[mid][inout] - (1.0 + kd)).max() <= 1e-9
+        assert np.abs(E.weight[mid][sides] - (1.0 - kd)).max() <= 1e-9
         assert np.abs(E.weight[mid].mean(axis=1) - 1.0).max() <= 0.15  # 0.97, 0.93, 0.87
         ends = (w_slot < 1e-9) | (w_slot > 1 - 1e-9)
-        assert E.weight[ends].max() <= 1.0 + k * np.cos(np.radians(deg)) + 1e-9
-        assert E.weight.min() >= 1.0 - k - 1e-9
+        assert E.weight[ends].max() <= 1.0 + kd * np.cos(np.radians(deg)) + 1e-9
+        assert E.weight.min() >= 1.0 - kd - 1e-9
 
 
 def test_elbow_pressure_holds_as_a_strongly_bent_joint_closes():
