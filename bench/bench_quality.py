@@ -239,7 +239,9 @@ def bend_toward(arm, names, bone, pose):
     return v / np.linalg.norm(v)
 
 
-def quality(limb):
+def quality(limb, reach=None):
+    """Every deformer on `limb` at BENDS and a twist; `reach`: the default's Joint Reach (its
+    own default when None)."""
     from odeskin import live
     arm, names, curve = limb["arm"], limb["names"], limb["curve"]
     bone, sign = limb["bone"], limb["sign"]
@@ -247,8 +249,9 @@ def quality(limb):
     objs = {}
     for label, form in ((DEFAULT, "ELBOW"), ("odeskin joint frame", "JOINT_FRAME"),
                         ("odeskin plain (paper)", "PLAIN")):
+        kw = {"joint_reach": reach} if reach is not None and form == "ELBOW" else {}
         res = bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(names), curve=curve.name,
-                                   skin=f"q_{form}", subdivisions=SUB, model="LINEAR", formulation=form)
+                                   skin=f"q_{form}", subdivisions=SUB, model="LINEAR", formulation=form, **kw)
         assert res == {"FINISHED"}, res
         objs[label] = bpy.data.objects[f"q_{form}"]
         objs[label].hide_render = False

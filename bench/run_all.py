@@ -1,7 +1,7 @@
 """Run every benchmark and save their tables under bench/results/ (bench/results/blender-4.5/
 with ODESKIN_BLENDER=4.5).
 
-    python bench/run_all.py [accuracy|core|speed|quality|scale|character|stiffness|compiled|inputs|defaults|mutation|physics ...]
+    python bench/run_all.py [accuracy|core|speed|quality|scale|character|stiffness|compiled|inputs|defaults|reach|mutation|physics ...]
 
 Without names, all but mutation and physics (which take some minutes) run.
 """
@@ -14,9 +14,11 @@ HERE = Path(__file__).resolve().parent
 ALL = {"accuracy": "bench_accuracy.py", "core": "bench_core.py", "speed": "bench_speed.py", "quality": "bench_quality.py",
        "scale": "bench_scale.py", "mutation": "bench_mutation.py", "physics": "bench_physics.py",
        "character": "bench_character.py", "stiffness": "bench_stiffness.py",
-       "compiled": "bench_compiled.py", "inputs": "bench_inputs.py", "defaults": "bench_defaults.py"}
+       "compiled": "bench_compiled.py", "inputs": "bench_inputs.py", "defaults": "bench_defaults.py",
+       "reach": "bench_reach.py"}
 # mutation and physics (the FEM reference, cached in results/fem/ for quality) take long: ask
-DEFAULT = ("accuracy", "core", "speed", "quality", "scale", "character", "stiffness", "compiled", "inputs", "defaults")
+DEFAULT = ("accuracy", "core", "speed", "quality", "scale", "character", "stiffness", "compiled", "inputs", "defaults",
+           "reach")
 
 
 def main(argv):
