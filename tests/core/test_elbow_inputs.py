@@ -149,14 +149,18 @@ def test_the_skin_bends_smoothly_to_160_degrees_about_any_axis(ellipse, axis):
     """Bent half a degree at a time from 0 to 160 degrees, in the plane of the rings' first
     point or off it, no vertex jumps: in every 10-degree window the largest step is within 5
     times the median one (a crease vertex sent across a bone moves by a good part of the
-    radius in one step)."""
+    radius in one step).  And the joint closes without pinching its flesh away: at 150
+    degrees no section of the limb keeps less than half its rest area."""
     ev = elbow(*make_limb(ellipse=ellipse))
     m, h = ev.rig.rest_pose, ev.rig.heads
-    X = np.stack([ev.evaluate(pose_of(m, h, b, axis)) for b in np.arange(0.0, 160.25, 0.5)])
+    bends = np.arange(0.0, 160.25, 0.5)
+    X = np.stack([ev.evaluate(pose_of(m, h, b, axis)) for b in bends])
     steps = np.abs(np.diff(X, axis=0)).max(axis=(1, 2, 3))
     for w in range(16):
         s = steps[20 * w:20 * w + 20]
         assert s.max() <= 5.0 * np.median(s), (10 * w, s.max() / np.median(s))
+    area = metrics.ring_areas(X[int(np.flatnonzero(bends == 150.0)[0])]) / metrics.ring_areas(X[0])
+    assert area.min() >= 0.5, area.min()
 
 
 def test_a_limb_of_three_bones_bent_at_its_second_joint_does_not_cross_itself():

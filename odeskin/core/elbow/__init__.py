@@ -12,7 +12,8 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   wraps round the corner.  Both end tangents of a joint's patch are scaled by
   1 / cos(beta / 2), beta the bend (the angle the child bone's direction turns through
   relative to its parent; twist does not count), which is the ratio of the distance from the
-  joint to the corner of the bent limb's outline to the limb radius.  At most 3.
+  joint to the corner of the bent limb's outline to the limb radius.  At most 2.25, its value
+  at 127 degrees: a joint closing further closes about its crease like a hinge.
 * Pressure.  A force p w along each curve vertex's outward normal (the rest ring's radial
   direction, transformed like every other force): the ODE's answer to it is the beam's
   u^2 (1 - u)^2 / 24 bump, and p is chosen per joint each frame so that the closed volume
@@ -75,13 +76,13 @@ from .common import _cm, _run, _segment_distance, _unit, _volume
 from .keepout import BONE_CLEARANCE, KEEP_OUT_PASSES
 from .membrane import MEMBRANE_RATE, MEMBRANE_STEPS, RELEASE_FROM, RELEASE_TO
 from .order import ORDER_STEP
-from .pressure import ACROSS_ONSET, PRESSURE_ACROSS, SECANT_COLUMNS, SECANT_ROWS, SLOPE_RANGE
+from .pressure import ACROSS_ONSET, FOLD_HALVINGS, PRESSURE_ACROSS, SECANT_COLUMNS, SECANT_ROWS, SLOPE_RANGE
 from .solve import Elbow
 from .tangents import MAX_TANGENT_SCALE
 from .twist import TWIST_ONSET
 from .wall import CONTACT_REACH, CREASE_GAP, FREE_REACH, GIVE_ONSET, RESTORE_CLEAR, WALL_WIDTH, _Side
 
-__all__ = ["Elbow", "ACROSS_ONSET", "BONE_CLEARANCE", "CONTACT_REACH", "CREASE_GAP", "FREE_REACH", "GIVE_ONSET",
+__all__ = ["Elbow", "ACROSS_ONSET", "BONE_CLEARANCE", "CONTACT_REACH", "CREASE_GAP", "FOLD_HALVINGS", "FREE_REACH", "GIVE_ONSET",
            "KEEP_OUT_PASSES", "MAX_TANGENT_SCALE", "MEMBRANE_RATE", "MEMBRANE_STEPS", "ORDER_STEP",
            "PRESSURE_ACROSS", "RELEASE_FROM", "RELEASE_TO", "RESTORE_CLEAR",
            "SECANT_COLUMNS", "SECANT_ROWS", "SLOPE_RANGE", "TWIST_ONSET", "WALL_WIDTH",

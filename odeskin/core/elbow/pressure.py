@@ -6,7 +6,8 @@ u^2 (1 - u)^2 / 24 bump, and p is chosen per joint each frame so that the closed
 between the patch's key rings stays at its rest value (two secant steps, with the joint's
 plane step applied in each, on at most SECANT_ROWS rows and SECANT_COLUMNS lines of the
 patch; where the target lies between the volumes the two steps are taken at, p is the chord's
-root between their pressures).  The weight w = 1 + k (2 cos^2 a - 1), a the angle of the normal from the
+root between their pressures; a step that turns the pressed skin inside out, so that the
+volume moves against the pressure, is halved first).  The weight w = 1 + k (2 cos^2 a - 1), a the angle of the normal from the
 direction across the bend, k = PRESSURE_ACROSS: a bent limb's flesh is squeezed on the
 inside of the bend and stretched round its outside, so it widens far less on its sides than
 a uniform pressure makes it.
@@ -22,6 +23,7 @@ SECANT_COLUMNS = 32  # and on at most this many lines of the skin
 SLOPE_RANGE = (0.5, 2.0)  # the secant's slope against the free response's (see evaluate)
 PRESSURE_ACROSS = 0.4  # the pressure's weight is 1 + this (2 cos^2 - 1) (see evaluate)
 ACROSS_ONSET = 30.0  # degrees of bend between the bones by which that weight is all in
+FOLD_HALVINGS = 4  # at most this many halvings of a step that turned the pressed skin inside out
 
 _SPREAD = {}
 
@@ -101,6 +103,18 @@ class Pressure:
             dV = Vb - Va  # volume per unit p, no contact
             p1 = (target[i] - V0) / dV if abs(dV) > 1e-300 else 0.0
             V1 = _volume(pressed(p1, X0 + p1 * X1), J[i])
+            # a joint folded flat (the horse's hock turned 145 degrees from its rest, its bones
+            # side by side): pressed on the wall, the skin at the free response's pressure turns
+            # inside out, and the volume moves the other way from the one with no pressure (a
+            # positive pressure leaves the patch holding less).  The root then lies nearer 0:
+            # halve the step until the volume moves the way the pressure pushes (the secant,
+            # bounded below by half the free slope, stepped from the inside-out skin to 21 times
+            # the pressure of a degree before, and the leg kept 18 % of its volume)
+            for _ in range(FOLD_HALVINGS):
+                if p1 * dV * (V1 - V0) >= 0.0:
+                    break
+                p1 *= 0.5
+                V1 = _volume(pressed(p1, X0 + p1 * X1), J[i])
             # the contact can flatten (or, past a fold, reverse) the volume's response to p;
             # the secant's slope is kept within SLOPE_RANGE of the free response's, so that
             # the step stays bounded rather than running off to a blown-up skin (and p moves

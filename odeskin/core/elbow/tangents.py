@@ -5,8 +5,17 @@ loses volume; the skin of a bent limb wraps round the corner.  Both end tangents
 patch are scaled by 1 / cos(beta / 2), beta the bend (the angle the child bone's direction
 turns through relative to its parent; twist does not count), which is the ratio of the
 distance from the joint to the corner of the bent limb's outline to the limb radius.  At most
-MAX_TANGENT_SCALE.  The same state gives the plane bisecting the bend (the contact's wall)
-and the direction across the bend (the pressure's weight).
+MAX_TANGENT_SCALE, its value at a bend of 127 degrees: once the two sides of a closing joint
+press on each other (their rigid inner sides meet from about 113 degrees), the joint closes
+about its crease like a hinge, and the flesh does not wrap out towards the outline's corner,
+which runs off to infinity as the joint folds flat.  Lengthened further, the curves' middles
+overshoot the crease and the narrowest section folds in: bent 150 degrees, the bench limb's
+narrowest section kept 35 % of its area with the cap at 3, and keeps 66 % (at least 53 % about
+any axis, round or elliptic); on every joint measured (bench/results/quality.md) the cap at 2
+crossed the horse's knee in 9 pairs at 150 degrees, and at 2.5 the MakeHuman knee's narrowest
+section kept 35 %.  Bends up to 127 degrees are not changed by it.
+The same state gives the plane bisecting the bend (the contact's wall) and the direction
+across the bend (the pressure's weight).
 """
 from __future__ import annotations
 
@@ -14,7 +23,7 @@ import numpy as np
 
 from .pressure import ACROSS_ONSET, PRESSURE_ACROSS
 
-MAX_TANGENT_SCALE = 3.0
+MAX_TANGENT_SCALE = 2.25  # 1 / cos(63.6 degrees): the lengthening at a bend of 127 degrees
 
 
 class Tangents:
