@@ -420,6 +420,26 @@ def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, j
     assert clearance(tree) >= 0.5 * rest
 
 
+@pytest.mark.parametrize("joint, degrees", [("knee", 120.0), ("elbow", 150.0)])
+def test_the_human_samples_ring_skins_bent_far_do_not_cross(addon, joint, degrees):
+    """The default Elbow bound on the human sample's own rings (Resolution 2), the left knee
+    bent to 120 degrees between its bones or the left elbow to 150: no two faces of the skin
+    cross.  The leg's chain has a twist joint inside the thigh whose contact reaches the
+    knee's rows; its keep-out once pushed them across the knee's wall (6 pairs at the knee,
+    2 at the elbow)."""
+    curve, parent, child = {"knee": ("Human.Leg.rings", "upperleg02.L", "lowerleg01.L"),
+                            "elbow": ("Human.Arm.rings", "upperarm02.L", "lowerarm01.L")}[joint]
+    scene, body, arm = _human_at_rest()
+    names = bpy.data.objects[curve + ".skin"].odeskin.bound_chain.split("\n")
+    assert bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(names), curve=curve, skin="Probe",
+                                subdivisions=2, model="LINEAR", formulation="ELBOW") == {"FINISHED"}
+    skin = bpy.data.objects["Probe"]
+    tri = [f for q in (tuple(p.vertices) for p in skin.data.polygons) for f in ((q[0], q[1], q[2]), (q[0], q[2], q[3]))]
+    _flex(arm, parent, child, joint, degrees)
+    tree = BVHTree.FromPolygons([tuple(v) for v in _evaluated(skin)], tri, all_triangles=True)
+    assert sum(1 for i, j in tree.overlap(tree) if i < j and not set(tri[i]) & set(tri[j])) == 0
+
+
 def test_the_sliced_arm_bent_90_to_142_degrees_keeps_its_crease_clear():
     """The default Elbow on the MakeHuman arm as Rings from Mesh slices it (24 rings of 32
     points, resolution 3), the elbow bent from 90 to 142 degrees between its bones: the skin

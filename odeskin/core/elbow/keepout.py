@@ -4,7 +4,9 @@ After the plane step, once the pressure is known: a push off each bone of the jo
 from it, then the skin a push moved is pushed off the other bone again, while any moves (at
 most KEEP_OUT_PASSES times): flesh cannot pass through bone.  A push that carries skin past its
 side's wall (near the joint, where the bones meet on the plane) is undone along the plane's
-normal, down to the wall.
+normal, down to the wall; and since a row may lie in the contact of two joints (a twist joint
+inside the thigh, whose contact reaches the knee's rows), every side is brought back onto its
+wall once all the joints have pushed.
 """
 from __future__ import annotations
 
@@ -53,6 +55,21 @@ class KeepOut:
             f["touched"].append(touched)
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
+        # a row may lie in the contact of two joints (a thigh's twist joint and the knee): a
+        # push off one joint's bones is undone at its own wall only, so it may carry skin past
+        # the other joint's; every side is brought back onto its wall
+        for i, s in enumerate(f["sides"]):
+            if not f["touched"][i]:
+                continue
+            Y = X[:, s.rows]
+            n, Jn = f["n"][i], f["n"][i] @ f["J"][i]
+            past = s.sig * (np.einsum("i,irm->rm", n, Y) - Jn) - s.wall * f["scale"][i]
+            if s.two is not None:
+                past[s.two] = 0.0
+            if past.max() > 0.0:
+                Y -= n[:, None, None] * (s.sig * np.maximum(past, 0.0))[None]
+                if not isinstance(s.rows, slice):
+                    X[:, s.rows] = Y
 
     def _near(self, s, i, k, Mrel, bones, f, free):
         """Side s's rows that may come nearer bone k of joint i than its keep-out distance:
