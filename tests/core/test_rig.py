@@ -655,6 +655,47 @@ def test_elbow_skin_keeps_half_its_rest_clearance_from_the_joints_bones(degrees,
         assert clearance(X, pose, b) >= 0.5 * clearance(rest, m, b) * (1 - 1e-9)  # half, as documented
 
 
+def _bone_clearance_share(rings, h, t, m, pose, keep_out=True):
+    """The least distance of the Elbow skin (resolution 2) from each bone of a two-bone limb
+    at `pose`, over its rest value; without the bones' keep-out when keep_out is False."""
+    ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
+    if not keep_out:
+        def none(X, Mrel, f):  # the step's bookkeeping, with no push
+            f["moved"] = [s.own | f["hit"][i] for i, s in enumerate(f["sides"])]
+            f["touched"] = [bool(f["hit"][i].any()) for i in range(len(f["sides"]))]
+        ev._elbow._keep_out = none
+
+    def clearance(X, p, b):
+        a, z = tf.apply(p[b] @ np.linalg.inv(m[b]), np.array([h[b], t[b]]))
+        P = X.reshape(-1, 3)
+        u = np.clip((P - a) @ (z - a) / ((z - a) @ (z - a)), 0.0, 1.0)
+        return np.linalg.norm(P - (a + u[:, None] * (z - a)), axis=1).min()
+    rest, X = ev.evaluate(m), ev.evaluate(pose)
+    return np.array([clearance(X, pose, b) / clearance(rest, m, b) for b in (0, 1)])
+
+
+def test_the_keep_out_moves_the_skin_off_a_bone_just_far_enough():
+    """Bent 115 degrees, the bench limb's crease comes to 49 % of the skin's rest clearance
+    from its bones without the keep-out; with it, the skin nearest each bone is pushed out to
+    half its rest clearance and no further (flesh moved off a bone just clear of it).  With
+    its bones 100 mm off the limb's centre and bent towards them by 120 degrees, where the
+    crease's wall holds the skin nearer than that, the skin without the keep-out touches the
+    bones (under 0.1 % of its rest clearance) and with it stays clear by a few per cent.  An
+    armature scaled in the scene scales the keep-out with it."""
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3)
+    pose = limbs.bend_pose(m, h, [0.0, np.radians(115.0)])
+    assert np.all(_bone_clearance_share(rings, h, t, m, pose, keep_out=False) < 0.495)
+    assert np.abs(_bone_clearance_share(rings, h, t, m, pose) - 0.5).max() <= 1e-6
+    G = np.eye(4)  # the armature object scaled 3 times (and turned, moved): 3 times as far
+    G[:3, :3] = tf.exp_rotation(np.array([0.3, -0.2, 0.5])) * 3.0
+    G[:3, 3] = (0.4, -1.0, 2.0)
+    assert np.abs(_bone_clearance_share(rings, h, t, m, G @ pose) / 3.0 - 0.5).max() <= 1e-6
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3, axis_offset=0.1)
+    pose = limbs.bend_pose(m, h, [0.0, np.radians(120.0)], axis=(0, -1, 0))
+    assert np.all(_bone_clearance_share(rings, h, t, m, pose, keep_out=False) < 0.001)
+    assert np.all(_bone_clearance_share(rings, h, t, m, pose) > 0.02)
+
+
 def _two_sculpts(form, bends=(0.7, 1.4)):
     rings, h, t, m = limb(2)
     rig = Rig(rings, h, t, m, D_bind=1.0, formulation=form)
