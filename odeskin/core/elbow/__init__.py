@@ -51,7 +51,9 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   moved is pushed off the other bone again, while any moves (at most KEEP_OUT_PASSES times).
   A push that carries skin past its side's wall (near the joint, where the bones meet on the
   plane) is undone along the plane's normal, down to the wall, so from about 115 degrees the
-  crease may come nearer the bones than the keep-out.  Last, along every line of the skin,
+  crease may come nearer the bones than the keep-out; once every joint has pushed, each
+  side is held to its own wall again (a row in two joints' contact, as beside a twist joint
+  inside a thigh, is pushed by both).  Last, along every line of the skin,
   each side's rows are put in order along the plane's normal (a row nearer the joint no
   further from the plane than the rows beyond it, the rows at the joint between the two
   sides), and the skin at the wall in order along the plane too (nearer the joint across the
