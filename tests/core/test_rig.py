@@ -855,6 +855,17 @@ def test_elbow_presses_across_the_bend_more_than_along_the_joints_axis():
         assert E.weight.min() >= 1.0 - kd - 1e-9
 
 
+def test_the_sliced_arm_keeps_its_crease_in_order_along_the_wall():
+    """The MakeHuman arm as Rings from Mesh slices it, its elbow bent 90 to 102 degrees
+    between its bones: the skin squeezed against the crease's wall is put in order along the
+    wall as well as along its normal (nearer the joint across the bend as it comes nearer the
+    joint along the limb), so no two faces cross (left out of order along the wall, the skin
+    crosses itself in 16 and 20 pairs at 90 and 96 degrees)."""
+    from tests.kit import contact, makehuman as mh
+    ev, elbow = mh.sliced_arm()
+    assert [contact.grid_crossings(ev.evaluate(elbow(d))) for d in (90, 93, 96, 99, 102)] == [0] * 5
+
+
 def test_elbow_pressure_holds_as_a_strongly_bent_joint_closes():
     """Flesh does not give up its volume as an elbow closes: bent from 110 to 150 degrees
     between its bones, the MakeHuman arm's elbow keeps a pressure within a factor of two of
