@@ -866,6 +866,16 @@ def test_the_sliced_arm_keeps_its_crease_in_order_along_the_wall():
     assert [contact.grid_crossings(ev.evaluate(elbow(d))) for d in (90, 93, 96, 99, 102)] == [0] * 5
 
 
+def test_the_sliced_leg_bent_past_120_degrees_does_not_cross_itself():
+    """The MakeHuman leg as Rings from Mesh slices it, its knee bent 120 and 125 degrees
+    between its bones: no two faces cross.  The chain's twist joint inside the thigh has
+    contact rows that reach the knee's; its push off the thigh bone once carried them across
+    the knee's wall (4 pairs at each angle)."""
+    from tests.kit import contact, makehuman as mh
+    ev, knee = mh.sliced_leg()
+    assert [contact.grid_crossings(ev.evaluate(knee(d))) for d in (110, 120, 125)] == [0, 0, 0]
+
+
 def test_elbow_pressure_holds_as_a_strongly_bent_joint_closes():
     """Flesh does not give up its volume as an elbow closes: bent from 110 to 150 degrees
     between its bones, the MakeHuman arm's elbow keeps a pressure within a factor of two of

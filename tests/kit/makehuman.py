@@ -117,17 +117,40 @@ def turn_to_angle(parent_dir, child_dir, axis, degrees) -> float:
     return 0.5 * (lo + hi)
 
 
+def _sliced(chain, subdivisions):
+    """A limb of the body as Rings from Mesh slices it (24 rings of 32 points) under the Elbow
+    formulation, bound with the panel's default material (D = 0.0916): its evaluator, its
+    bones' heads and tails and their rest matrices."""
+    from odeskin.core import Evaluator, Rig, slicing
+    from tests.kit import limbs
+    body = load()
+    heads, tails = body.heads_tails(chain)
+    res = slicing.rings_from_mesh(body.verts, body.triangles(body.chain_weight(chain) >= 0.5), heads, tails, 24, 32)
+    mats = np.stack([limbs.bone_matrix(a, b) for a, b in zip(heads, tails)])
+    return Evaluator(Rig(res.rings, heads, tails, mats, D_bind=0.0916, formulation="ELBOW"), subdivisions), heads, tails, mats
+
+
+def sliced_leg(subdivisions: int = 2):
+    """The left leg as sliced_arm slices the arm: its evaluator and knee(degrees), the pose
+    with the knee bent that many degrees between its bones, backwards about the thigh crossed
+    with the body's front-to-back axis.  Its chain has a twist joint inside the thigh."""
+    from tests.kit import limbs
+    ev, heads, tails, mats = _sliced(LEG, subdivisions)
+    up, fore = tails[1] - heads[1], tails[2] - heads[2]
+    axis = -np.cross(up / np.linalg.norm(up), [0.0, 1.0, 0.0])
+    axis /= np.linalg.norm(axis)
+
+    def knee(degrees):
+        return limbs.bend_pose(mats, heads, [0.0, 0.0, np.radians(turn_to_angle(up, fore, axis, degrees)), 0.0], axis=axis)
+    return ev, knee
+
+
 def sliced_arm(subdivisions: int = 3):
     """The left arm as Rings from Mesh slices it (24 rings of 32 points) under the Elbow
     formulation, bound with the panel's default material (D = 0.0916): its evaluator and
     elbow(degrees), the pose with the elbow bent that many degrees between its bones."""
-    from odeskin.core import Evaluator, Rig, slicing
     from tests.kit import limbs
-    body = load()
-    heads, tails = body.heads_tails(ARM)
-    res = slicing.rings_from_mesh(body.verts, body.triangles(body.chain_weight(ARM) >= 0.5), heads, tails, 24, 32)
-    mats = np.stack([limbs.bone_matrix(a, b) for a, b in zip(heads, tails)])
-    ev = Evaluator(Rig(res.rings, heads, tails, mats, D_bind=0.0916, formulation="ELBOW"), subdivisions)
+    ev, heads, tails, mats = _sliced(ARM, subdivisions)
     up, fore = tails[1] - heads[1], tails[2] - heads[2]
     rest = np.degrees(np.arccos(up @ fore / np.linalg.norm(up) / np.linalg.norm(fore)))
 
