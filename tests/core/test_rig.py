@@ -638,21 +638,8 @@ def test_elbow_skin_keeps_half_its_rest_clearance_from_the_joints_bones(degrees,
     the skin's rest clearance from that bone (BONE_CLEARANCE)."""
 
     rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3, axis_offset=offset)
-    rig = Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW")
-    ev = Evaluator(rig, 2)
-
-    def clearance(X, pose, b):
-        M = pose[b] @ np.linalg.inv(m[b])
-        a, z = tf.apply(M, np.array([h[b], t[b]]))
-        P = X.reshape(-1, 3)
-        u = np.clip((P - a) @ (z - a) / ((z - a) @ (z - a)), 0.0, 1.0)
-        return np.linalg.norm(P - (a + u[:, None] * (z - a)), axis=1).min()
-
-    rest = ev.evaluate(m)
     pose = limbs.bend_pose(m, h, [0.0, np.radians(degrees)], axis=axis)
-    X = ev.evaluate(pose)
-    for b in (0, 1):
-        assert clearance(X, pose, b) >= 0.5 * clearance(rest, m, b) * (1 - 1e-9)  # half, as documented
+    assert np.all(_bone_clearance_share(rings, h, t, m, pose) >= 0.5 * (1 - 1e-9))  # half, as documented
 
 
 def _bone_clearance_share(rings, h, t, m, pose, keep_out=True):
