@@ -11,7 +11,7 @@ pose shape (eq. 2):
 
 The same ratio scales the differences of the key rings and their tangents, so the pose shape
 comes back exactly where the ratio is 1.  A model marked `several` takes any number of pose
-shapes, each weighted per joint by piecewise_weights (eq. 2 between neighbouring poses).  An entry says whether the model needs a pose shape,
+shapes, each weighted per joint by piecewise_weights (eq. 2 with one pose, a smooth curve through several).  An entry says whether the model needs a pose shape,
 what the panel calls it, its limit, and its ratio; props, panel, operators and the rig read this
 table, so a model added with `add()` is offered everywhere.
 """
@@ -107,18 +107,41 @@ EXTRAPOLATION = add(ForceModel(
 
 SEVERAL_POSES = add(ForceModel(
     "SEVERAL_POSES", 3, "Several Poses",
-    "Go through any number of sculpted pose shapes: between neighbouring poses the force field "
-    "blends by each joint's angle (paper eq. 2, piecewise), past the last it goes on up to the "
-    "Limit; needs one or more sculpted pose shapes",
+    "Go through any number of sculpted pose shapes: between them the force field blends "
+    "smoothly by each joint's angle (paper eq. 2 with one pose), past the last it goes on up to "
+    "the Limit; needs one or more sculpted pose shapes",
     pose_shape="sculpted", uses_limit=True, several=True))
+
+
+def _bessel_slopes(x: np.ndarray) -> np.ndarray:
+    """Slopes (n + 1, n + 1) at the nodes x (ascending, n >= 2) of the interpolants of the n + 1
+    unit data vectors: at each node the derivative of the parabola through it and its two
+    neighbours (at an end, through the three nodes nearest it), Bessel's rule.  Row i: the
+    slopes at node i, column k: for the data 1 at node k, 0 elsewhere."""
+    n = len(x) - 1
+    S = np.zeros((n + 1, n + 1))
+    for i in range(n + 1):
+        c = min(max(i, 1), n - 1)  # the middle node of the parabola's three
+        j = (c - 1, c, c + 1)
+        for a in range(3):  # d/dx of the Lagrange basis polynomial of node j[a], at x[i]
+            others = [x[j[b]] for b in range(3) if b != a]
+            den = np.prod([x[j[a]] - o for o in others])
+            S[i, j[a]] = ((x[i] - others[0]) + (x[i] - others[1])) / den
+    return S
 
 
 def piecewise_weights(theta: np.ndarray, knots: np.ndarray, limit: float = 0.0) -> np.ndarray:
     """Weights (S, n) of S sculpted poses at joint angles theta (n,), each pose at its signed
-    angle knots (S,) of the joint (rest is the knot 0 with no weight): piecewise linear between
-    neighbouring knots, 1 at a pose's own knot; past the outermost knot on a side the last
-    piece goes on (extrapolation) up to `limit` times that knot's angle (0 = no limit); on a
-    side with no pose, 0.  Poses that do not bend the joint (|knot| < MIN_SHAPE_ANGLE) weigh 0."""
+    angle knots (S,) of the joint (rest is the knot 0 with no weight).  On each side of rest
+    the weights interpolate through the rest and that side's knots, 1 at a pose's own knot and
+    0 at the others': with one pose on a side, linearly (paper eq. 2); with more, by a cubic
+    Hermite curve whose slope at each knot is that of the parabola through the knot and its
+    neighbours (Bessel's rule), so the skin's speed does not jump as the joint passes a sculpted
+    pose, and a field that grows with the square of the angle (a crease deepening as the joint
+    closes) is followed exactly.  Past the outermost knot on a side the weights go on along
+    their slope there (extrapolation) up to `limit` times that knot's angle (0 = no limit); on
+    a side with no pose, 0.  Poses that do not bend the joint (|knot| < MIN_SHAPE_ANGLE) weigh
+    0."""
     theta = np.asarray(theta, float)
     knots = np.asarray(knots, float)
     W = np.zeros((len(knots), len(theta)))
@@ -131,15 +154,27 @@ def piecewise_weights(theta: np.ndarray, knots: np.ndarray, limit: float = 0.0) 
         x = np.concatenate([[0.0], side * knots[order]])  # 0 = rest, then the poses outwards
         t = side * theta
         on = t > 0
+        if not on.any():
+            continue
+        t = t[on]
         if limit > 0:
             t = np.minimum(t, limit * x[-1])
-        i = np.clip(np.searchsorted(x, t, side="right") - 1, 0, len(x) - 2)  # the piece
-        f = (t - x[i]) / (x[i + 1] - x[i])  # past the last knot: f > 1 (extrapolated)
-        for n in np.flatnonzero(on):
-            if i[n] + 1 < len(x):
-                W[order[i[n]], n] += f[n]          # the knot at the piece's outer end
-            if i[n] >= 1:
-                W[order[i[n] - 1], n] += 1 - f[n]  # the inner end (rest has no weight)
+        n = len(x) - 1
+        if n == 1:
+            V = (t / x[1])[None]  # (nodes without rest, angles)
+        else:
+            S = _bessel_slopes(x)
+            i = np.clip(np.searchsorted(x, t, side="right") - 1, 0, n - 1)  # the piece
+            hgt = x[i + 1] - x[i]
+            past = t > x[-1]
+            u = np.where(past, 1.0, (t - x[i]) / hgt)
+            h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
+            h01, h11 = -2 * u ** 3 + 3 * u ** 2, u ** 3 - u ** 2
+            E = np.eye(n + 1)
+            V = (E[:, i] * h00 + E[:, i + 1] * h01 + (S[i].T * h10 + S[i + 1].T * h11) * hgt)
+            V = V + np.where(past, S[-1][:, None] * (t - x[-1]), 0.0)  # along the end's slope
+            V = V[1:]
+        W[np.ix_(order, np.flatnonzero(on))] += V
     return W
 
 

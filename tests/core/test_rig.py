@@ -725,6 +725,52 @@ def test_several_poses_with_one_pose_is_the_extrapolation_model(form):
         assert np.abs(Evaluator(a, 1).evaluate(pose) - Evaluator(b, 1).evaluate(pose)).max() <= 1e-9 * rig.size
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.1, 2.6), min_size=2, max_size=4, unique=True),
+       st.lists(st.floats(-2.6, -0.1), min_size=0, max_size=2, unique=True),
+       st.floats(-1.0, 1.0), st.floats(-1.0, 1.0))
+def test_several_poses_blend_smoothly_and_follow_a_field_growing_with_the_squared_angle(up, down, a, b):
+    """The weights of several pose shapes: 1 at a pose's own angle and 0 at the others'; on
+    each side of rest a field that grows as a theta + b theta^2 (a crease deepening with the
+    square of the bend) sampled at the poses is given back at every angle between rest and the
+    last pose; the weights' slope is the same either side of each pose (no jump in the skin's
+    speed as the joint passes a sculpt); past the Limit they hold."""
+    from odeskin.core import forces
+    knots = np.array(sorted(up) + sorted(down))
+    for side in (1.0, -1.0):
+        x = np.sort(side * knots[side * knots > 0])
+        if len(x) < 2 or np.diff(np.concatenate([[0.0], x])).min() < 0.05:
+            return
+    W = forces.piecewise_weights(knots, knots)
+    assert np.allclose(W, np.eye(len(knots)), atol=1e-12)
+    q = lambda t: a * t + b * t * t  # noqa: E731
+    for side in (1.0, -1.0):
+        x = side * knots[side * knots > 0]
+        theta = side * np.linspace(0.0, x.max(), 97)
+        W = forces.piecewise_weights(theta, knots)
+        assert np.allclose(q(knots) @ W, q(theta), atol=1e-9)
+        for k in x:  # slopes either side of each pose
+            e = 1e-6
+            Wl, W0, Wr = (forces.piecewise_weights(side * np.array([k + d]), knots)[:, 0] for d in (-e, 0, e))
+            assert np.allclose((W0 - Wl) / e, (Wr - W0) / e, atol=1e-4 * (1 + np.abs(W0 - Wl).max() / e))
+    hi = knots.max()
+    held = forces.piecewise_weights(np.array([1.5 * hi, 2.0 * hi, 3.0 * hi]), knots, limit=1.5)
+    assert np.allclose(held, held[:, :1])
+
+
+def test_several_poses_skin_passes_a_sculpted_pose_without_a_kink():
+    """The skin's own speed as the joint bends through the first of two sculpted poses is the
+    same just before and just after it: piecewise linear weights (a kink at every sculpt)
+    would change it by the difference of the two pieces' slopes."""
+    rig, h, m, shapes = _two_sculpts("JOINT_FRAME")
+    rig.set_pose_shapes(shapes, "SEVERAL_POSES")
+    ev = Evaluator(rig, 1)
+    X = lambda b: ev.evaluate(limbs.bend_pose(m, h, [0, b]))  # noqa: E731
+    e = 1e-4
+    left, right = (X(0.7) - X(0.7 - e)) / e, (X(0.7 + e) - X(0.7)) / e
+    assert np.abs(right - left).max() <= 0.02 * np.abs(left).max()
+
+
 def test_several_poses_survive_storage_and_refuse_two_poses_at_one_bend():
     rig, h, m, shapes = _two_sculpts("JOINT_FRAME")
     rig.set_pose_shapes(shapes, "SEVERAL_POSES", limit=1.5)
