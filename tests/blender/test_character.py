@@ -388,15 +388,23 @@ def _flex(arm, parent, child, joint, degrees):
     bpy.context.view_layer.update()
 
 
-@pytest.mark.parametrize("joint", ["elbow", "knee"])
-def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, joint):
+@pytest.mark.parametrize("joint, degrees, playback", [
+    ("elbow", 120.0, "COMPILED"), ("knee", 110.0, "COMPILED"), ("elbow", 150.0, "LIVE")])
+def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, joint, degrees, playback):
     """The MakeHuman body as the human sample drives it, the left elbow bent to 120 degrees
-    from straight or the left knee to 110: no two faces of the limb cross (the Armature
-    modifier alone, with the MakeHuman weights, crosses 44 and 28 pairs there), and the
-    limb's bones keep at least half their rest distance from the surface."""
-    chain, parent, child, degrees = {"elbow": (mh.ARM, "upperarm02.L", "lowerarm01.L", 120.0),
-                                     "knee": (mh.LEG, "upperleg02.L", "lowerleg01.L", 110.0)}[joint]
+    from straight or the left knee to 110 (as shipped, compiled), or the elbow to 150 (live:
+    past the range the sample was compiled for): no two faces of the limb cross (the Armature
+    modifier alone, with the MakeHuman weights, crosses 44, 28 and 72 pairs there; at 150 the
+    elbow's pressure once fell short of its volume and crossed 2), and the limb's bones keep
+    at least half their rest distance from the surface."""
+    chain, parent, child = {"elbow": (mh.ARM, "upperarm02.L", "lowerarm01.L"),
+                            "knee": (mh.LEG, "upperleg02.L", "lowerleg01.L")}[joint]
     scene, body, arm = _human_at_rest()
+    if playback == "LIVE":
+        compiled = _addon_module("compiled")
+        for o in bpy.data.objects:
+            if o.type == "MESH" and o.odeskin.is_bound:
+                compiled.uncompile(o)
     faces = _limb_faces(chain)
 
     def surface():

@@ -912,9 +912,10 @@ def test_the_sliced_leg_bent_past_120_degrees_does_not_cross_itself():
 def test_elbow_pressure_holds_as_a_strongly_bent_joint_closes():
     """Flesh does not give up its volume as an elbow closes: bent from 110 to 150 degrees
     between its bones, the MakeHuman arm's elbow keeps a pressure within a factor of two of
-    its value at 110, and its patch at least 80 % of its rest volume (where the crease's give
+    its value at 110, and its patch at least 94 % of its rest volume (where the crease's give
     made the pressed volume grow faster than the secant's bounded slope allowed, the
-    pressure fell to 0 from 130 degrees and the patch kept 62 %)."""
+    pressure fell to 0 from 130 degrees and the patch kept 62 %; where it grew faster than
+    the chord between the secant's two pressures, the chord's root kept 81 % at 150)."""
     from tests.kit import makehuman as mh
     ev, elbow = mh.sliced_arm()
     rest = ev.evaluate(ev.rig.rest_pose)
@@ -926,7 +927,7 @@ def test_elbow_pressure_holds_as_a_strongly_bent_joint_closes():
     for deg in (120, 130, 140, 150):
         X = ev.evaluate(elbow(deg))
         assert 0.5 * p110 <= ev._elbow.pressure[1] <= 2.0 * p110, deg
-        assert metrics.closed_volume(X[r0:r1 + 1]) >= 0.8 * v0, deg
+        assert metrics.closed_volume(X[r0:r1 + 1]) >= 0.94 * v0, deg
 
 
 def test_elbow_pressure_does_not_draw_a_strongly_bent_joint_in():

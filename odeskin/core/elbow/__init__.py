@@ -20,7 +20,9 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   between the patch's key rings stays at its rest value (two secant steps, with the joint's
   plane step below applied in each, on at most SECANT_ROWS rows and SECANT_COLUMNS lines of
   the patch; where the target lies between the volumes the two steps are taken at, p is the
-  root of the chord between their pressures).  The weight w = 1 + k (2 cos^2 a - 1), a the angle of the normal
+  root of the chord between their pressures; where the contact bends the volume's response
+  so far that this leaves the joint more than 3 % short or over, up to three steps of false
+  position bring it to within that band).  The weight w = 1 + k (2 cos^2 a - 1), a the angle of the normal
   from the direction across the bend (in the bend plane, normal to the bisecting plane),
   k = PRESSURE_ACROSS: a bent limb's flesh is squeezed on the inside of the bend and stretched
   round its outside, and the physical reference's joint widens far less on its sides than a

@@ -7,7 +7,9 @@ between the patch's key rings stays at its rest value (two secant steps, with th
 plane step applied in each, on at most SECANT_ROWS rows and SECANT_COLUMNS lines of the
 patch; where the target lies between the volumes the two steps are taken at, p is the chord's
 root between their pressures; a step that turns the pressed skin inside out, so that the
-volume moves against the pressure, is halved first).  The weight w = 1 + k (2 cos^2 a - 1), a the angle of the normal from the
+volume moves against the pressure, is halved first; and where the contact bends the volume's
+response so far that the root found leaves the joint more than VOLUME_GIVE short or over,
+false position brings it to the edge of that band).  The weight w = 1 + k (2 cos^2 a - 1), a the angle of the normal from the
 direction across the bend, k = PRESSURE_ACROSS: a bent limb's flesh is squeezed on the
 inside of the bend and stretched round its outside, so it widens far less on its sides than
 a uniform pressure makes it.
@@ -24,6 +26,11 @@ SLOPE_RANGE = (0.5, 2.0)  # the secant's slope against the free response's (see 
 PRESSURE_ACROSS = 0.4  # the pressure's weight is 1 + this (2 cos^2 - 1) (see evaluate)
 ACROSS_ONSET = 30.0  # degrees of bend between the bones by which that weight is all in
 FOLD_HALVINGS = 4  # at most this many halvings of a step that turned the pressed skin inside out
+# the share of a joint's volume its flesh may give up, or gain, before the pressure is found
+# again: the solid reference (Poisson's ratio 0.45, bench/fem.py) gives up 3.0 % of the bench
+# limb's joint at 120 degrees, where the secant's own root is 2.8 % short
+VOLUME_GIVE = 0.03
+REFINE_STEPS = 3  # at most this many steps of false position towards that band
 
 _SPREAD = {}
 
@@ -83,11 +90,14 @@ class Pressure:
             d0 = (n[i] @ X0[:, s.rows].reshape(3, -1)).reshape(-1, X0.shape[2]) - Jn
             d1 = (n[i] @ X1[:, s.rows].reshape(3, -1)).reshape(d0.shape)
 
+            touched = [False]
+
             def pressed(q, X):  # X = X0 + q X1 with joint i's plane step, in place
                 dq = d0 + q * d1
                 g = self._soft(s, dq, lscale[i], fade[i])
                 if not g.any():
                     return X
+                touched[0] = True
                 Y = X[:, s.rows] + n[i][:, None, None] * g
                 dq += g
                 self._restore(n[i], Y, s, dq, g, lscale[i])
@@ -131,6 +141,47 @@ class Pressure:
             # of its joint's volume at 130 degrees, and crossed itself)
             if (target[i] - V0) * (target[i] - V1) < 0.0:
                 q = p1 * (target[i] - V0) / (V1 - V0)
+            if touched[0] and p1 * dV * (V1 - V0) > 0.0:  # not where the skin turned inside out
+                q = self._refine(q, [(0.0, V0), (p1, V1)], dV, target[i],
+                                 lambda x: _volume(pressed(x, X0 + x * X1), J[i]))
             p[i] = q * fade[i]
             XA[:, sl] += p[i] * X1s[i]
         return p
+
+    @staticmethod
+    def _refine(q, tried, slope, target, volume):
+        """The pressure q again where the contact bends the volume's response so far that q
+        leaves the joint more than VOLUME_GIVE of its volume short (or over): false position
+        towards the edge of that band, between the pressures tried (p, V) that bracket it, or
+        else along the chord of the last two (no shallower than half the free response's
+        slope, and no step larger than q itself, so a volume that stops following the
+        pressure cannot send it off); at most REFINE_STEPS volumes more.  Within the
+        band q stays, and at its edge the step is nil, so p moves continuously with the pose
+        (at 150 degrees the MakeHuman elbow's crease, pressed on its wall and giving flesh
+        back, grows faster than the chord between the tried pressures: the chord's root left
+        its joint 19 % short)."""
+        lo, hi = target * (1.0 - VOLUME_GIVE), target * (1.0 + VOLUME_GIVE)
+        if target < 0.0:
+            lo, hi = hi, lo
+        tried = list(tried)
+        for _ in range(REFINE_STEPS):
+            Vq = volume(q)
+            if lo <= Vq <= hi:
+                break
+            aim = lo if Vq < lo else hi
+            tried.append((q, Vq))
+            below = [t for t in tried if t[1] < aim]
+            above = [t for t in tried if t[1] > aim]
+            if below and above:  # the nearest pressures either side of the band's edge
+                a = min(below, key=lambda t: aim - t[1])
+                b = min(above, key=lambda t: t[1] - aim)
+                q = a[0] + (b[0] - a[0]) * (aim - a[1]) / (b[1] - a[1])
+            else:  # along the chord of the last two, no steeper than half the free response's
+                (pa, va), (pb, vb) = tried[-2], tried[-1]
+                s = (vb - va) / (pb - pa) if pb != pa else 0.0
+                if s * slope <= 0.0:
+                    break  # the volume no longer follows the pressure: leave it
+                s = slope * max(s / slope, 0.5)
+                step = (aim - Vq) / s
+                q = q + max(min(step, abs(q)), -abs(q))  # at most doubling (or halving to 0) it
+        return q
