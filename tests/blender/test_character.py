@@ -8,7 +8,7 @@ from mathutils.bvhtree import BVHTree
 import character
 import scenes
 from conftest import MODULE, ROOT
-from tests.kit import makehuman as mh
+from tests.kit import makehuman as mh, metrics
 
 
 def _addon_module(name):
@@ -396,7 +396,10 @@ def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, j
     past the range the sample was compiled for): no two faces of the limb cross (the Armature
     modifier alone, with the MakeHuman weights, crosses 44, 28 and 72 pairs there; at 150 the
     elbow's pressure once fell short of its volume and crossed 2), and the limb's bones keep
-    at least half their rest distance from the surface."""
+    at least half their rest distance from the surface.  Bent so far, the arm keeps its
+    volume: the whole body changes by less than 5 % of the arm skin's rest volume (it lost
+    16 %, then 12 % while the flesh pressed on the wall beyond the elbow's patch was not all
+    given back)."""
     chain, parent, child = {"elbow": (mh.ARM, "upperarm02.L", "lowerarm01.L"),
                             "knee": (mh.LEG, "upperleg02.L", "lowerleg01.L")}[joint]
     scene, body, arm = _human_at_rest()
@@ -418,7 +421,13 @@ def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, j
         return min(tree.find_nearest(mw @ arm.pose.bones[n].head.lerp(arm.pose.bones[n].tail, s))[3]
                    for n in chain for s in np.linspace(0.0, 1.0, 21))
 
-    rest = clearance(surface())
+    tris = mh.load().triangles()
+
+    def volume():
+        P = _world(body, _evaluated(body))[tris]
+        return abs(np.einsum("ij,ij->i", P[:, 0], np.cross(P[:, 1], P[:, 2])).sum()) / 6.0
+
+    rest, v0 = clearance(surface()), volume()
     _flex(arm, parent, child, joint, degrees)
     tree = surface()
     pu, pf = arm.pose.bones[parent], arm.pose.bones[child]
@@ -426,6 +435,10 @@ def test_the_human_samples_bent_elbow_and_knee_keep_their_creases_clear(addon, j
     crossing = sum(1 for i, j in tree.overlap(tree) if i < j and not set(faces[i]) & set(faces[j]))
     assert crossing == 0
     assert clearance(tree) >= 0.5 * rest
+    if degrees >= 150.0:
+        skin = bpy.data.objects["Human.Arm.rings.skin"]
+        limb = metrics.closed_volume(_addon_module("live").evaluator(skin).rig.rest_rings)
+        assert abs(volume() - v0) <= 0.05 * limb, (volume() - v0) / limb
 
 
 @pytest.mark.parametrize("joint, degrees", [("knee", 120.0), ("elbow", 150.0)])

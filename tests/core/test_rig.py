@@ -930,6 +930,21 @@ def test_elbow_pressure_holds_as_a_strongly_bent_joint_closes():
         assert metrics.closed_volume(X[r0:r1 + 1]) >= 0.94 * v0, deg
 
 
+@pytest.mark.parametrize("room", [0.0, 0.014])
+def test_a_forearm_laid_on_its_upper_arm_keeps_the_arms_volume(room):
+    """The MakeHuman arm bent 135 and 150 degrees between its bones, with no crease room or
+    the 14 mm the driven body needs: the whole arm keeps its volume to within 5 %.  Beyond the
+    elbow's key rings the forearm and upper arm lie on each other, where no pressure reaches;
+    flesh pressed on the wall there bulges beside it, all of it (given back over the whole
+    ring, part of it landed on the wall, and the arm kept 88 % at 150 with the room)."""
+    from tests.kit import makehuman as mh
+    ev, elbow = mh.sliced_arm()
+    ev._elbow.room = room
+    rest = metrics.closed_volume(ev.evaluate(ev.rig.rest_pose))
+    for deg in (135, 150):
+        assert metrics.closed_volume(ev.evaluate(elbow(deg))) >= 0.95 * rest, deg
+
+
 def test_elbow_pressure_does_not_draw_a_strongly_bent_joint_in():
     """Past about 130 degrees the MakeHuman arm's crease gives back more volume than the
     pressure adds, and the secant's bounded slope stepped past 0 to a pressure that drew the

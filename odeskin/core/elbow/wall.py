@@ -13,7 +13,13 @@ wall gives, as flesh does: each ring that it flattens gets the area it lost back
 offset outward from the ring's centre at its points RESTORE_CLEAR to twice that wall widths
 and more clear of the wall (rings the wall moves by less than GIVE_ONSET of its width keep
 what they lose), so the flesh a crease squeezes bulges beside it rather than piling up in the
-joint.
+joint.  In the joint's own patch the offset is the area over the whole ring's perimeter, and
+the pressure holds the rest of the patch's volume; beyond its key rings, where no pressure
+reaches, a ring gets all of it back through its points clear of the wall (at most
+GIVE_BEYOND times that offset each): flesh is incompressible, and a forearm laid on its upper
+arm lost the flesh its rows pressed on the wall (the MakeHuman elbow's contact rows, bent
+150 degrees with the driven body's 14 mm crease room, kept 86 % of their volume and the body
+lost 12 % of the arm's; now 95 % and 4 %).
 """
 from __future__ import annotations
 
@@ -38,6 +44,10 @@ WALL_WIDTH = 0.5  # the soft wall's width, in row spacings
 CREASE_GAP = 0.2  # the gap each side of a crease keeps short of the plane, in row spacings
 GIVE_ONSET = 0.1  # the give acts on rings the wall moves by more than this many wall widths
 RESTORE_CLEAR = 1.5  # the plane step's give acts from this many wall widths short of the wall
+# a ring of the contact beyond the joint's own patch gets all the area the wall took back
+# through its points clear of the wall, each moved at most this many times the offset of a
+# give shared by the whole ring (see _restore)
+GIVE_BEYOND = 3.0
 
 
 @dataclass
@@ -90,7 +100,7 @@ class Wall:
         return g
 
     @staticmethod
-    def _restore(n, Y, s, dist, g, scale, gmax=None):
+    def _restore(n, Y, s, dist, g, scale, gmax=None, beyond=None):
         """The plane step's give: each ring of Y (3, R, C + 1) (wrapped), pressed by the step
         g (R, C + 1) along the plane's normal n, gets back the area the step took from
         it, as an offset of that area over the ring's perimeter (as a scale about the ring's
@@ -98,7 +108,9 @@ class Wall:
         crease squeezes bulges beside it).
         dist: the signed distances from the plane after the step.  Only what is lost is given
         back, and the rows at the joint, drawn to the plane from both sides, keep theirs.
-        gmax: each row's largest |g|, where known."""
+        gmax: each row's largest |g|, where known.  beyond: the rows (R,) past the joint's own
+        patch, which get all the area they lost back through their points clear of the wall
+        (GIVE_BEYOND)."""
         a = s.width * scale
         # a ring the step moves by less than GIVE_ONSET wall widths loses next to nothing:
         # it is given nothing, and the give grows to all it lost by twice that
@@ -139,6 +151,17 @@ class Wall:
         w = np.minimum(np.maximum(t * (-1.0 / (RESTORE_CLEAR * a)) - 1.0, 0.0), 1.0)
         P = Y[:, at, :-1]
         e = P - P.sum(axis=2, keepdims=True) * (1.0 / C)  # outward from the ring's centre
+        if beyond is not None and beyond[sel].any():
+            # beyond the patch: the offset that gives back all of the area through the points
+            # clear of the wall, from the area's rate along each point's move (dA/dP = 1/2
+            # (P+ - P-) x a, a the ring's unit vector area), against a give of the whole ring
+            Va = np.cross(e, np.roll(e, -1, axis=2), axis=0).sum(axis=2)
+            Va /= np.maximum(np.sqrt((Va * Va).sum(axis=0)), 1e-300)
+            dA = 0.5 * np.cross(np.roll(P, -1, axis=2) - np.roll(P, 1, axis=2), Va[:, :, None], axis=0)
+            rate = np.einsum("irm,irm->r", e * w, dA)
+            whole = np.einsum("irm,irm->r", e, dA)
+            gain = np.where(rate * GIVE_BEYOND > whole, whole / np.maximum(rate, 1e-300), GIVE_BEYOND)
+            grow = np.where(beyond[sel], grow * gain, grow)
         e *= grow[:, None] * w
         P += e
         if isinstance(at, slice):  # P is a view
@@ -173,7 +196,8 @@ class Wall:
                 g = self._soft(t, dist, f["scale"][i], f["fade"][i])
                 Z += n[i][:, None, None] * g
                 gmax = np.abs(g).max(axis=1)
-                self._restore(n[i], Z, t, dist + g, g, f["scale"][i], gmax)
+                self._restore(n[i], Z, t, dist + g, g, f["scale"][i], gmax,
+                              None if s.own is None else ~s.own[lo:hi])
                 moved[lo:hi] = gmax > 1e-12 * a
             f["hit"].append(moved)
             if not isinstance(s.rows, slice):
