@@ -162,6 +162,10 @@ AT_REST = 0.25  # share of the sampled poses in which a joint is left straight
 # a hinge's ring shapes folded into one key when no point strays further than this share of the
 # mesh's size (1 mm on a 1.7 m body: half the 2 mm that compiled playback may differ from live)
 FOLD_TOLERANCE = 6e-4
+# a key that moves no point by more than this share of the mesh's size at any sampled pose is
+# left out (a quarter of a millimetre on a 1.7 m body: an eighth of the 2 mm that compiled
+# playback may differ from live), since each key not zero in a frame costs a pass over the mesh
+NEGLIGIBLE = 1.5e-4
 OUTLIER = 5.0  # a pose whose live skin is this many times further from blending than the median is a failed solve
 
 
@@ -315,6 +319,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     # a hinge whose ring shapes are one shape growing with the angle: one key for its range
     size = float(np.ptp(rest_all if t.character else rest, axis=0).max()) if len(rest) else 1.0
     specs, Wk, B = _fold(t, B, Wk, chans, FOLD_TOLERANCE * size)
+    B[cc.negligible(Wk, B, NEGLIGIBLE * size)] = 0.0  # left out below, and counted in the fit error
     # what the fit leaves, in posed space (M times the rest-space residual)
     resid = np.einsum("nvij,nvj->nvi", Ms, deltas - np.einsum("nk,kvi->nvi", Wk, B))
     err = np.linalg.norm(resid, axis=2)

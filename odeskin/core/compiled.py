@@ -333,6 +333,15 @@ def fit_validated(W, deltas, M, R, holdout: float = 0.2, seed: int = 0, kept=Non
     return fit(W, deltas, best[1]), best[1], best[0], none
 
 
+def negligible(W: np.ndarray, B: np.ndarray, tolerance: float) -> np.ndarray:
+    """The keys (K,) bool that move no point by more than `tolerance` at any of the sampled
+    poses (weights W (N, K), shapes B (K, V, 3)): each costs a frame a pass over every vertex
+    of the mesh whenever its weight is not zero, for less than the compile may leave anyway."""
+    reach = np.abs(W).max(axis=0) if len(W) else np.zeros(B.shape[0])
+    size = np.sqrt((B * B).sum(axis=2)).max(axis=1) if B.shape[1] else np.zeros(B.shape[0])
+    return reach * size < tolerance
+
+
 def sample_poses(n: int, n_joints: int, swing_limit: float, twist_limit: float, seed: int = 0,
                  directions=None) -> np.ndarray:
     """Local rotations (n, J, 3, 3) for n poses of J joints at once: each joint's swing

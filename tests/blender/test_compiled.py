@@ -312,14 +312,17 @@ def test_the_human_samples_finger_joints_are_one_key_each_where_they_hinge(addon
     shape growing as they close: such a finger joint is one shape key, so a frame pays for one
     dense key per bent finger joint, not two.  A joint whose crease changes form by more than
     the compile's 1 mm as it closes keeps its hat keys, of which a frame uses at most two (the
-    index finger's middle joint, whose whole crease follows its skin, is one such)."""
+    index finger's middle joint, whose whole crease follows its skin, is one such); one whose
+    corrective is negligible has no key."""
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / "human.blend"))
     keys = bpy.data.objects["Human"].data.shape_keys
     per_joint = {}
     for kb in keys.key_blocks:
         if kb.name.startswith("ode:Human.Finger"):
             per_joint.setdefault(kb.name.split(":")[2], []).append(kb)
-    assert len(per_joint) == 15
+    # a joint whose corrective moves no vertex by more than a quarter of a millimetre has none
+    # (the thumb's and the index finger's first joints, 0.19 mm each)
+    assert 13 <= len(per_joint) <= 15, sorted(per_joint)
     assert sum(len(v) == 1 for v in per_joint.values()) >= 12, \
         {b: [k.name for k in v] for b, v in per_joint.items()}
     sc = bpy.context.scene

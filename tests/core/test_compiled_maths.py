@@ -220,3 +220,21 @@ def test_a_hinge_whose_crease_changes_form_keeps_its_hats():
     assert cc.hinge_mode(cc.Basis(), np.ones((len(cc.Basis()), 4, 3)), tolerance=10.0) is None
     assert cc.hinge_mode(cc.Basis(math.radians(90), math.radians(30), 1, 0.0, math.radians(30), math.radians(30)),
                          np.ones((6, 4, 3)), tolerance=10.0) is None
+
+
+def test_a_key_that_moves_nothing_much_at_the_sampled_poses_is_negligible():
+    """A key is left out when at every sampled pose its weight times its largest move stays
+    under the tolerance: a large shape the poses hardly weigh, or a small shape at full
+    weight; a key over it at one pose only is kept."""
+    rng = np.random.default_rng(3)
+    W = rng.uniform(0.0, 1.0, (40, 4))
+    W[:, 0] *= 1e-3              # a big shape hardly weighed
+    W[7, 2] = 1.0                # one pose weighs the small shape of key 2 fully
+    B = np.zeros((4, 10, 3))
+    B[0, 3] = (0.0, 0.0, 0.2)    # 0.2 m, weighed at most 1e-3: 0.2 mm
+    B[1, 5] = (0.0, 3e-4, 0.0)   # 0.3 mm at weights below 1
+    B[2, 1] = (0.0, 0.0, 4e-4)   # 0.4 mm, fully weighed at pose 7
+    B[3] = rng.normal(0.0, 0.01, (10, 3))
+    small = cc.negligible(W, B, 3.5e-4)
+    assert small.tolist() == [True, True, False, False]
+    assert not cc.negligible(W, B, 1e-5).any()
