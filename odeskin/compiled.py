@@ -49,8 +49,10 @@ def _joints(skin, arm, root_joint: bool):
 # ----------------------------------------------------------------- ranges
 ANIMATION_STEP = np.radians(20.0)  # ring spacing in a range taken from an animation
 HINGE_SPREAD = np.radians(15.0)  # swing directions this close to the main one: a hinge, one direction
-STILL = np.radians(2.0)  # a joint that swings less than this in the animation: no swing keys
-STILL_TWIST = np.radians(5.0)  # twists smaller than this (a bend axis a little off the bone's X) are not compiled
+STILL = np.radians(5.0)  # a joint that swings less than this in the animation: no swing keys (a
+# twist bone's few degrees of swing move its skin by a fraction of a millimetre)
+STILL_TWIST = np.radians(10.0)  # twists smaller than this (a bend axis a little off the bone's X,
+# the MakeHuman knee's 5 degrees) are not compiled: each twist node doubles a frame's keys
 
 
 def animation_channels(context, arm, child_names) -> np.ndarray:
@@ -72,7 +74,8 @@ def animation_range(ch: np.ndarray, base: cc.Basis) -> list:
     """Per joint the basis for the range its animation reaches (channels (F, J, 4)): swing and
     twist to their extremes (the last ring on the largest bend, so a held pose uses one key),
     rings at most 20 degrees apart, one swing direction for a hinge (every bent frame within
-    15 degrees of the main direction), none for a joint that does not move."""
+    15 degrees of the main direction), twist keys alone for a joint that only twists (it swings
+    less than STILL: a forearm's twist bone), none for a joint that does not move."""
     out = []
     for j in range(ch.shape[1]):
         c = ch[:, j]
@@ -93,7 +96,7 @@ def animation_range(ch: np.ndarray, base: cc.Basis) -> list:
             if spread <= HINGE_SPREAD:
                 dirs = 1
         step = min(ANIMATION_STEP, swing)
-        out.append(cc.Basis(swing, step, dirs, phase, twist, max(twist, 1e-3)))
+        out.append(cc.Basis(swing, step, dirs if bends else 1, phase, twist, max(twist, 1e-3), swings=bends))
     return out
 
 

@@ -108,7 +108,8 @@ class Basis:
     node (0 included), weighted hat(w) hat(phi) hat(t); and ('T', 0, 0, twist node) for the
     twist nodes other than 0 on the straight joint, weighted (1 - w / step) hat(t).  The twist
     is a product with the swing because a twisted bend is not a bend plus a twist: the crease
-    turns with the twist.  `directions` 1: the swing keys ignore the direction (a hinge whose
+    turns with the twist.  `swings` False: a joint that only twists (a forearm's twist bone),
+    its keys the twist nodes other than 0 weighted hat(t) alone, so a frame has one not zero.  `directions` 1: the swing keys ignore the direction (a hinge whose
     range is taken from its animation).  No twist nodes (twist_limit 0): the twist is ignored.
     """
     swing_limit: float = np.radians(150.0)
@@ -117,6 +118,7 @@ class Basis:
     direction_phase: float = 0.0
     twist_limit: float = np.radians(90.0)
     twist_step: float = np.radians(90.0)
+    swings: bool = True  # False: a joint that only twists, its keys the twist nodes' alone
 
     @property
     def rings(self) -> np.ndarray:
@@ -138,6 +140,8 @@ class Basis:
 
     def keys(self) -> list[tuple[str, float, float, float]]:
         """(kind, swing ring, direction, twist node) per key."""
+        if not self.swings:
+            return [("T", 0.0, 0.0, float(t)) for t in self.twists]
         tw = [0.0] + [float(t) for t in self.twists]
         out = [("S", float(a), float(d), t) for t in tw for a in self.rings for d in self.dirs]
         return out + [("T", 0.0, 0.0, float(t)) for t in self.twists]
@@ -165,7 +169,7 @@ class Basis:
         twisted = len(self.twists) > 0
         out = []
         for kind, lim, a, iw, off, ip, tlim, tn, it in self._constants():
-            h = np.maximum(0.0, 1.0 - np.abs(np.minimum(w, lim) - a) * iw)
+            h = np.maximum(0.0, 1.0 - np.abs(np.minimum(w, lim) - a) * iw) if self.swings else np.ones_like(w)
             if kind == "S" and self.directions > 1:
                 h = h * np.maximum(0.0, 1.0 - np.abs(np.fmod(phi + off, _TAU7) - _PI7) * ip)
             if twisted:
@@ -180,22 +184,24 @@ class Basis:
         twisted = len(self.twists) > 0
         out = []
         for kind, lim, a, iw, off, ip, tlim, tn, it in self._constants():
-            e = f"max(0,1-abs(min(w,{lim!r})-{a!r})*{iw!r})"
+            e = [f"max(0,1-abs(min(w,{lim!r})-{a!r})*{iw!r})"] if self.swings else []
             if kind == "S" and self.directions > 1:
-                e += f"*max(0,1-abs(fmod(atan2(sin(z/2),sin(x/2))+{off!r},{_TAU7!r})-{_PI7!r})*{ip!r})"
+                e.append(f"max(0,1-abs(fmod(atan2(sin(z/2),sin(x/2))+{off!r},{_TAU7!r})-{_PI7!r})*{ip!r})")
             if twisted:
-                e += f"*max(0,1-abs(min(max(t,{-tlim!r}),{tlim!r})-{tn!r})*{it!r})"
-            out.append(e)
+                e.append(f"max(0,1-abs(min(max(t,{-tlim!r}),{tlim!r})-{tn!r})*{it!r})")
+            out.append("*".join(e))
         return out
 
     def variables(self, kind: str) -> tuple:
         """The channels a key's driver reads."""
-        v = ("w",) + (("x", "z") if kind == "S" and self.directions > 1 else ())
+        v = (("w",) if self.swings else ()) + (("x", "z") if kind == "S" and self.directions > 1 else ())
         return v + (("t",) if len(self.twists) else ())
 
     def tag(self, key) -> str:
         """A short readable name for a key: swing ring @ direction, twist node (degrees)."""
         kind, a, d, t = key
+        if not self.swings:
+            return f"T{np.degrees(t):+.0f}"
         s = f"S{np.degrees(a):.0f}" + (f"@{np.degrees(d) % 360:.0f}" if self.directions > 1 else "") \
             if kind == "S" else "S0"
         return s + (f"T{np.degrees(t):+.0f}" if len(self.twists) else "")

@@ -34,9 +34,11 @@ def test_a_pure_swing_about_x_reads_as_blender_documents():
 
 BASES = [cc.Basis(), cc.Basis(math.radians(120), math.radians(40), 6, 0.3, math.radians(60), math.radians(30)),
          cc.Basis(math.radians(90), math.radians(30), 1, 0.5, 0.0, 1.0)]
+TWIST_ONLY = [cc.Basis(math.radians(5), math.radians(5), 1, 0.0, math.radians(50), math.radians(50), swings=False),
+              cc.Basis(math.radians(5), math.radians(5), 1, 0.0, math.radians(90), math.radians(30), swings=False)]
 
 
-@pytest.mark.parametrize("basis", BASES)
+@pytest.mark.parametrize("basis", BASES + TWIST_ONLY)
 def test_each_key_is_one_at_its_own_node_and_zero_at_the_others(basis):
     R = cc.node_poses(basis, 1)[:, 0]
     W = basis.weights(cc.swing_twist_channels(R))
@@ -60,6 +62,25 @@ def test_weights_are_a_partition_of_unity_away_from_rest_and_zero_at_rest(basis)
     assert np.abs(basis.weights(cc.swing_twist_channels(np.eye(3)[None]))).max() == 0.0
 
 
+@pytest.mark.parametrize("basis", TWIST_ONLY)
+def test_a_joint_that_only_twists_has_twist_keys_alone(basis):
+    """A twist bone's basis: keys at the twist nodes other than 0 only, weighed by the twist
+    alone whatever the small swing, zero at rest and untwisted, in [0, 1]; with its nodes at
+    the twist's extremes a frame has at most one key not zero, with more at most two."""
+    assert all(k[0] == "T" for k in basis.keys()) and len(basis) == len(basis.twists)
+    assert all(basis.variables(k[0]) == ("t",) for k in basis.keys())
+    rng = np.random.default_rng(4)
+    n = 300
+    t = rng.uniform(-1.2, 1.2, n) * basis.twist_limit
+    a = basis.weights(cc.swing_twist_channels(cc.from_swing_twist(rng.uniform(-np.pi, np.pi, n),
+                                                                  rng.uniform(0, basis.swing_limit, n), t)))
+    b = basis.weights(cc.swing_twist_channels(cc.from_swing_twist(np.zeros(n), np.zeros(n), t)))
+    assert np.allclose(a, b, atol=1e-9)
+    assert a.min() >= 0.0 and a.max() <= 1.0 + 1e-9
+    assert (a > 0).sum(axis=1).max() <= (1 if len(basis.twists) == 2 else 2)
+    assert np.abs(basis.weights(cc.swing_twist_channels(np.eye(3)[None]))).max() == 0.0
+
+
 def _eval_expression(expr, x, z, t, w):
     """A driver expression evaluated with Python's math module: the simple-expression
     functions have these meanings (Blender's BLI_expr_pylike_eval)."""
@@ -68,7 +89,7 @@ def _eval_expression(expr, x, z, t, w):
     return eval(expr, env)
 
 
-@pytest.mark.parametrize("basis", BASES)
+@pytest.mark.parametrize("basis", BASES + TWIST_ONLY)
 def test_driver_expressions_compute_the_same_weights(basis):
     rng = np.random.default_rng(2)
     R = cc.from_swing_twist(rng.uniform(-np.pi, np.pi, 30), rng.uniform(0, 2.8, 30), rng.uniform(-2, 2, 30))
