@@ -254,3 +254,29 @@ def test_the_skin_rides_on_its_end_bones_up_to_its_joints_key_rings():
 def test_a_skin_on_one_bone_has_no_joint_to_blend_before():
     rings, h, t, m = limbs.tube([1.0], n_rings=9, n_points=16, radius=0.15)
     assert Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2).rigid_ends() == (None, None)
+
+
+def test_the_elbows_closed_volume_and_segment_distance_are_exact_on_simple_shapes():
+    """The Elbow's own measures, against closed forms: the volume of a prism of regular M-gons
+    (its rows, capped by fans from their centroids) is the polygon's area times its length,
+    wherever the origin of the sum, and the same tube moved off its axis; a point's distance
+    from a bone's segment is to its nearest end beyond either end."""
+    from odeskin.core.elbow.common import _cm, _segment_distance, _volume
+    M, r, h = 12, 0.3, 2.0
+    a = 2 * np.pi * np.arange(M) / M
+    rows = np.stack([np.stack([r * np.cos(a), r * np.sin(a), np.full(M, z)], -1)
+                     for z in np.linspace(0.0, h, 5)]) + np.array([0.7, -0.2, 0.4])
+    want = 0.5 * M * r * r * np.sin(2 * np.pi / M) * h
+    for origin in (np.zeros(3), np.array([3.0, 1.0, -2.0])):
+        assert abs(abs(_volume(_cm(rows), origin)) - want) <= 1e-12
+    # a tapered tube: the frustum of two regular M-gons
+    taper = rows.copy()
+    c = taper.mean(axis=1, keepdims=True)
+    taper = c + (taper - c) * np.linspace(1.0, 0.5, 5)[:, None, None]
+    A0, A1 = 0.5 * M * r * r * np.sin(2 * np.pi / M), 0.5 * M * (0.5 * r) ** 2 * np.sin(2 * np.pi / M)
+    assert abs(abs(_volume(_cm(taper), np.array([1.0, 2.0, 3.0]))) - h / 3 * (A0 + A1 + np.sqrt(A0 * A1))) <= 1e-12
+    head, tail = np.zeros(3), np.array([0.0, 0.0, 1.0])
+    P = np.array([[0.3, 0.0, 0.5], [0.0, 0.4, 1.5], [0.0, -0.2, -0.7]])
+    d, foot = _segment_distance(P, head, tail)
+    assert np.allclose(d, [0.3, np.hypot(0.4, 0.5), np.hypot(0.2, 0.7)], atol=1e-12)
+    assert np.allclose(foot, [[0, 0, 0.5], [0, 0, 1.0], [0, 0, 0]], atol=1e-12)
