@@ -4,7 +4,7 @@ its cross-sections; a limb's shape does not depend on the unit it is modelled in
 not pass through itself), never read back from the module."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from odeskin.core import Rig, Evaluator, transforms as tf
 from tests.kit import contact, limbs, metrics
@@ -110,6 +110,10 @@ def test_a_twist_is_taken_the_short_way_round():
 @given(axis=st.floats(0.0, 180.0), bend=st.floats(0.0, 155.0), n_rings=st.integers(13, 40),
        n_points=st.integers(12, 40), ellipse=st.sampled_from([1.0, 1.4, 1.8]),
        phase=st.floats(0.0, 2 * np.pi), sub=st.sampled_from([1, 2, 4]))
+# found by this test: the joint's row pushed 68 mm off a bone, across the other's side, at
+# 142-150 degrees (the keep-out now lets the rows at the joint go as the bones meet)
+@example(axis=74.125, bend=142.0, n_rings=28, n_points=19, ellipse=1.4, phase=6.21875, sub=4)
+@example(axis=74.125, bend=150.0, n_rings=28, n_points=19, ellipse=1.4, phase=6.21875, sub=4)
 def test_a_joint_bent_any_way_does_not_cross_itself(axis, bend, n_rings, n_points, ellipse, phase, sub):
     """Skin does not pass through itself, whatever the bend direction against the rings'
     points: any axis in the plane normal to the bone, any bend to 155 degrees, any ring count,

@@ -16,6 +16,8 @@ from .common import _run
 
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
 KEEP_OUT_PASSES = 12  # at most this many pushes again off each bone of a joint
+# the angle between a joint's bones over which its rows at the joint are let go (membrane.py)
+RELEASE_FROM, RELEASE_TO = 115.0, 125.0
 
 
 class KeepOut:
@@ -109,7 +111,21 @@ class KeepOut:
         close = (dd < need * need).nonzero()[0]
         e = Zf[:, close] - h[:, None] - ab[:, None] * u[close]  # from the nearest point
         dist = np.sqrt((e * e).sum(axis=0))
-        Zf[:, close] += e * (f["fade"][i] * np.maximum(need / np.maximum(dist, 1e-300) - 1.0, 0.0))
+        push = f["fade"][i] * np.maximum(need / np.maximum(dist, 1e-300) - 1.0, 0.0)
+        if s.two is not None:
+            # rows at the joint, held on the bisecting plane from both sides: once the bones
+            # meet near it (RELEASE_FROM to RELEASE_TO degrees between them, as the membrane
+            # lets go) the crease's skin lies between the bones and is not pushed off one of
+            # them, which would throw it across the other's side (the joint's row of an
+            # elliptic limb bent 142 degrees about a slant axis: 68 mm, and the order left a
+            # fold)
+            at = np.broadcast_to(s.two[rows][:, None], (len(rows), Z.shape[2])).reshape(-1)[close]
+            if at.any():
+                ends = f["bones"][i]
+                da, db = ends[0, 1] - ends[0, 0], ends[1, 1] - ends[1, 0]
+                theta = np.degrees(np.arccos(np.clip(da @ db / np.sqrt((da @ da) * (db @ db)), -1, 1)))
+                push = np.where(at, push * (1.0 - min(max((theta - RELEASE_FROM) / (RELEASE_TO - RELEASE_FROM), 0.0), 1.0)), push)
+        Zf[:, close] += e * push
         # a push near the joint, where the bones meet on the bisecting plane, may carry skin
         # past its side's wall: it is brought back onto the wall, along the plane's normal
         # (rows at the joint, drawn towards the plane from both sides, have no wall)

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .common import _segment_distance, _volume
-from .keepout import BONE_CLEARANCE
+from .keepout import BONE_CLEARANCE, RELEASE_FROM, RELEASE_TO
 from .wall import RESTORE_CLEAR
 
 # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's
@@ -50,7 +50,7 @@ MEMBRANE_RATE = 0.5
 # sides meet near the wall (the bench limb's crease holds skin nearer them than the keep-out
 # from about 115 degrees), the skin cannot be both on the wall and clear of both bones, and
 # the pushes off one bone and then the other would send a crease vertex across the joint
-RELEASE_FROM, RELEASE_TO = 115.0, 125.0
+# (RELEASE_FROM, RELEASE_TO: keepout.py, whose rows at the joint are let go over the same range)
 
 
 class Membrane:
