@@ -108,9 +108,11 @@ class Basis:
     node (0 included), weighted hat(w) hat(phi) hat(t); and ('T', 0, 0, twist node) for the
     twist nodes other than 0 on the straight joint, weighted (1 - w / step) hat(t).  The twist
     is a product with the swing because a twisted bend is not a bend plus a twist: the crease
-    turns with the twist.  `swings` False: a joint that only twists (a forearm's twist bone),
-    its keys the twist nodes other than 0 weighted hat(t) alone, so a frame has one not zero.  `directions` 1: the swing keys ignore the direction (a hinge whose
+    turns with the twist.  `directions` 1: the swing keys ignore the direction (a hinge whose
     range is taken from its animation).  No twist nodes (twist_limit 0): the twist is ignored.
+    `swings` False: a joint that only twists (a forearm's twist bone), its keys the twist
+    nodes other than 0 weighted hat(t) alone, so a frame has at most one not zero where the
+    nodes are the twist's extremes.
     """
     swing_limit: float = np.radians(150.0)
     swing_step: float = np.radians(50.0)

@@ -11,9 +11,10 @@ pose shape (eq. 2):
 
 The same ratio scales the differences of the key rings and their tangents, so the pose shape
 comes back exactly where the ratio is 1.  A model marked `several` takes any number of pose
-shapes, each weighted per joint by piecewise_weights (eq. 2 with one pose, a smooth curve through several).  An entry says whether the model needs a pose shape,
-what the panel calls it, its limit, and its ratio; props, panel, operators and the rig read this
-table, so a model added with `add()` is offered everywhere.
+shapes, each weighted per joint by piecewise_weights (eq. 2 with one pose, a smooth curve
+through several).  An entry says whether the model needs a pose shape, what the panel calls
+it, its limit, and its ratio; props, panel, operators and the rig read this table, so a model
+added with `add()` is offered everywhere.
 """
 from __future__ import annotations
 
