@@ -735,19 +735,25 @@ def test_several_poses_blend_smoothly_and_follow_a_field_growing_with_the_square
     square of the bend) sampled at the poses is given back at every angle between rest and the
     last pose; the weights' slope is the same either side of each pose (no jump in the skin's
     speed as the joint passes a sculpt); past the Limit they hold."""
+    from hypothesis import assume
     from odeskin.core import forces
     knots = np.array(sorted(up) + sorted(down))
-    for side in (1.0, -1.0):
+    for side in (1.0, -1.0):  # poses apart from each other and from rest
         x = np.sort(side * knots[side * knots > 0])
-        if len(x) < 2 or np.diff(np.concatenate([[0.0], x])).min() < 0.05:
-            return
+        assume(len(x) == 0 or np.diff(np.concatenate([[0.0], x])).min() >= 0.05)
     W = forces.piecewise_weights(knots, knots)
     assert np.allclose(W, np.eye(len(knots)), atol=1e-12)
     q = lambda t: a * t + b * t * t  # noqa: E731
     for side in (1.0, -1.0):
         x = side * knots[side * knots > 0]
+        if len(x) == 0:
+            assert not forces.piecewise_weights(side * np.array([0.5, 1.0]), knots).any()
+            continue
         theta = side * np.linspace(0.0, x.max(), 97)
         W = forces.piecewise_weights(theta, knots)
+        if len(x) == 1:  # one pose on a side: the paper's straight blend
+            assert np.allclose(W[side * knots > 0][0], theta / knots[side * knots > 0][0], atol=1e-12)
+            continue
         assert np.allclose(q(knots) @ W, q(theta), atol=1e-9)
         for k in x:  # slopes either side of each pose
             e = 1e-6
