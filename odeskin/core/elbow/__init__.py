@@ -77,8 +77,8 @@ membrane.py; solve.py puts them together.
 from __future__ import annotations
 
 from .common import _cm, _run, _segment_distance, _unit, _volume
-from .keepout import BONE_CLEARANCE, KEEP_OUT_PASSES
-from .membrane import MEMBRANE_RATE, MEMBRANE_STEPS, RELEASE_FROM, RELEASE_TO
+from .keepout import BONE_CLEARANCE, KEEP_OUT_PASSES, RELEASE_FROM, RELEASE_TO
+from .membrane import MEMBRANE_RATE, MEMBRANE_STEPS
 from .order import ORDER_STEP
 from .pressure import ACROSS_ONSET, FOLD_HALVINGS, PRESSURE_ACROSS, SECANT_COLUMNS, SECANT_ROWS, SLOPE_RANGE
 from .solve import Elbow

@@ -20,6 +20,14 @@ KEEP_OUT_PASSES = 12  # at most this many pushes again off each bone of a joint
 RELEASE_FROM, RELEASE_TO = 115.0, 125.0
 
 
+def released(ends) -> float:
+    """How far a joint's rows at the crease are let go, 0 to 1, for its posed bones' ends
+    (2, 2, 3): 0 up to RELEASE_FROM degrees between the bones, 1 from RELEASE_TO."""
+    da, db = ends[0, 1] - ends[0, 0], ends[1, 1] - ends[1, 0]
+    theta = np.degrees(np.arccos(np.clip(da @ db / np.sqrt((da @ da) * (db @ db)), -1, 1)))
+    return min(max((theta - RELEASE_FROM) / (RELEASE_TO - RELEASE_FROM), 0.0), 1.0)
+
+
 class KeepOut:
     """The Elbow's keep-out step (a mixin of Elbow)."""
 
@@ -121,10 +129,7 @@ class KeepOut:
             # fold)
             at = np.broadcast_to(s.two[rows][:, None], (len(rows), Z.shape[2])).reshape(-1)[close]
             if at.any():
-                ends = f["bones"][i]
-                da, db = ends[0, 1] - ends[0, 0], ends[1, 1] - ends[1, 0]
-                theta = np.degrees(np.arccos(np.clip(da @ db / np.sqrt((da @ da) * (db @ db)), -1, 1)))
-                push = np.where(at, push * (1.0 - min(max((theta - RELEASE_FROM) / (RELEASE_TO - RELEASE_FROM), 0.0), 1.0)), push)
+                push = np.where(at, push * (1.0 - released(f["bones"][i])), push)
         Zf[:, close] += e * push
         # a push near the joint, where the bones meet on the bisecting plane, may carry skin
         # past its side's wall: it is brought back onto the wall, along the plane's normal

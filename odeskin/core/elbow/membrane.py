@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .common import _segment_distance, _volume
-from .keepout import BONE_CLEARANCE, RELEASE_FROM, RELEASE_TO
+from .keepout import BONE_CLEARANCE, released
 from .wall import RESTORE_CLEAR
 
 # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's
@@ -129,9 +129,7 @@ class Membrane:
             Q, hq = P[:, lo:hi], h[lo:hi, None].transpose(1, 0, 2)
             need = BONE_CLEARANCE * s.clearance * sc
             ends = f["bones"][i]
-            da, db = ends[0, 1] - ends[0, 0], ends[1, 1] - ends[1, 0]
-            theta = np.degrees(np.arccos(np.clip(da @ db / np.sqrt((da @ da) * (db @ db)), -1, 1)))
-            release = min(max((theta - RELEASE_FROM) / (RELEASE_TO - RELEASE_FROM), 0.0), 1.0)
+            release = released(ends)
             # held off the bones: no slide within the keep-out, all of it from twice as far
             # (by where the skin stands before the slide, which moves it by a fraction of that)
             Qp = np.moveaxis(Q, 0, -1)
