@@ -96,6 +96,79 @@ def test_the_skin_follows_a_twist_smoothly(bend, most):
     assert steps.max() <= 2.0 * np.median(steps)
 
 
+@pytest.mark.parametrize("ellipse", [1.0, 1.8])
+@pytest.mark.parametrize("bend, axis", [(45.0, 0.0), (90.0, 60.0), (120.0, 31.0)])
+def test_a_bent_joint_follows_a_twist_without_a_jump(ellipse, bend, axis):
+    """Bent, and twisted a degree at a time from -90 to 90 degrees (through the first degrees of
+    twist, where the twisted membrane's steps and the hold of the key rows blend in), no vertex
+    moves more than five times the median move in one step: the crease slides on its wall as
+    the twist turns it, less evenly than a straight joint turns (the worst measured is 4.1 times,
+    elliptic at 120 degrees), but without a jump (a vertex sent across the crease moves by a
+    good part of the radius, 50 times the median)."""
+    ev = elbow(*make_limb(ellipse=ellipse))
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    X = np.stack([ev.evaluate(pose_of(m, h, bend, axis, tw)) for tw in np.arange(-90.0, 90.5, 1.0)])
+    steps = np.abs(np.diff(X, axis=0)).max(axis=(1, 2, 3))
+    assert steps.max() <= 5.0 * np.median(steps)
+
+
+@pytest.mark.parametrize("ellipse, twists", [(1.0, (-90.0, -60.0, -45.0, 45.0, 60.0, 90.0)),
+                                            (1.8, (-45.0, -30.0, -15.0, 15.0, 30.0, 45.0))])
+@pytest.mark.parametrize("bend", [60.0, 90.0, 120.0, 150.0])
+def test_a_bent_joint_twisted_as_a_forearm_turns_does_not_cross_itself(ellipse, twists, bend):
+    """A bent elbow whose forearm is turned (pronation is up to 90 degrees, much of it at the
+    elbow) keeps its crease clear, whatever the bend axis: the rows pressed on each other in
+    the crease take little of the twist, and the sheet they make slides on the wall to its
+    tension's equilibrium.  A round limb twisted up to +-90 degrees, and an elliptic one (axis
+    ratio 1.8) up to +-45 degrees, bent about four axes 45 degrees apart."""
+    ev = elbow(*make_limb(ellipse=ellipse))
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    crossed = [(axis, t) for axis in range(0, 180, 45) for t in twists
+               if contact.grid_crossings(ev.evaluate(pose_of(m, h, bend, axis, t)))]
+    assert crossed == []
+
+
+def test_an_elliptic_joint_closed_to_120_degrees_and_twisted_to_90_does_not_cross_itself():
+    """Further round on an elliptic limb: closed to 120 degrees and twisted by 60 or 90 degrees
+    either way, about four axes.  The sections' long axes turn against each other, and the
+    rows beside the joint, if they took the steepest part of the twist, would fold in the crease
+    (with the blend's shares and the twisted membrane's steps, six axes and twists of +-30 to
+    +-90 degrees crossed it in 43 pairs at this bend)."""
+    ev = elbow(*make_limb(ellipse=1.8))
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    crossed = [(axis, t) for axis in range(0, 180, 45) for t in (-90.0, -60.0, 60.0, 90.0)
+               if contact.grid_crossings(ev.evaluate(pose_of(m, h, 120.0, axis, t)))]
+    assert crossed == []
+
+
+@pytest.mark.parametrize("bend", [30.0, 45.0, 60.0, 90.0, 150.0])
+def test_the_twists_shares_go_from_the_blend_to_the_creases_as_the_joint_bends(bend):
+    """crease_shares: 0 at the parent's key row and 1 at the child's, growing along the patch;
+    straight (and to 30 degrees), the blend's own shares; from 60 degrees on, flat at the joint
+    (its slope there zero, where the blend's is steepest), symmetric about it, and steepest at
+    the key rows, where the blend is flat."""
+    from odeskin.core.elbow.twist import crease_shares
+    ev = elbow(*make_limb())
+    E = ev._elbow
+    r0, r1 = E.seg[0]
+    u = np.append(ev.sampling.row_u[r0:r1], 1.0)
+    w = np.append(ev.row_w[r0:r1], 1.0)
+    c = crease_shares(w, u, np.radians(bend))
+    assert c[0] == pytest.approx(0.0, abs=1e-12) and c[-1] == pytest.approx(1.0, abs=1e-12)
+    assert np.all(np.diff(c) >= -1e-12)
+    if bend <= 30.0:
+        assert np.array_equal(c, w)
+        return
+    slope = np.gradient(c, u)
+    mid = np.argmin(np.abs(u - 0.5))
+    if bend >= 60.0:
+        assert abs(slope[mid]) <= 0.05 and slope[0] >= 1.8 and slope[-1] >= 1.8
+        assert np.allclose(c + c[::-1], 1.0, atol=1e-9)
+    else:  # half way: between the two, at every row
+        lo, hi = np.minimum(w, u + np.sin(2 * np.pi * u) / (2 * np.pi)), np.maximum(w, u + np.sin(2 * np.pi * u) / (2 * np.pi))
+        assert np.all((c >= lo - 1e-12) & (c <= hi + 1e-12)) and not np.array_equal(c, w)
+
+
 def test_a_twist_is_taken_the_short_way_round():
     """A bone's pose is a rotation, which does not say how many turns it took: 270 degrees
     one way is 90 the other, and the skin is the same for both."""

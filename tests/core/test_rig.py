@@ -565,20 +565,25 @@ def test_forces_at_the_output_rings_pass_through_the_curve_vertices(form):
 
 @settings(max_examples=25, deadline=None)
 @given(bends=st.lists(vec3, min_size=4, max_size=4), sub=st.sampled_from([1, 3, 16]),
-       scale=st.floats(0.5, 2.0), D=st.floats(0.3, 3.0))
-def test_elbow_per_joint_basis_matches_the_full_solve(bends, sub, scale, D):
+       scale=st.floats(0.5, 2.0), D=st.floats(0.3, 3.0), twists=st.lists(vec3, min_size=4, max_size=4))
+def test_elbow_per_joint_basis_matches_the_full_solve(bends, sub, scale, D, twists):
     """ELBOW with the linear model solves only its joints' patches, from a basis affine in
     the two bones' motions and the tangent scale, and carries every other row rigidly; the
     full world-space solve (the path every pose-shape model takes) must give the same skin,
-    across three joints, bends to 170 degrees, twist, a scaled armature and another D."""
+    across three joints, bends to 170 degrees, each bone twisted about its own axis, a scaled
+    armature and another D."""
     rings, h, t, m = limb(4, n_rings=21)
     rig = Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW")
     fast, full = Evaluator(rig, sub), Evaluator(rig, sub)
     full._elbow.general = True
     S = np.diag([scale, scale, scale, 1.0])
-    for rv in bends:
+    for rv, tv in zip(bends, twists):
         rv = np.clip(np.asarray(rv), -1.7, 1.7)
         pose = S @ limbs.bend_pose(m, h, [0.0, rv[0], rv[1], rv[2]], axis=(1.0, 0.3 * rv[2], 0.0))
+        for j, a in zip((1, 2, 3), np.clip(np.asarray(tv), -3.0, 3.0)):
+            T = np.eye(4)
+            T[:3, :3] = tf.exp_rotation(np.array([0.0, a, 0.0]))  # about the bone's own axis (its Y)
+            pose[j] = pose[j] @ T
         a, b = fast.evaluate(pose, D), full.evaluate(pose, D)
         assert np.abs(a - b).max() <= 1e-9 * rig.size * scale
         assert np.allclose(fast._elbow.pressure, full._elbow.pressure, rtol=1e-7, atol=1e-12)

@@ -67,6 +67,12 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   slant to the rings nor snaps past 130 degrees; the volume the slide draws in bulges back
   where the skin is clear of the wall.
 
+A twisted joint (twist.py): the patch is solved with the child's swing alone, and each row is
+turned in its own plane through its share of the twist, before the contact.  Straight, the
+shares follow the patch's blend; bent, the rows pressed on each other in the crease take little
+of the twist and the free skin near the key rows takes it up.  The twisted rows' sheet is
+relaxed on the wall with more steps, while the key rows stay on their bones.
+
 With a model that has a pose shape, the tangent lengthening, the pressure and the contact fade
 out as the joint's ratio goes from 0 to 1, so the rest, final and adjacent shapes come back exactly.
 

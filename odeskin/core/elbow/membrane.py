@@ -31,12 +31,26 @@ from __future__ import annotations
 import numpy as np
 
 from .common import _segment_distance, _volume
-from .keepout import BONE_CLEARANCE, released
+from .keepout import BONE_CLEARANCE, RELEASE_FROM, released  # noqa: F401  (RELEASE_FROM: see _slide)
 from .wall import RESTORE_CLEAR
 
 # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's
 # sheets bent about slant axes; 8 leave room)
 MEMBRANE_STEPS = 8
+# and this many more for a twisted joint, blended in over the first HOLD_TWIST of its twist so
+# that the skin moves continuously with the twist.  The rows a twist turns come to the wall
+# sheared against each other round the crease, further from the equilibrium of the sheet's
+# tension than the rows of a bend alone, and damped Jacobi steps close that distance slowly.
+# The bench limb was bent 60-150 degrees about six axes and twisted by up to +-90 degrees, 144
+# poses each, with the twist's crease shares (twist.py).  The round / elliptic limb crossed
+# itself in 36 / 160 pairs with 8 steps, in 0 / 27 with 32 and in 0 / 19 with 48 (the steps
+# alone, with the blend's shares: 4 / 151).  The cost is a less even follow of the twist: turned
+# a degree at a time while bent 120 degrees, the largest move is 3.5 times the median (1.4 with
+# 8 steps); over bends of 45-120 degrees the worst ratio went from 6.9 to 4.1.  A joint that is
+# not twisted slides as before.  More steps there take its crease further from the physical
+# reference: the bench limb at 60 degrees is 4.94 mm from it, and was 5.24 with 24 steps at rate 0.9.
+TWIST_STEPS = 40
+HOLD_TWIST = np.radians(10.0)  # the twist by which a twisted joint's steps and the hold of its key rows are all in
 # a vertex a wall width out of its own wall joins the slide of the pressed vertices either
 # side of it over a further HELD_RAMP wall widths (a ramp, so the skin moves continuously
 # with the pose; from 0 to half a width the rear leg's hock and the MakeHuman knee's driven
@@ -65,7 +79,7 @@ class Membrane:
         if not any(f["touched"]):
             return
         before = [_volume(X[:, sp], J[i]) for i, sp in enumerate(spans)]
-        free = self._slide(X, f)
+        free = self._slide(X, f, segs)
         if free is None:
             return
         for i, (sl, sp) in enumerate(zip(segs, spans)):
@@ -82,10 +96,12 @@ class Membrane:
                 X[:, sl] += R * ((before[i] - after) / rate)
 
     @staticmethod
-    def _slide(X, f):
+    def _slide(X, f, segs):
         """The pressed skin of each side of X (3, rows, M + 1), in place, relaxed in the wall's
-        plane towards the mean of its four neighbours along the lines and round the rings.
-        Returns where the skin is clear of the walls (rows, M + 1), 0 to 1, if any slid, else None."""
+        plane towards the mean of its four neighbours along the lines and round the rings (and
+        the rows of a twisted joint's patch between its key rows, which the twist turned, some
+        steps further: TWIST_STEPS; segs: each joint's segment, key row to key row).  Returns
+        where the skin is clear of the walls (rows, M + 1), 0 to 1, if any slid, else None."""
         free = None
         for i, s in enumerate(f["sides"]):
             if not f["touched"][i]:
@@ -147,14 +163,32 @@ class Membrane:
             Z = B[:, :, 1:-1]
             Z[...] = np.einsum("ji,irm->jrm", E, Q)
             Z0 = Z.copy()
-            for _ in range(MEMBRANE_STEPS):
+            twisted = min(float(f["twist"][i]) / HOLD_TWIST, 1.0)  # the twisted steps' share
+            steps = MEMBRANE_STEPS + (TWIST_STEPS if twisted > 0.0 else 0)
+            if twisted > 0.0:
+                # only the rows the twist turned slide further.  The key rows and the skin beyond
+                # them ride on their bones (Evaluator.rigid_ends, where a driven mesh fades to its
+                # own deformation), and from a twist of HOLD_TWIST on they do not slide at all:
+                # the twist's rows beside them, sheared round the crease, would drag them along
+                # the wall (by up to 7 mm on the bench limb bent 90 degrees, twisted 90).  Once
+                # the bones close past RELEASE_FROM, the crease reaches past the key rows and
+                # they slide again (held there, the bench limb of 24 rings bent 147 degrees
+                # folded in a pair at any twist)
+                turned = np.isin(at[lo:hi], np.arange(X.shape[1])[segs[i]][1:-1])
+                ht = hq * turned[None, :, None]
+                hq = hq * (1.0 - twisted * (1.0 - release) * (~turned)[None, :, None])
+            for k in range(steps):
+                if k == MEMBRANE_STEPS:
+                    Zb = Z.copy()  # the sheet as untwisted steps leave it
                 B[:, :, 0], B[:, :, -1] = Z[:, :, -1], Z[:, :, 0]
                 d = B[:, :, :-2] + B[:, :, 2:]
                 d[:, 1:-1] += Z[:, :-2] + Z[:, 2:]
                 d *= 0.25  # (the end rows, whose weight is 0, are not moved)
                 d -= Z
-                d *= hq
+                d *= hq if k < MEMBRANE_STEPS else ht
                 Z += d
+            if 0.0 < twisted < 1.0:  # the first HOLD_TWIST of a twist blends its steps in
+                Z[...] = Zb + twisted * (Z - Zb)
             Q += np.einsum("ji,jrm->irm", E, Z - Z0)
             whole[:, :, -1] = whole[:, :, 0]
             if not isinstance(s.rows, slice):

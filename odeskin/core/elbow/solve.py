@@ -11,7 +11,7 @@ from .membrane import Membrane
 from .order import ORDER_STEP, Order
 from .pressure import SECANT_COLUMNS, SECANT_ROWS, Pressure
 from .tangents import Tangents
-from .twist import Twist
+from .twist import Twist, crease_shares
 from .wall import CONTACT_REACH, CREASE_GAP, FREE_REACH, WALL_WIDTH, Wall, _Side
 
 
@@ -176,6 +176,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
             sp = as_index(g) if active[g].all() else segs[i]
             spans.append(sp if isinstance(sp, slice) and isinstance(segs[i], slice) else segs[i])
         twist_w = [np.append(self.ev.row_w[r0:r1], 1.0) for (r0, r1) in self.seg]
+        twist_u = [np.append(S.row_u[r0:r1], 1.0) for (r0, r1) in self.seg]
         # each joint's pressure is found on at most SECANT_ROWS rows of its segment (both key
         # rows kept), with its own plane step on them
         subs, seg_sides = [], []
@@ -202,7 +203,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
             rowj[S.row_patch == p] = i
         jpos = np.cumsum([0] + [r1 - r0 for (r0, r1) in self.seg])  # joint rows per joint
         d = dict(A=slice(int(A[0]), int(A[-1]) + 1) if np.all(np.diff(A) == 1) else A,
-                 sides=out_sides, segs=segs, spans=spans, twist_w=twist_w, subs=subs, seg_sides=seg_sides, volume=volume, cols=cols, radius=np.array(radii),
+                 sides=out_sides, segs=segs, spans=spans, twist_w=twist_w, twist_u=twist_u, subs=subs, seg_sides=seg_sides, volume=volume, cols=cols, radius=np.array(radii),
                  n_act=len(A), jspan=list(zip(jpos[:-1], jpos[1:])))
         # the rigid rows: each run of rows that one transform carries, into the output or the
         # active rows; and for a model without a pose shape the joint patches' bases
@@ -293,7 +294,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         twisted = np.zeros(len(jp), bool)
         if len(jp):
             sc, J, n, bones, vscale, across = self._state(Mrel, fade)
-            tau, Mbu = self._twists(Mrel, fade)
+            tau, Mbu, bend = self._twists(Mrel, fade)
             twisted = np.abs(tau) > 1e-12
         fast = posed is None
         if len(jp):
@@ -358,7 +359,8 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         for i in twisted.nonzero()[0]:
             sl = d["segs"][i]
             X = XA[:, sl]
-            self._twist_rows(X, X1s[i], i, tau[i], Mbu[i], d["twist_w"][i])
+            self._twist_rows(X, X1s[i], i, tau[i], Mbu[i],
+                             crease_shares(d["twist_w"][i], d["twist_u"][i], bend[i]))
             if not isinstance(sl, slice):
                 XA[:, sl] = X
         R3 = Mrel[:, :3, :3]
@@ -366,7 +368,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         # |R^T R|), for the tests of rigid rows
         stretch = np.sqrt(np.abs(np.matmul(R3.transpose(0, 2, 1), R3)).sum(axis=2).max(axis=1))
         f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade, Mrel=Mrel,
-                 stretch=stretch, across=across)
+                 stretch=stretch, across=across, twist=np.abs(tau) if len(jp) else np.zeros(0))
         target = d["volume"] * vscale
         self.pressure = self._pressure(XA, X1s, d, J, n, lscale, fade, target) * lscale * d["radius"]
         self._press(XA, f)
