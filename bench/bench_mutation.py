@@ -1,11 +1,14 @@
 """Mutation testing of odeskin/core with mutmut: how many deliberate bugs the core tests catch.
 
-    python bench/bench_mutation.py [--max-children 2] [--only odeskin/core/slicing.py]
+    python bench/bench_mutation.py [--max-children 2] [--only odeskin/core/slicing.py] [--sample N]
 
 Runs mutmut (a bench-only dependency) in a scratch copy of the project, so the checkout is
 left alone, with the core tests (tests/core, no Blender) as the judges. Prints the score and
 every surviving mutant's diff; `./run bench mutation` saves it as bench/results/mutation.md.
-Slow (tens of minutes): not part of CI.
+Slow (tens of minutes): not part of CI.  With `--sample N`, a seeded random sample of N of the
+mutants is judged, drawn in proportion from each function (a module whose every mutant runs
+through most of the suite, as the Elbow's solve does, takes hours whole); the score is then an
+estimate, printed with its 95 % interval.
 """
 from __future__ import annotations
 
@@ -40,6 +43,9 @@ def main(argv=None):
     ap.add_argument("--keep", action="store_true", help="keep the scratch copy (its path is printed)")
     ap.add_argument("--only", action="append", default=[],
                     help="mutate only these files (glob patterns, e.g. odeskin/core/slicing.py); repeatable")
+    ap.add_argument("--sample", type=int, default=0,
+                    help="judge only a random sample of this many mutants, drawn per function in proportion")
+    ap.add_argument("--seed", type=int, default=0, help="the sample's seed")
     a = ap.parse_args(argv)
     mutmut = shutil.which("mutmut", path=str(Path(sys.executable).parent)) or shutil.which("mutmut")
     if mutmut is None:
@@ -55,7 +61,15 @@ def main(argv=None):
             shutil.copy2(src, dst)
     cfg = SETUP_CFG + ("only_mutate =\n" + "".join(f"    {p}\n" for p in a.only) if a.only else "")
     (work / "setup.cfg").write_text(cfg)
-    p = run([mutmut, "run", "--max-children", str(a.max_children)], work)
+    names = []
+    if a.sample > 0:
+        # generate the mutants and the tests' coverage (a run that matches no mutant stops
+        # there), list them, and judge a sample of them
+        run([mutmut, "run", "--max-children", str(a.max_children), "no-such-mutant"], work)
+        listed = run([mutmut, "results", "--all", "true"], work).stdout
+        every = sorted(m.group(1) for m in (re.match(r"\s*([\w.]+__mutmut_\d+): ", l) for l in listed.splitlines()) if m)
+        names = _sample(every, a.sample, a.seed)
+    p = run([mutmut, "run", "--max-children", str(a.max_children)] + names, work)
     if p.returncode != 0:
         print(p.stdout[-3000:], p.stderr[-3000:])
         raise SystemExit("mutmut run failed")
@@ -65,6 +79,8 @@ def main(argv=None):
         m = re.match(r"\s*([\w.]+__mutmut_\d+): (.+)$", line)
         if m:
             status[m.group(1)] = m.group(2).strip()
+    if names:
+        status = {k: v for k, v in status.items() if k in set(names)}
     counts = {}
     for s in status.values():
         counts[s] = counts.get(s, 0) + 1
@@ -77,6 +93,10 @@ def main(argv=None):
     other = len(status) - judged
     print(f"| {len(status)} | {killed} | {counts.get('survived', 0)} | {counts.get('timeout', 0)} | "
           f"{other} | {100.0 * (killed + counts.get('timeout', 0)) / max(judged, 1):.1f} % |")
+    if names:
+        lo, hi = _wilson(killed + counts.get("timeout", 0), judged)
+        print(f"\nA seeded sample (seed {a.seed}) of {len(names)} of the {len(every)} mutants, drawn per function "
+              f"in proportion: the whole module's score lies in {100 * lo:.1f}-{100 * hi:.1f} % (95 %, Wilson).")
     by_module = {}
     for name, s in status.items():
         mod = name.split(".x_")[0] if ".x_" in name else name.rsplit(".", 1)[0]
@@ -97,6 +117,32 @@ def main(argv=None):
         print(f"scratch copy: {work}")
     else:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _sample(names, n, seed):
+    """n of the mutant names, drawn without replacement from each function in proportion to its
+    mutants (at least one from each), seeded."""
+    import random
+    rng = random.Random(seed)
+    by_fn = {}
+    for name in names:
+        by_fn.setdefault(name.rsplit("__mutmut_", 1)[0], []).append(name)
+    out = []
+    for fn in sorted(by_fn):
+        group = by_fn[fn]
+        k = min(len(group), max(1, round(n * len(group) / len(names))))
+        out += rng.sample(group, k)
+    return sorted(out)
+
+
+def _wilson(k, n, z=1.96):
+    """The Wilson score interval of a proportion k / n."""
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    c = (p + z * z / (2 * n)) / (1 + z * z / n)
+    h = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / (1 + z * z / n)
+    return max(0.0, c - h), min(1.0, c + h)
 
 
 if __name__ == "__main__":
