@@ -138,7 +138,7 @@ def test_bones_stay_inside(bent_limb, deg):
 
 def test_the_core_crossing_counter_agrees_with_blenders_bvh_tree():
     """tests/kit/contact.py counts crossing faces in numpy for the core's tests; on skins that
-    cross (the elliptic bench limb bent 90 degrees and twisted 60) and ones that do not (bent
+    cross (the elliptic bench limb bent 90 degrees and twisted 150) and ones that do not (bent
     about a tilted axis), it counts what BVHTree.overlap counts."""
     from odeskin.core import Evaluator, Rig
     from tests.kit import contact, limbs
@@ -156,11 +156,11 @@ def test_the_core_crossing_counter_agrees_with_blenders_bvh_tree():
     folded[child] = rings[child] @ R[:3, :3].T + R[:3, 3]
     skins = [folded, rings] + [ev.evaluate(limbs.bend_pose(m, h, [0.0, np.radians(d)], axis=(1.0, 0.6, 0.0)))
                                for d in (60, 90, 150)]
-    # bent 90 degrees and twisted 60 about the child's own axis (the bone's Y): its crease
-    # crosses a little
+    # bent 90 degrees and twisted 150 about the child's own axis (the bone's Y), past any
+    # forearm: its crease crosses a little
     twisted = limbs.bend_pose(m, h, [0.0, np.radians(90.0)])
     T = np.eye(4)
-    T[:3, :3] = [[0.5, 0.0, np.sqrt(0.75)], [0.0, 1.0, 0.0], [-np.sqrt(0.75), 0.0, 0.5]]
+    T[:3, :3] = [[-np.sqrt(0.75), 0.0, 0.5], [0.0, 1.0, 0.0], [-0.5, 0.0, -np.sqrt(0.75)]]
     twisted[1] = twisted[1] @ T
     skins.append(ev.evaluate(twisted))
     counts = []
