@@ -37,8 +37,9 @@ from .wall import RESTORE_CLEAR
 # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's
 # sheets bent about slant axes; 8 leave room)
 MEMBRANE_STEPS = 8
-# and this many more for a twisted joint, blended in over the first HOLD_TWIST of its twist so
-# that the skin moves continuously with the twist.  The rows a twist turns come to the wall
+# and this many more for a twisted joint that is bent, blended in over the first HOLD_TWIST of
+# its twist (and, as its twist's shares, from 30 to 60 degrees of bend: twist.creased) so that
+# the skin moves continuously with the pose.  The rows a twist turns come to the wall
 # sheared against each other round the crease, further from the equilibrium of the sheet's
 # tension than the rows of a bend alone, and damped Jacobi steps close that distance slowly.
 # The bench limb was bent 60-150 degrees about six axes and twisted by up to +-90 degrees, 144
@@ -163,7 +164,9 @@ class Membrane:
             Z = B[:, :, 1:-1]
             Z[...] = np.einsum("ji,irm->jrm", E, Q)
             Z0 = Z.copy()
-            twisted = min(float(f["twist"][i]) / HOLD_TWIST, 1.0)  # the twisted steps' share
+            # the twisted steps' share: f["twist"] is the twist times how far the joint's crease
+            # has closed (twist.creased: a straight joint's twist presses no crease)
+            twisted = min(float(f["twist"][i]) / HOLD_TWIST, 1.0)
             steps = MEMBRANE_STEPS + (TWIST_STEPS if twisted > 0.0 else 0)
             if twisted > 0.0:
                 # only the rows the twist turned slide further.  The key rows and the skin beyond

@@ -11,7 +11,7 @@ from .membrane import Membrane
 from .order import ORDER_STEP, Order
 from .pressure import SECANT_COLUMNS, SECANT_ROWS, Pressure
 from .tangents import Tangents
-from .twist import Twist, crease_shares
+from .twist import Twist, crease_shares, creased
 from .wall import CONTACT_REACH, CREASE_GAP, FREE_REACH, WALL_WIDTH, Wall, _Side
 
 
@@ -368,7 +368,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         # |R^T R|), for the tests of rigid rows
         stretch = np.sqrt(np.abs(np.matmul(R3.transpose(0, 2, 1), R3)).sum(axis=2).max(axis=1))
         f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade, Mrel=Mrel,
-                 stretch=stretch, across=across, twist=np.abs(tau) if len(jp) else np.zeros(0))
+                 stretch=stretch, across=across, twist=np.abs(tau) * np.array([creased(b) for b in bend]) if len(jp) else np.zeros(0))
         target = d["volume"] * vscale
         self.pressure = self._pressure(XA, X1s, d, J, n, lscale, fade, target) * lscale * d["radius"]
         self._press(XA, f)
