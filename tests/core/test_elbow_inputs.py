@@ -198,6 +198,18 @@ def test_a_joint_bent_any_way_does_not_cross_itself(axis, bend, n_rings, n_point
     assert contact.grid_crossings(X) == 0
 
 
+@pytest.mark.xfail(strict=True, reason="fine elliptic limbs (37-39 rings of 37-38 points, Resolution 4) "
+                   "closed past 140 degrees: the keep-out's pushes leave folds the order and the "
+                   "membrane do not undo (found by the property test above, exploring)")
+@pytest.mark.parametrize("axis, bend, n_rings, n_points, phase", [(100.0, 142.0, 39, 38, 0.0),
+                                                                 (77.75, 154.5, 37, 37, 1.313)])
+def test_a_fine_elliptic_joint_closed_past_140_degrees_does_not_cross_itself(axis, bend, n_rings, n_points, phase):
+    """Two draws of test_a_joint_bent_any_way_does_not_cross_itself that fail (4-7 and 41 pairs)."""
+    ev = elbow(*make_limb(n_rings=n_rings, n_points=n_points, ellipse=1.8, phase=phase), 4)
+    X = ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, bend, axis))
+    assert contact.grid_crossings(X) == 0
+
+
 @pytest.mark.parametrize("n_rings, n_points, sub", [(33, 32, 2), (17, 24, 4), (24, 20, 2)])
 @pytest.mark.parametrize("bend", [80.0, 90.0, 100.0])
 def test_an_elliptic_joint_bent_about_each_axis_does_not_cross_itself(n_rings, n_points, sub, bend):
