@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .common import _segment_distance, _volume
-from .keepout import BONE_CLEARANCE, RELEASE_FROM, released  # noqa: F401  (RELEASE_FROM: see _slide)
+from .keepout import BONE_CLEARANCE, released
 from .wall import RESTORE_CLEAR
 
 # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's
