@@ -37,8 +37,8 @@ from .wall import RESTORE_CLEAR
 # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's
 # sheets bent about slant axes; 8 leave room)
 MEMBRANE_STEPS = 8
-# and this many more for a twisted joint that is bent, blended in over the first HOLD_TWIST of
-# its twist (and, as its twist's shares, from 30 to 60 degrees of bend: twist.creased) so that
+# and this many more for a twisted joint that is bent, blended in from a twist of TWIST_FROM over
+# HOLD_TWIST more (and, as its twist's shares, from 30 to 60 degrees of bend: twist.creased) so that
 # the skin moves continuously with the pose.  The rows a twist turns come to the wall
 # sheared against each other round the crease, further from the equilibrium of the sheet's
 # tension than the rows of a bend alone, and damped Jacobi steps close that distance slowly.
@@ -51,7 +51,13 @@ MEMBRANE_STEPS = 8
 # not twisted slides as before.  More steps there take its crease further from the physical
 # reference: the bench limb at 60 degrees is 4.94 mm from it, and was 5.24 with 24 steps at rate 0.9.
 TWIST_STEPS = 40
-HOLD_TWIST = np.radians(10.0)  # the twist by which a twisted joint's steps and the hold of its key rows are all in
+# the twist from which a bent joint's further steps and the hold of its key rows come in, and
+# over how much more they are all in (a ramp, for continuity).  A knee's flexion axis a few
+# degrees off the bone's own (the MakeHuman knee's 5 degrees of twist) crosses no crease, and
+# 40 further steps at every bent frame made the animated MakeHuman body's live frame about a
+# third slower
+TWIST_FROM = np.radians(10.0)
+HOLD_TWIST = np.radians(10.0)
 # a vertex a wall width out of its own wall joins the slide of the pressed vertices either
 # side of it over a further HELD_RAMP wall widths (a ramp, so the skin moves continuously
 # with the pose; from 0 to half a width the rear leg's hock and the MakeHuman knee's driven
@@ -166,12 +172,12 @@ class Membrane:
             Z0 = Z.copy()
             # the twisted steps' share: f["twist"] is the twist times how far the joint's crease
             # has closed (twist.creased: a straight joint's twist presses no crease)
-            twisted = min(float(f["twist"][i]) / HOLD_TWIST, 1.0)
+            twisted = min(max(float(f["twist"][i]) - TWIST_FROM, 0.0) / HOLD_TWIST, 1.0)
             steps = MEMBRANE_STEPS + (TWIST_STEPS if twisted > 0.0 else 0)
             if twisted > 0.0:
                 # only the rows the twist turned slide further.  The key rows and the skin beyond
                 # them ride on their bones (Evaluator.rigid_ends, where a driven mesh fades to its
-                # own deformation), and from a twist of HOLD_TWIST on they do not slide at all:
+                # own deformation), and from a twist of TWIST_FROM + HOLD_TWIST on they do not slide at all:
                 # the twist's rows beside them, sheared round the crease, would drag them along
                 # the wall (by up to 7 mm on the bench limb bent 90 degrees, twisted 90).  Once
                 # the bones close past RELEASE_FROM, the crease reaches past the key rows and
@@ -190,7 +196,7 @@ class Membrane:
                 d -= Z
                 d *= hq if k < MEMBRANE_STEPS else ht
                 Z += d
-            if 0.0 < twisted < 1.0:  # the first HOLD_TWIST of a twist blends its steps in
+            if 0.0 < twisted < 1.0 and steps > MEMBRANE_STEPS:  # the ramp of the twist blends its steps in
                 Z[...] = Zb + twisted * (Z - Zb)
             Q += np.einsum("ji,jrm->irm", E, Z - Z0)
             whole[:, :, -1] = whole[:, :, 0]
