@@ -66,21 +66,16 @@ def main(argv=None):
         # generate the mutants and the tests' coverage (a run that matches no mutant stops
         # there), list them, and judge a sample of them
         run([mutmut, "run", "--max-children", str(a.max_children), "no-such-mutant"], work)
-        listed = run([mutmut, "results", "--all", "true"], work).stdout
-        every = sorted(m.group(1) for m in (re.match(r"\s*([\w.]+__mutmut_\d+): ", l) for l in listed.splitlines()) if m)
+        every = sorted(_statuses(mutmut, work))
         names = _sample(every, a.sample, a.seed)
     p = run([mutmut, "run", "--max-children", str(a.max_children)] + names, work)
     if p.returncode != 0:
         print(p.stdout[-3000:], p.stderr[-3000:])
         raise SystemExit("mutmut run failed")
-    res = run([mutmut, "results", "--all", "true"], work)
-    status = {}
-    for line in res.stdout.splitlines():
-        m = re.match(r"\s*([\w.]+__mutmut_\d+): (.+)$", line)
-        if m:
-            status[m.group(1)] = m.group(2).strip()
+    status = _statuses(mutmut, work)
     if names:
-        status = {k: v for k, v in status.items() if k in set(names)}
+        sampled = set(names)
+        status = {k: v for k, v in status.items() if k in sampled}
     counts = {}
     for s in status.values():
         counts[s] = counts.get(s, 0) + 1
@@ -117,6 +112,16 @@ def main(argv=None):
         print(f"scratch copy: {work}")
     else:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _statuses(mutmut, work):
+    """Every mutant's name and mutmut's verdict on it ('killed', 'survived', 'not checked'...)."""
+    status = {}
+    for line in run([mutmut, "results", "--all", "true"], work).stdout.splitlines():
+        m = re.match(r"\s*([\w.]+__mutmut_\d+): (.+)$", line)
+        if m:
+            status[m.group(1)] = m.group(2).strip()
+    return status
 
 
 def _sample(names, n, seed):

@@ -165,7 +165,8 @@ def test_the_twists_shares_go_from_the_blend_to_the_creases_as_the_joint_bends(b
         assert abs(slope[mid]) <= 0.05 and slope[0] >= 1.8 and slope[-1] >= 1.8
         assert np.allclose(c + c[::-1], 1.0, atol=1e-9)
     else:  # half way: between the two, at every row
-        lo, hi = np.minimum(w, u + np.sin(2 * np.pi * u) / (2 * np.pi)), np.maximum(w, u + np.sin(2 * np.pi * u) / (2 * np.pi))
+        crease = u + np.sin(2 * np.pi * u) / (2 * np.pi)
+        lo, hi = np.minimum(w, crease), np.maximum(w, crease)
         assert np.all((c >= lo - 1e-12) & (c <= hi + 1e-12)) and not np.array_equal(c, w)
 
 

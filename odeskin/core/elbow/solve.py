@@ -368,7 +368,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         # |R^T R|), for the tests of rigid rows
         stretch = np.sqrt(np.abs(np.matmul(R3.transpose(0, 2, 1), R3)).sum(axis=2).max(axis=1))
         f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade, Mrel=Mrel,
-                 stretch=stretch, across=across, twist=np.abs(tau) * np.array([creased(b) for b in bend]) if len(jp) else np.zeros(0))
+                 stretch=stretch, across=across, twist=np.abs(tau) * creased(bend))
         target = d["volume"] * vscale
         self.pressure = self._pressure(XA, X1s, d, J, n, lscale, fade, target) * lscale * d["radius"]
         self._press(XA, f)

@@ -33,11 +33,11 @@ CREASE_FROM = np.radians(30.0)
 CREASE_TO = np.radians(60.0)
 
 
-def creased(bend) -> float:
-    """How far a joint bent by `bend` radians has closed its crease on itself, 0 to 1: a
-    smooth step from CREASE_FROM to CREASE_TO (its twist's shares, and the membrane's steps for
-    a twist, go over as it does)."""
-    x = min(max((float(bend) - CREASE_FROM) / (CREASE_TO - CREASE_FROM), 0.0), 1.0)
+def creased(bend):
+    """How far joints bent by `bend` radians (a number or an array) have closed their creases
+    on themselves, 0 to 1: a smooth step from CREASE_FROM to CREASE_TO (a twist's shares, and
+    the membrane's steps for a twist, go over as it does)."""
+    x = np.clip((np.asarray(bend, float) - CREASE_FROM) / (CREASE_TO - CREASE_FROM), 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
 
 
@@ -48,7 +48,7 @@ def crease_shares(w, u, bend):
     blend has zero slope at both key rows.  u + sin(2 pi u) / (2 pi) has zero slope at the joint
     (u = 1/2, where the crease is), twice the mean slope at the key rows, and is symmetric about
     the joint."""
-    k = creased(bend)
+    k = float(creased(bend))
     if k == 0.0:
         return w
     return (1.0 - k) * w + k * (u + np.sin(2.0 * np.pi * u) * (0.5 / np.pi))
