@@ -46,6 +46,9 @@ def main(argv=None):
     ap.add_argument("--sample", type=int, default=0,
                     help="judge only a random sample of this many mutants, drawn per function in proportion")
     ap.add_argument("--seed", type=int, default=0, help="the sample's seed")
+    ap.add_argument("--again", default="",
+                    help="judge again only the mutants a saved result lists as survivors (its "
+                         "'#### name' lines), e.g. after adding tests; the source must be unchanged since")
     a = ap.parse_args(argv)
     mutmut = shutil.which("mutmut", path=str(Path(sys.executable).parent)) or shutil.which("mutmut")
     if mutmut is None:
@@ -62,7 +65,14 @@ def main(argv=None):
     cfg = SETUP_CFG + ("only_mutate =\n" + "".join(f"    {p}\n" for p in a.only) if a.only else "")
     (work / "setup.cfg").write_text(cfg)
     names = []
-    if a.sample > 0:
+    if a.again:
+        names = sorted(set(re.findall(r"^#### ([\w.ǁ]+__mutmut_\d+)$", Path(a.again).read_text(), re.M)))
+        if a.only:
+            names = [n for n in names if any(_module(p) in n for p in a.only)]
+        if not names:
+            raise SystemExit(f"no surviving mutants named in {a.again}")
+        run([mutmut, "run", "--max-children", str(a.max_children), "no-such-mutant"], work)
+    elif a.sample > 0:
         # generate the mutants and the tests' coverage (a run that matches no mutant stops
         # there), list them, and judge a sample of them
         run([mutmut, "run", "--max-children", str(a.max_children), "no-such-mutant"], work)
@@ -88,7 +98,9 @@ def main(argv=None):
     other = len(status) - judged
     print(f"| {len(status)} | {killed} | {counts.get('survived', 0)} | {counts.get('timeout', 0)} | "
           f"{other} | {100.0 * (killed + counts.get('timeout', 0)) / max(judged, 1):.1f} % |")
-    if names:
+    if names and a.again:
+        print(f"\nThe {len(names)} survivors named in {Path(a.again).name}, judged again.")
+    elif names:
         lo, hi = _wilson(killed + counts.get("timeout", 0), judged)
         print(f"\nA seeded sample (seed {a.seed}) of {len(names)} of the {len(every)} mutants, drawn per function "
               f"in proportion: the whole module's score lies in {100 * lo:.1f}-{100 * hi:.1f} % (95 %, Wilson).")
@@ -112,6 +124,11 @@ def main(argv=None):
         print(f"scratch copy: {work}")
     else:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _module(path):
+    """odeskin/core/elbow/order.py -> odeskin.core.elbow.order"""
+    return path.removesuffix(".py").replace("/", ".")
 
 
 def _statuses(mutmut, work):

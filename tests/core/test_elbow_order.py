@@ -1,0 +1,317 @@
+"""The Elbow's order step on hand-made sides, where every row's place is known.
+
+The order is a rule about the skin squeezed into a crease: along every line of the skin, a
+row's distance from the contact plane steps from row to row by at least a least step (or by
+its rest step, where that is smaller), and along the plane itself each side's rows come
+nearer the joint across the bend as they come nearer the joint along the limb.  Where a row
+is out of that order, the rows nearer the joint give way (on each side, and across the
+joint the child side).  These tests build one side of rows stacked along a limb by hand, put
+a row out of order, and check where it went; the expectations are written from the rule, not
+read back from the module."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from odeskin.core.elbow.order import Order
+
+N = np.array([0.0, 0.0, 1.0])  # the contact plane's normal
+E = np.array([1.0, 0.0, 0.0])  # the direction in the plane across the bend
+WIDTH = 0.01  # the wall's width, 10 mm
+REST_STEP = 0.02  # rest rows 20 mm apart along the plane's normal
+LEAST = 1e-3 * WIDTH  # ORDER_STEP wall widths: the least step, 10 um
+
+
+def side(sig, scale=1.0, columns=5, rows=None):
+    """A side of len(sig) rows of `columns` vertices (the last the first again, as the
+    Elbow's rings are wrapped), its rest rows REST_STEP apart along N, and the f of one joint
+    at armature scale `scale`.  sig: +1 parent side, 0 at the joint, -1 child side."""
+    sig = np.asarray(sig, float)
+    R = len(sig)
+    rest = (np.arange(R) - R / 2.0)[:, None] * REST_STEP * np.ones(columns)
+    s = SimpleNamespace(rows=slice(0, R) if rows is None else rows,
+                        sig=np.where(sig == 0, 1.0, sig)[:, None], width=WIDTH,
+                        wall=np.zeros((R, columns)))
+    s.order = Order._order_steps(sig, rest, LEAST)
+    X = np.zeros((3, R, columns))
+    X[1] = np.linspace(0.0, 0.1, columns) * scale  # spread along the line's third direction
+    X[2] = rest * scale
+    f = dict(sides=[s], n=[N], J=[np.zeros(3)], scale=[scale], fade=[1.0], touched=[True],
+             moved=[np.zeros(R, bool)], hit=[np.zeros(R, bool)], across=[np.zeros(3)])
+    return X, f
+
+
+def ordered_along_normal(z, tol=1e-12):
+    """Every line's rows step up along the normal by at least the least step."""
+    return bool(np.all(np.diff(z, axis=0) >= LEAST - tol))
+
+
+SIG = [1, 1, 1, 1, 1, 1, -1, -1, -1, -1, -1, -1]  # parent rows 0-5, child rows 6-11
+
+
+def test_the_rest_pose_is_already_in_order():
+    for sig in (SIG, [1, 1, 1, 0, 0, -1, -1, -1]):
+        X, f = side(sig)
+        before = X.copy()
+        assert Order._order_rows(X, f, 0, 0, len(sig))
+        np.testing.assert_array_equal(X, before)
+
+
+def test_a_parent_row_that_fell_behind_the_row_before_it_steps_past_it():
+    X, f = side(SIG)
+    X[2, 4] = X[2, 3] - 0.005  # row 4 fell 5 mm below row 3
+    want = X.copy()
+    want[2, 4] = X[2, 3] + LEAST  # it gives way: the least step past row 3; nothing else moves
+    assert Order._order_rows(X, f, 0, 0, len(SIG))
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_a_child_row_that_overtook_the_row_beyond_it_falls_back_behind_it():
+    X, f = side(SIG)
+    X[2, 7] = X[2, 8] + 0.005  # the child's row 7 (nearer the joint) passed its row 8
+    want = X.copy()
+    # the child's row nearer the joint gives way, the row beyond it stays where it is
+    want[2, 7] = X[2, 8] - LEAST
+    assert Order._order_rows(X, f, 0, 0, len(SIG))
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_across_the_joint_the_child_side_gives_way():
+    X, f = side(SIG)
+    X[2, 5] = X[2, 7] + 0.003  # the parent's last row passed the child's first two
+    want = X.copy()
+    z5 = X[2, 5]
+    want[2, 6] = z5 + LEAST  # the child's rows move on past it, the parent's row stays
+    want[2, 7] = z5 + 2 * LEAST
+    assert Order._order_rows(X, f, 0, 0, len(SIG))
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_the_rows_at_the_joint_follow_the_parent_side_up_to_the_child_side():
+    # rows 0-1 parent, 2-3 at the joint (on both sides' sequences), 4-5 child
+    X, f = side([1, 1, 0, 0, -1, -1])
+    z = X[2]
+    z[2] = z[4] - 0.005  # the first joint row 15 mm up (rest 20 mm below row 4)
+    z[3] = z[1] + 0.002  # the second joint row fell 18 mm, behind the first
+    z2, z4 = z[2].copy(), z[4].copy()
+    want = X.copy()
+    want[2, 3] = z2 + LEAST  # the later joint row gives way to the earlier one ...
+    assert Order._order_rows(X, f, 0, 0, 6)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    # ... and a joint row pushed past the child side stops short of it
+    X, f = side([1, 1, 0, 0, -1, -1])
+    z = X[2]
+    z[2] = z[4] + 0.010  # the first joint row 10 mm past the child's first row
+    z[3] = z[1] + 0.002
+    z4 = z[4].copy()
+    assert Order._order_rows(X, f, 0, 0, 6)
+    np.testing.assert_allclose(X[2, 2], z4 - 2 * LEAST, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(X[2, 3], z4 - LEAST, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(X[2, 4], z4, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_any_tangle_of_rows_comes_out_in_order_moving_only_along_the_normal(seed):
+    rng = np.random.default_rng(seed)
+    sig = [1] * 4 + [0] * (seed % 3) + [-1] * 5
+    X, f = side(sig)
+    X[2] += rng.normal(0.0, 0.02, X[2].shape)
+    X[2, :, -1] = X[2, :, 0]
+    before = X.copy()
+    assert Order._order_rows(X, f, 0, 0, len(sig))
+    assert ordered_along_normal(X[2])
+    np.testing.assert_array_equal(X[:2], before[:2])
+    np.testing.assert_array_equal(X[2, :, -1], X[2, :, 0])  # the wrapped column too
+    # the least motion's signature: a row already in order with every row before it and
+    # every row after it keeps its place
+    z0 = before[2]
+    for r in range(len(sig)):
+        keep = (np.all(z0[r] >= z0[:r] + LEAST * np.arange(r, 0, -1)[:, None] - 1e-12, axis=0)
+                & np.all(z0[r + 1:] >= z0[r] + LEAST * np.arange(1, len(sig) - r)[:, None] - 1e-12, axis=0))
+        np.testing.assert_array_equal(X[2, r][keep], z0[r][keep])
+
+
+def test_a_scaled_armature_orders_the_scaled_skin_the_same_way():
+    rng = np.random.default_rng(7)
+    noise = rng.normal(0.0, 0.02, (12, 5))
+    out = []
+    for scale in (1.0, 3.0):
+        X, f = side(SIG, scale=scale)
+        X[2] += noise * scale
+        assert not ordered_along_normal(X[2] / scale)  # it has work to do
+        Order._order_rows(X, f, 0, 0, len(SIG))
+        out.append(X / scale)
+    np.testing.assert_allclose(out[1], out[0], rtol=0, atol=1e-12)
+    assert ordered_along_normal(out[0][2])
+
+
+def test_rows_not_in_one_run_are_written_back_where_they_came_from():
+    R = len(SIG)
+    where = np.arange(R) * 2 + 1  # the side's rows are every other row of the skin
+    Xs, fs = side(SIG)
+    Xs[2, 4] = Xs[2, 3] - 0.005
+    X = np.full((3, 2 * R + 1, 5), 7.0)  # the other rows, which the order must not touch
+    X[:, where] = Xs
+    _, f = side(SIG, rows=where)
+    Order._order_rows(Xs, fs, 0, 0, R)
+    Order._order_rows(X, f, 0, 0, R)
+    np.testing.assert_array_equal(X[:, where], Xs)
+    others = np.setdiff1d(np.arange(2 * R + 1), where)
+    assert np.all(X[:, others] == 7.0)
+
+
+def test_the_order_moves_the_rows_a_push_moved_against_their_unmoved_neighbours():
+    X, f = side(SIG)
+    X[2, 3] = X[2, 2] - 0.005  # a push moved row 3 behind row 2, which it did not move
+    f["moved"][0][3] = True
+    want = X.copy()
+    want[2, 3] = X[2, 2] + LEAST
+    Order()._order(X, f)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    X, f = side(SIG)
+    X[2, 3] = X[2, 4] + 0.005  # ... or past row 4
+    f["moved"][0][3] = True
+    Order()._order(X, f)
+    assert ordered_along_normal(X[2])
+
+
+def test_a_row_beyond_the_moved_ones_out_of_order_has_the_whole_side_ordered():
+    X, f = side(SIG)
+    f["moved"][0][2:4] = True  # the push moved rows 2-3
+    X[2, 3] = X[2, 2] + 0.001
+    X[2, 5] = X[2, 3] - 0.002  # and row 5, which it did not move, is behind row 3
+    Order()._order(X, f)
+    assert ordered_along_normal(X[2])
+
+
+def test_a_side_out_of_contact_is_left_as_solved():
+    X, f = side(SIG)
+    X[2, 4] = X[2, 3] - 0.005
+    f["moved"][0][4] = True
+    f["touched"][0] = False
+    before = X.copy()
+    Order()._order(X, f)
+    np.testing.assert_array_equal(X, before)
+
+
+# along the plane: the rows squeezed against the wall, nearer the joint across the bend as
+# they come nearer it along the limb
+
+SIG10 = [1] * 5 + [-1] * 5  # parent rows 0-4, child rows 5-9
+
+
+def squeezed(scale=1.0, rows=None):
+    """The side of SIG10 with every vertex on its wall (the plane, wall 0), the rows in order
+    across the bend: along E, the parent's rows 50, 40, .. 10 mm towards the joint and the
+    child's 10, 20, .. 50 mm away from it."""
+    X, f = side(SIG10, scale=scale, rows=rows)
+    X[2] = 0.0
+    X[0] = np.concatenate([np.arange(5, 0, -1), np.arange(1, 6)])[:, None] * 0.01 * scale
+    f["across"] = [-0.7 * E]  # the across direction's share k = 0.7, pointing out of the crease
+    return X, f
+
+
+def test_rows_in_order_across_the_bend_do_not_move():
+    X, f = squeezed()
+    f["hit"][0][:] = True
+    before = X.copy()
+    Order._order_across(X, f, 0)
+    np.testing.assert_array_equal(X, before)
+
+
+def test_a_parent_row_that_came_back_across_the_bend_is_put_in_order():
+    X, f = squeezed()
+    X[0, 3] = X[0, 2] + 0.005  # row 3 came back 5 mm past row 2 (nearer the joint, it should be short of it)
+    f["hit"][0][2:4] = True
+    want = X.copy()
+    want[0, 3] = X[0, 2] - LEAST
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_a_child_row_that_came_back_across_the_bend_is_put_in_order():
+    X, f = squeezed()
+    X[0, 6] = X[0, 7] + 0.005  # the child's row 6 passed row 7 beyond it
+    f["hit"][0][6:8] = True
+    want = X.copy()
+    want[0, 6] = X[0, 7] - LEAST  # the row nearer the joint gives way
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_skin_clear_of_its_wall_is_not_put_in_order_across_the_bend():
+    X, f = squeezed()
+    X[0, 3] = X[0, 2] + 0.005
+    f["hit"][0][2:4] = True
+    X[2, 3] = -1.5 * WIDTH  # row 3 a wall width and a half short of its wall (the plane)
+    before = X.copy()
+    Order._order_across(X, f, 0)
+    np.testing.assert_array_equal(X, before)
+    X[2, 3] = -0.5 * WIDTH  # half a width: it is put in order
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X[0, 3], X[0, 2] - LEAST, rtol=0, atol=1e-15)
+
+
+def test_only_the_rows_the_plane_moved_are_put_in_order_across_the_bend_against_the_row_beyond_them():
+    # the parent side: rows 2 and 4 came back across the bend, but the plane moved only row 3
+    X, f = squeezed()
+    X[0, 2] = X[0, 1] + 0.005
+    X[0, 3] = X[0, 2] + 0.005
+    X[0, 4] = X[0, 3] + 0.005
+    f["hit"][0][3] = True
+    want = X.copy()
+    want[0, 3] = X[0, 2] - LEAST  # against row 2, further from the joint, which stays
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    # the child side: rows 5 and 7 came back, the plane moved only row 6
+    X, f = squeezed()
+    X[0, 7] = X[0, 8] + 0.005
+    X[0, 6] = X[0, 7] + 0.005
+    X[0, 5] = X[0, 6] + 0.005
+    f["hit"][0][6] = True
+    want = X.copy()
+    want[0, 6] = X[0, 7] - LEAST
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_a_straight_joint_has_no_order_across_the_bend():
+    X, f = squeezed()
+    X[0, 3] = X[0, 2] + 0.005
+    f["hit"][0][:] = True
+    f["across"] = [np.zeros(3)]
+    before = X.copy()
+    Order._order_across(X, f, 0)
+    np.testing.assert_array_equal(X, before)
+
+
+def test_the_order_across_the_bend_is_the_same_for_a_scaled_armature():
+    out = []
+    for scale in (1.0, 4.0):
+        X, f = squeezed(scale)
+        X[0, 3] = X[0, 2] + 0.005 * scale
+        X[0, 6] = X[0, 7] + 0.005 * scale
+        X[2, 3] = -0.5 * WIDTH * scale  # half a wall width short of the wall (parent side)
+        X[2, 6] = 1.5 * WIDTH * scale  # a width and a half short (child side): stays
+        f["hit"][0][:] = True
+        Order._order_across(X, f, 0)
+        out.append(X / scale)
+    np.testing.assert_allclose(out[1], out[0], rtol=0, atol=1e-12)
+    assert np.all(out[0][0, 3] < out[0][0, 2])  # put in order
+    assert np.all(out[0][0, 6] > out[0][0, 7])  # left out of it
+
+
+def test_rows_not_in_one_run_are_put_in_order_across_the_bend_where_they_are():
+    where = np.arange(10) * 2
+    Xs, fs = squeezed()
+    Xs[0, 3] = Xs[0, 2] + 0.005
+    Xs[0, 6] = Xs[0, 7] + 0.005
+    fs["hit"][0][:] = True
+    X = np.full((3, 21, 5), 7.0)
+    X[:, where] = Xs
+    _, f = squeezed(rows=where)
+    f["hit"][0][:] = True
+    Order._order_across(Xs, fs, 0)
+    Order._order_across(X, f, 0)
+    np.testing.assert_array_equal(X[:, where], Xs)
+    assert np.all(X[:, 1::2] == 7.0)
