@@ -289,16 +289,18 @@ def test_the_order_across_the_bend_is_the_same_for_a_scaled_armature():
     out = []
     for scale in (1.0, 4.0):
         X, f = squeezed(scale)
+        f["sides"][0].wall[:] = 0.5 * WIDTH  # the walls half a width past the plane
+        X[2] = 0.5 * WIDTH * np.array(SIG10)[:, None] * scale  # every vertex on its wall
         X[0, 3] = X[0, 2] + 0.005 * scale
         X[0, 6] = X[0, 7] + 0.005 * scale
-        X[2, 3] = -0.5 * WIDTH * scale  # half a wall width short of the wall (parent side)
-        X[2, 6] = 1.5 * WIDTH * scale  # a width and a half short (child side): stays
+        X[2, 3] = (0.5 - 1.2) * WIDTH * scale  # parent side: 1.2 wall widths short of its wall, stays
+        X[2, 6] = 0.0  # child side: half a width short of its wall, put in order
         f["hit"][0][:] = True
         Order._order_across(X, f, 0)
         out.append(X / scale)
     np.testing.assert_allclose(out[1], out[0], rtol=0, atol=1e-12)
-    assert np.all(out[0][0, 3] < out[0][0, 2])  # put in order
-    assert np.all(out[0][0, 6] > out[0][0, 7])  # left out of it
+    assert np.all(out[0][0, 3] > out[0][0, 2])  # left out of it
+    assert np.all(out[0][0, 6] < out[0][0, 7])  # put in order
 
 
 def test_rows_not_in_one_run_are_put_in_order_across_the_bend_where_they_are():
@@ -315,3 +317,71 @@ def test_rows_not_in_one_run_are_put_in_order_across_the_bend_where_they_are():
     Order._order_across(X, f, 0)
     np.testing.assert_array_equal(X[:, where], Xs)
     assert np.all(X[:, 1::2] == 7.0)
+
+
+def test_the_first_row_of_a_side_a_push_moved_is_ordered_against_the_next():
+    X, f = side(SIG)
+    X[2, 1] = X[2, 0] - 0.004  # the push moved row 0 past row 1 (row 1 now behind it)
+    f["moved"][0][0] = True
+    Order()._order(X, f)
+    assert ordered_along_normal(X[2])
+    np.testing.assert_array_equal(X[2, 0], side(SIG)[0][2, 0])  # row 0, the far one, stays
+
+
+def test_a_row_just_short_of_the_least_step_beyond_the_moved_ones_still_orders_the_side():
+    X, f = side(SIG)
+    f["moved"][0][2:4] = True  # the window is rows 1-4; row 5 beyond it
+    X[2, 5] = X[2, 4] + 0.5 * LEAST  # in order, but by less than the least step
+    X[2, 1] = X[2, 0] - 0.003  # and row 1 behind row 0 (the whole side is ordered again)
+    Order()._order(X, f)
+    assert ordered_along_normal(X[2])
+
+
+def test_the_rows_at_the_joint_follow_the_parent_side_when_a_push_moved_one_of_them():
+    X, f = side([1, 1, 0, 0, -1, -1])
+    z = X[2]
+    z[2] = z[4] - 0.005
+    z[3] = z[1] + 0.002  # the push moved joint row 3 behind joint row 2
+    f["moved"][0][3] = True  # the window: rows 2-4, two of them the parent side's (at the joint)
+    want = X.copy()
+    want[2, 3] = z[2] + LEAST
+    Order()._order(X, f)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_two_child_rows_in_a_window_order_as_the_child_side_does():
+    X, f = side(SIG)
+    X[2, 7] = X[2, 8] + 0.005
+    want = X.copy()
+    want[2, 7] = X[2, 8] - LEAST  # the row nearer the joint gives way, as on the whole side
+    assert Order._order_rows(X, f, 0, 7, 9)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_across_the_bend_both_sides_are_put_in_order_when_the_plane_moved_rows_on_both():
+    X, f = squeezed()
+    X[0, 6] = X[0, 7] + 0.005  # a child row out of order; the parent side is in order
+    f["hit"][0][:] = True
+    want = X.copy()
+    want[0, 6] = X[0, 7] - LEAST
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_across_the_bend_the_first_row_the_plane_moved_is_ordered_against_the_row_beyond():
+    X, f = squeezed()
+    X[0, 1] = X[0, 0] + 0.005  # row 1 came back past row 0
+    f["hit"][0][1] = True
+    want = X.copy()
+    want[0, 1] = X[0, 0] - LEAST
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_skin_a_wall_width_from_its_wall_is_still_put_in_order_across_the_bend():
+    X, f = squeezed()
+    X[0, 3] = X[0, 2] + 0.005
+    f["hit"][0][2:4] = True
+    X[2, 3] = -WIDTH  # exactly a wall width short of its wall
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X[0, 3], X[0, 2] - LEAST, rtol=0, atol=1e-15)
