@@ -201,3 +201,38 @@ def test_skin_a_push_carried_past_another_joints_wall_is_brought_back_onto_it():
     before = X.copy()
     TwoJoints()._keep_out(X, None, f)
     np.testing.assert_array_equal(X, before)
+
+
+def rigid_parent_side(bend_deg):
+    """SIG's side with the parent side's rows (0-4) rigid copies of their rest on bone 0
+    (carrier 0, unmoved by the plane), their rest centres on the bone's axis and radius CLEAR;
+    the child bone bent by bend_deg, so that folded back it comes within reach of them."""
+    X, f = side(SIG, bend_deg=bend_deg)
+    s = f["sides"][0]
+    s.carrier = np.array([0] * 5 + [-1] * 5)
+    rows = np.arange(5)
+    c0 = np.array([np.zeros(5), X[1, :5, 0], np.zeros(5)])
+    s.groups = ((0, rows, c0, np.full(5, CLEAR)),)
+    f["stretch"] = np.ones(2)
+    Mrel = np.repeat(np.eye(4)[None], 2, axis=0)  # bone 0 at rest: its rows are where they were
+    return X, f, Mrel
+
+
+def test_rigid_rows_of_one_bone_that_the_other_bone_folds_onto_are_pushed_off_it():
+    X, f, Mrel = rigid_parent_side(180.0)
+    f["bones"][0, 1] = [[0.0, 0.0, 0.1], [0.0, -1.0, 0.1]]  # folded back along the parent's rows, 100 mm up
+    Joint()._keep_out(X, Mrel, f)
+    b = f["bones"][0, 1]
+    for r in range(5):
+        dist = [np.linalg.norm(np.cross(X[:, r, m] - b[0], b[1] - b[0])) / np.linalg.norm(b[1] - b[0])
+                for m in range(4)]
+        # nowhere nearer the child bone than the keep-out distance
+        assert min(dist) >= NEED - 1e-9
+    assert f["moved"][0][:5].any()  # it had rows to push
+
+
+def test_rigid_rows_of_one_bone_clear_of_the_other_bone_are_left_alone():
+    X, f, Mrel = rigid_parent_side(60.0)
+    before = X.copy()
+    Joint()._keep_out(X, Mrel, f)
+    np.testing.assert_array_equal(X[:, :5], before[:, :5])
