@@ -199,14 +199,17 @@ def test_a_joint_bent_any_way_does_not_cross_itself(axis, bend, n_rings, n_point
     assert contact.grid_crossings(X) == 0
 
 
-@pytest.mark.xfail(strict=True, reason="fine elliptic limbs (37-39 rings of 37-38 points, Resolution 4) "
-                   "closed past 140 degrees: the keep-out's pushes leave folds the order and the "
-                   "membrane do not undo (found by the property test above, exploring)")
-@pytest.mark.parametrize("axis, bend, n_rings, n_points, phase", [(100.0, 142.0, 39, 38, 0.0),
-                                                                 (77.75, 154.5, 37, 37, 1.313)])
-def test_a_fine_elliptic_joint_closed_past_140_degrees_does_not_cross_itself(axis, bend, n_rings, n_points, phase):
-    """Two draws of test_a_joint_bent_any_way_does_not_cross_itself that fail (4-7 and 41 pairs)."""
-    ev = elbow(*make_limb(n_rings=n_rings, n_points=n_points, ellipse=1.8, phase=phase), 4)
+@pytest.mark.parametrize("axis, bend, n_rings, n_points, phase, sub", [(100.0, 142.0, 39, 38, 0.0, 4),
+                                                                      (77.75, 154.5, 37, 37, 1.313, 4),
+                                                                      (5.4, 150.7, 13, 29, 0.58, 1),
+                                                                      (10.1, 149.0, 13, 37, 2.93, 1)])
+def test_an_elliptic_joint_closed_past_140_degrees_does_not_cross_itself(axis, bend, n_rings, n_points, phase, sub):
+    """Two draws of test_a_joint_bent_any_way_does_not_cross_itself, found exploring: fine
+    elliptic limbs (37-39 rings of 37-38 points, 1.8 : 1, Resolution 4) closed to 142 and
+    154.5 degrees, whose crease's sheet on the wall spans more rows than the membrane's 8 steps
+    relax (7 and 41 pairs with them alone); and two coarse ones (13 rings, Resolution 1, under
+    a row to a radius), which as many further steps as the fine ones need fold (5-8 pairs)."""
+    ev = elbow(*make_limb(n_rings=n_rings, n_points=n_points, ellipse=1.8, phase=phase), sub)
     X = ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, bend, axis))
     assert contact.grid_crossings(X) == 0
 

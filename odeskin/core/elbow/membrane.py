@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .common import _segment_distance, _volume
-from .keepout import BONE_CLEARANCE, released
+from .keepout import BONE_CLEARANCE, between, released
 from .wall import RESTORE_CLEAR
 
 # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's
@@ -58,6 +58,25 @@ TWIST_STEPS = 40
 # third slower
 TWIST_FROM = np.radians(10.0)
 HOLD_TWIST = np.radians(10.0)
+# and further steps for a joint closed past CLOSE_FROM degrees between its bones (all in from
+# CLOSE_TO): the bones' inner sides meet, and the sheet pressed on the wall reaches past the key
+# rows, rows stacked over several wall widths that the 8 steps leave folded on a fine mesh.  A
+# damped Jacobi step (rate 1/2, four neighbours) spreads a point's pull by a quarter of a row
+# squared in each direction, so k steps relax the sheet over sqrt(k) / 2 rows: the joint takes
+# enough to relax it over CLOSE_REACH of its radius, however many rows that is (close_steps),
+# at most TWIST_STEPS.  Elliptic limbs (1.8) of 37-39 rings of 37-38 points at Resolution 4,
+# 11 rows to a radius, closed to 142 and 154.5 degrees folded in 7 and 41 pairs with 8 steps,
+# 14-18 / 7-35 with 4-8 more and none with 24-64 more; of 13 rings at Resolution 1 (0.9 rows
+# to a radius) they folded in 5-8 pairs with 24-40 more, none with up to 16.
+CLOSE_FROM, CLOSE_TO = 135.0, 145.0
+CLOSE_REACH = 0.3
+
+
+def close_steps(rows_per_radius: float) -> int:
+    """The further membrane steps of a joint closed past CLOSE_TO, for its rows per joint radius."""
+    return int(min(TWIST_STEPS, np.ceil(4.0 * (CLOSE_REACH * rows_per_radius) ** 2)))
+
+
 # a vertex a wall width out of its own wall joins the slide of the pressed vertices either
 # side of it over a further HELD_RAMP wall widths (a ramp, so the skin moves continuously
 # with the pose; from 0 to half a width the rear leg's hock and the MakeHuman knee's driven
@@ -173,7 +192,10 @@ class Membrane:
             # the twisted steps' share: f["twist"] is the twist times how far the joint's crease
             # has closed (twist.creased: a straight joint's twist presses no crease)
             twisted = min(max(float(f["twist"][i]) - TWIST_FROM, 0.0) / HOLD_TWIST, 1.0)
-            steps = MEMBRANE_STEPS + (TWIST_STEPS if twisted > 0.0 else 0)
+            closed = between(ends, CLOSE_FROM, CLOSE_TO) if s.close_steps else 0.0
+            further = max(twisted, closed)  # the further steps' share
+            steps = MEMBRANE_STEPS + max(TWIST_STEPS if twisted > 0.0 else 0, s.close_steps if closed > 0.0 else 0)
+            ht = hq  # the further steps' weights: a closed joint's whole sheet
             if twisted > 0.0:
                 # only the rows the twist turned slide further.  The key rows and the skin beyond
                 # them ride on their bones (Evaluator.rigid_ends, where a driven mesh fades to its
@@ -183,8 +205,9 @@ class Membrane:
                 # the bones close past RELEASE_FROM, the crease reaches past the key rows and
                 # they slide again (held there, the bench limb of 24 rings bent 147 degrees
                 # folded in a pair at any twist)
+                # (and all of it as the joint closes: the key rows slide with the crease)
                 turned = np.isin(at[lo:hi], np.arange(X.shape[1])[segs[i]][1:-1])
-                ht = hq * turned[None, :, None]
+                ht = hq * np.maximum(turned, closed)[None, :, None]
                 hq = hq * (1.0 - twisted * (1.0 - release) * (~turned)[None, :, None])
             for k in range(steps):
                 if k == MEMBRANE_STEPS:
@@ -196,8 +219,8 @@ class Membrane:
                 d -= Z
                 d *= hq if k < MEMBRANE_STEPS else ht
                 Z += d
-            if 0.0 < twisted < 1.0 and steps > MEMBRANE_STEPS:  # the ramp of the twist blends its steps in
-                Z[...] = Zb + twisted * (Z - Zb)
+            if 0.0 < further < 1.0 and steps > MEMBRANE_STEPS:  # the ramps blend the further steps in
+                Z[...] = Zb + further * (Z - Zb)
             Q += np.einsum("ji,jrm->irm", E, Z - Z0)
             whole[:, :, -1] = whole[:, :, 0]
             if not isinstance(s.rows, slice):

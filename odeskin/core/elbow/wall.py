@@ -64,6 +64,7 @@ class _Side:
     wall_min: np.ndarray = None  # (R,): each row's lowest wall
     order: tuple = ()     # the rows' order along the plane's normal (Elbow._order_steps)
     own: np.ndarray = None  # (R,) bool: the rows of the joint's own patch
+    close_steps: int = 0  # the membrane's further steps once the joint closes (membrane.close_steps)
     parts: dict = field(default_factory=dict, repr=False)  # subset()'s, by rows
 
     def subset(self, lo, hi):
