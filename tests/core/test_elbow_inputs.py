@@ -62,12 +62,15 @@ TWISTS = [0, 45, 90, 135, 170, 179, 180, 181, 190, 225, 270, 315, 359]
 
 
 @pytest.mark.parametrize("bend, twist", [(0.0, tw) for tw in TWISTS]
-                         + [(b, tw) for b in (30.0, 60.0) for tw in (-90, -45, 45, 90)])
+                         + [(b, tw) for b in (30.0, 60.0) for tw in (-90, -45, 45, 90)]
+                         + [(b, tw) for b in (30.0, 40.0) for tw in (170, 180, 190, 270)])
 def test_a_twisted_joint_keeps_its_cross_sections(bend, twist):
     """Twisting the child about its own axis turns the skin along the joint, each section in
     its own plane, as a forearm does: no section loses more than a tenth of its area (a blend
     between two rings turned against each other would keep cos(twist / 2) of it: 4 % at 170
-    degrees), at any twist of a straight joint and at a forearm's +-90 degrees bent."""
+    degrees), at any twist of a straight joint, at a forearm's +-90 degrees bent, and at a
+    half turn of a joint bent 30-40 degrees (whose lines spiral round the joint: the order
+    across the bend once pulled its joint row in to 83 % of its area there)."""
     ev = elbow(*make_limb())
     rest = ev.evaluate(ev.rig.rest_pose)
     X = ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, bend, 0.0, twist))

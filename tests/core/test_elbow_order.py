@@ -31,7 +31,7 @@ def side(sig, scale=1.0, columns=5, rows=None):
     rest = (np.arange(R) - R / 2.0)[:, None] * REST_STEP * np.ones(columns)
     s = SimpleNamespace(rows=slice(0, R) if rows is None else rows,
                         sig=np.where(sig == 0, 1.0, sig)[:, None], width=WIDTH,
-                        wall=np.zeros((R, columns)))
+                        wall=np.zeros((R, columns)), two=(sig == 0) if (sig == 0).any() else None)
     s.order = Order._order_steps(sig, rest, LEAST)
     X = np.zeros((3, R, columns))
     X[1] = np.linspace(0.0, 0.1, columns) * scale  # spread along the line's third direction
@@ -385,3 +385,37 @@ def test_skin_a_wall_width_from_its_wall_is_still_put_in_order_across_the_bend()
     X[2, 3] = -WIDTH  # exactly a wall width short of its wall
     Order._order_across(X, f, 0)
     np.testing.assert_allclose(X[0, 3], X[0, 2] - LEAST, rtol=0, atol=1e-15)
+
+
+def test_a_row_at_the_joint_is_put_in_order_across_the_bend_as_far_as_a_neighbour_is_pressed():
+    # rows 0-3 parent, 4 at the joint (its wall where it stood: it is always at it), 5-8 child
+    sig = [1, 1, 1, 1, 0, -1, -1, -1, -1]
+    out = {}
+    for depth in (0.0, 0.5, 1.0, 1.5):  # its neighbours this many wall widths short of their walls
+        X, f = side(sig)
+        s = f["sides"][0]
+        X[2] = 0.0
+        s.wall[4] = 0.0  # the joint row's own wall: where it stands
+        X[2, 3] = -depth * WIDTH  # parent neighbour (sig +1): short of its wall below it
+        X[2, 5] = depth * WIDTH  # child neighbour (sig -1): short of its wall above it
+        X[0] = np.array([5, 4, 3, 2, 3, 2, 3, 4, 5])[:, None] * 0.01  # the joint row 10 mm back past row 3
+        f["across"] = [-0.7 * E]
+        f["hit"][0][:] = True
+        x3 = X[0, 3].copy()
+        Order._order_across(X, f, 0)
+        out[depth] = X[0, 4] - (x3 - LEAST)  # how far short of its place in the order it is left
+    np.testing.assert_allclose(out[0.0], 0.0, atol=1e-15)  # neighbours pressed: in order
+    assert np.all((out[0.5] > 1e-4) & (out[0.5] < 0.01 - 1e-4))  # half pressed: part of the way
+    np.testing.assert_allclose(out[1.0], 0.01 + LEAST, atol=1e-15)  # a width clear: left alone
+    np.testing.assert_allclose(out[1.5], 0.01 + LEAST, atol=1e-15)
+
+    # one neighbour pressed on its wall holds it in the crease
+    X, f = side(sig)
+    X[2] = 0.0
+    X[2, 5] = 1.5 * WIDTH  # the child neighbour clear of its wall, the parent one on it
+    X[0] = np.array([5, 4, 3, 2, 3, 2, 3, 4, 5])[:, None] * 0.01
+    f["across"] = [-0.7 * E]
+    f["hit"][0][:] = True
+    x3 = X[0, 3].copy()
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X[0, 4], x3 - LEAST, atol=1e-15)

@@ -86,7 +86,27 @@ class Order:
             if flip:
                 move = move[::-1]
             t = s.sig[a:b] * (qd[1] - En[1] @ f["J"][i]) - s.wall[a:b] * sc  # how far past its wall
+            full = move.copy()
             move[t < -s.width * sc] = 0.0
+            if s.two is not None and s.two[a:b].any():
+                # the rows at the joint, drawn to the plane from both sides, have no wall of
+                # their own (theirs is where they stood at rest, so they always stand at it):
+                # they are in the crease as far as the more pressed of their neighbours holds
+                # them there, by the membrane's depth in the wall (0 a wall width short of it,
+                # 1 at it).  Held to the order as if pressed, a joint bent 30 degrees and
+                # twisted 180, whose lines spiral round it and so stand at different places
+                # across the bend from row to row without any fold, had its joint row pulled
+                # in to 83 % of its area.  (By the less pressed neighbour, as the membrane
+                # slides them, the elliptic bench limb bent and twisted 90 degrees crossed
+                # itself in 26 pairs over 144 poses, against 17 held as if pressed; by the more
+                # pressed, in 20)
+                dw = (f["n"][i] @ whole.reshape(3, -1)).reshape(whole.shape[1:])
+                ta = s.sig * (dw - f["n"][i] @ f["J"][i]) - s.wall * sc
+                tw = s.two.nonzero()[0]
+                tw = tw[(tw > 0) & (tw < len(ta) - 1)]
+                tw = tw[(tw >= a) & (tw < b)]
+                g = np.clip(np.maximum(ta[tw - 1], ta[tw + 1]) * (1.0 / (s.width * sc)) + 1.0, 0.0, 1.0)
+                move[tw - a] = full[tw - a] * g
             Y += e[:, None, None] * (f["fade"][i] * move)
             changed = True
         if changed and not isinstance(s.rows, slice):
