@@ -99,6 +99,24 @@ def test_the_skin_follows_a_twist_smoothly(bend, most):
     assert steps.max() <= 2.0 * np.median(steps)
 
 
+@settings(max_examples=30, deadline=None)
+@given(axis=st.floats(0.0, 180.0), bend=st.floats(0.0, 30.0), twist=st.floats(-90.0, 90.0),
+       n_rings=st.integers(13, 40), n_points=st.integers(12, 40), ellipse=st.sampled_from([1.0, 1.4, 1.8]),
+       phase=st.floats(0.0, 2 * np.pi), sub=st.sampled_from([1, 2]))
+# found by a sweep: nearly straight joints whose forearm turns, where the lines spiral round the
+# joint and the order across a bend of a degree or two took that for a fold
+@example(axis=64.3, bend=2.0, twist=67.0, n_rings=28, n_points=40, ellipse=1.0, phase=1.535, sub=1)
+@example(axis=64.3, bend=0.5, twist=90.0, n_rings=28, n_points=40, ellipse=1.0, phase=0.0, sub=1)
+@example(axis=71.0, bend=14.0, twist=-82.0, n_rings=24, n_points=38, ellipse=1.0, phase=0.0, sub=1)
+def test_a_nearly_straight_joint_whose_forearm_turns_does_not_cross_itself(axis, bend, twist, n_rings,
+                                                                          n_points, ellipse, phase, sub):
+    """A straight arm's forearm turning (pronation, up to 90 degrees either way) with the elbow
+    a little bent, any bend direction, ring count and section: no two faces cross."""
+    ev = elbow(*make_limb(n_rings=n_rings, n_points=n_points, ellipse=ellipse, phase=phase), sub)
+    X = ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, bend, axis, twist))
+    assert contact.grid_crossings(X) == 0
+
+
 @pytest.mark.parametrize("ellipse", [1.0, 1.8])
 @pytest.mark.parametrize("bend, axis", [(45.0, 0.0), (90.0, 60.0), (120.0, 31.0)])
 def test_a_bent_joint_follows_a_twist_without_a_jump(ellipse, bend, axis):

@@ -419,3 +419,22 @@ def test_a_row_at_the_joint_is_put_in_order_across_the_bend_as_far_as_a_neighbou
     x3 = X[0, 3].copy()
     Order._order_across(X, f, 0)
     np.testing.assert_allclose(X[0, 4], x3 - LEAST, atol=1e-15)
+
+
+def test_a_joint_barely_bent_has_next_to_no_crease_to_order_across():
+    # the across direction comes in with the bend: its length is the share of the pressure's
+    # weight across the bend (0.4 all in, by 30 degrees); a tenth of that orders a tenth of the way
+    moves = {}
+    for k in (0.04, 0.2, 0.4, 0.8):
+        X, f = squeezed()
+        X[0, 3] = X[0, 2] + 0.005
+        f["hit"][0][2:4] = True
+        f["across"] = [-k * E]
+        x3 = X[0, 3].copy()
+        Order._order_across(X, f, 0)
+        moves[k] = x3 - X[0, 3]
+    full = 0.005 + LEAST
+    np.testing.assert_allclose(moves[0.04], 0.1 * full, atol=1e-12)
+    np.testing.assert_allclose(moves[0.2], 0.5 * full, atol=1e-12)
+    np.testing.assert_allclose(moves[0.4], full, atol=1e-12)
+    np.testing.assert_allclose(moves[0.8], full, atol=1e-12)

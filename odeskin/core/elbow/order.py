@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .pressure import PRESSURE_ACROSS
+
 ORDER_STEP = 1e-3  # the least step along the plane's normal between rows put in order, in wall widths
 
 
@@ -62,6 +64,13 @@ class Order:
         if k < 1e-9:
             return  # straight: no direction across the bend
         e = f["across"][i] * (-1.0 / k)
+        # a joint has an inside of its bend, and a crease to order across, as far as it is bent:
+        # the across direction's share of the pressure's weight, all in by ACROSS_ONSET degrees
+        # (tangents._state).  Ordered in full at any bend, a joint bent 0.5-2 degrees and twisted
+        # 40-90, whose lines spiral round it and so stand at different places across the bend
+        # from row to row without any fold, crossed itself (a 28-ring limb at Resolution 1: 3-12
+        # pairs; 5 of 200 random limbs bent 0-30 degrees and twisted up to 90, now none)
+        bent = min(k / PRESSURE_ACROSS, 1.0)
         s = f["sides"][i]
         hit = f["hit"][i].nonzero()[0]
         if not len(hit):
@@ -107,7 +116,7 @@ class Order:
                 tw = tw[(tw >= a) & (tw < b)]
                 g = np.clip(np.maximum(ta[tw - 1], ta[tw + 1]) * (1.0 / (s.width * sc)) + 1.0, 0.0, 1.0)
                 move[tw - a] = full[tw - a] * g
-            Y += e[:, None, None] * (f["fade"][i] * move)
+            Y += e[:, None, None] * (f["fade"][i] * bent * move)
             changed = True
         if changed and not isinstance(s.rows, slice):
             X[:, s.rows] = whole
