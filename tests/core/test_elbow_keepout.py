@@ -236,3 +236,44 @@ def test_rigid_rows_of_one_bone_clear_of_the_other_bone_are_left_alone():
     before = X.copy()
     Joint()._keep_out(X, Mrel, f)
     np.testing.assert_array_equal(X[:, :5], before[:, :5])
+
+
+SHIFT = np.array([0.3, -0.2, 0.5])
+
+
+def moved_and_short(X, f, length=0.6):
+    """The same skin and joint SHIFT away, with bones `length` long (the skin's rows, 0.5 either
+    side of the joint, still along them)."""
+    X = X + SHIFT[:, None, None]
+    b = f["bones"].copy()  # each bone shortened towards the joint
+    b[0, 0, 0] = b[0, 0, 1] - (b[0, 0, 1] - b[0, 0, 0]) * length
+    b[0, 1, 1] = b[0, 1, 0] + (b[0, 1, 1] - b[0, 1, 0]) * length
+    f = dict(f, bones=b + SHIFT, J=[j + SHIFT for j in f["J"]])
+    return X, f
+
+
+def test_the_keep_out_is_the_same_wherever_the_limb_stands_and_however_long_its_bones_are():
+    X, f = side(SIG)
+    X[[0, 2], 8, 1] *= 0.2  # near the child bone
+    X[[0, 2], 2, 3] *= 0.4  # near the parent bone
+    X[:, 7, 2] = (0.0, X[1, 7, 2], 0.01)  # 10 mm from the child bone, straight above it
+    Y, g = moved_and_short(X.copy(), f)
+    Joint()._keep_out(X, None, f)
+    Joint()._keep_out(Y, None, g)
+    np.testing.assert_allclose(Y - SHIFT[:, None, None], X, rtol=0, atol=1e-12)
+    assert np.hypot(X[0, 8, 1], X[2, 8, 1]) == pytest.approx(NEED, abs=1e-12)
+
+
+def test_rigid_rows_the_other_bone_folds_onto_are_pushed_off_it_wherever_the_limb_stands():
+    X, f, Mrel = rigid_parent_side(180.0)
+    f["bones"][0, 1] = [[0.0, 0.0, 0.1], [0.0, -1.0, 0.1]]
+    Y, g = moved_and_short(X.copy(), f, length=1.0)
+    s = SimpleNamespace(**vars(f["sides"][0]))
+    g["sides"] = [s]
+    b, rows, c0, rho = s.groups[0]
+    s.groups = ((b, rows, c0 + SHIFT[:, None], rho),)
+    M2 = Mrel.copy()  # bone 0 at rest in the shifted world too: its motion is the identity
+    Joint()._keep_out(X, Mrel, f)
+    Joint()._keep_out(Y, M2, g)
+    np.testing.assert_allclose(Y - SHIFT[:, None, None], X, rtol=0, atol=1e-12)
+    assert f["moved"][0][:5].any()
