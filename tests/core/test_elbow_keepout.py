@@ -277,3 +277,17 @@ def test_rigid_rows_the_other_bone_folds_onto_are_pushed_off_it_wherever_the_lim
     Joint()._keep_out(Y, M2, g)
     np.testing.assert_allclose(Y - SHIFT[:, None, None], X, rtol=0, atol=1e-12)
     assert f["moved"][0][:5].any()
+
+
+def test_a_side_with_rows_at_the_joint_still_brings_its_other_skin_back_onto_its_wall():
+    X, f = two_sides()
+    s = f["sides"][1]
+    s.wall[7, 1] = 0.0
+    s.two = np.arange(10) == 5  # a row at the joint, which has no wall of its own
+    f["hit"][1][7] = True
+    X[2, 7, 1] = -0.1  # 100 mm past its wall, clear of both bones
+    X[2, 5, 1] = -0.1  # and the joint's row as far: it stays
+    want = X.copy()
+    want[2, 7, 1] = 0.0
+    TwoJoints()._keep_out(X, None, f)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
