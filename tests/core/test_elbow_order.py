@@ -211,6 +211,15 @@ def squeezed(scale=1.0, rows=None):
     return X, f
 
 
+def assert_put_in_order_across(X, f, row, beyond):
+    """The order across the bend moves row `row` alone, to the least step short of row
+    `beyond` (further from the joint), and nothing else."""
+    want = X.copy()
+    want[0, row] = X[0, beyond] - LEAST
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
 def test_rows_in_order_across_the_bend_do_not_move():
     X, f = squeezed()
     f["hit"][0][:] = True
@@ -223,20 +232,14 @@ def test_a_parent_row_that_came_back_across_the_bend_is_put_in_order():
     X, f = squeezed()
     X[0, 3] = X[0, 2] + 0.005  # row 3 came back 5 mm past row 2 (nearer the joint, it should be short of it)
     f["hit"][0][2:4] = True
-    want = X.copy()
-    want[0, 3] = X[0, 2] - LEAST
-    Order._order_across(X, f, 0)
-    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    assert_put_in_order_across(X, f, 3, 2)
 
 
 def test_a_child_row_that_came_back_across_the_bend_is_put_in_order():
     X, f = squeezed()
     X[0, 6] = X[0, 7] + 0.005  # the child's row 6 passed row 7 beyond it
     f["hit"][0][6:8] = True
-    want = X.copy()
-    want[0, 6] = X[0, 7] - LEAST  # the row nearer the joint gives way
-    Order._order_across(X, f, 0)
-    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    assert_put_in_order_across(X, f, 6, 7)  # the row nearer the joint gives way
 
 
 def test_skin_clear_of_its_wall_is_not_put_in_order_across_the_bend():
@@ -259,20 +262,14 @@ def test_only_the_rows_the_plane_moved_are_put_in_order_across_the_bend_against_
     X[0, 3] = X[0, 2] + 0.005
     X[0, 4] = X[0, 3] + 0.005
     f["hit"][0][3] = True
-    want = X.copy()
-    want[0, 3] = X[0, 2] - LEAST  # against row 2, further from the joint, which stays
-    Order._order_across(X, f, 0)
-    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    assert_put_in_order_across(X, f, 3, 2)  # against row 2, further from the joint, which stays
     # the child side: rows 5 and 7 came back, the plane moved only row 6
     X, f = squeezed()
     X[0, 7] = X[0, 8] + 0.005
     X[0, 6] = X[0, 7] + 0.005
     X[0, 5] = X[0, 6] + 0.005
     f["hit"][0][6] = True
-    want = X.copy()
-    want[0, 6] = X[0, 7] - LEAST
-    Order._order_across(X, f, 0)
-    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    assert_put_in_order_across(X, f, 6, 7)
 
 
 def test_a_straight_joint_has_no_order_across_the_bend():
@@ -362,20 +359,14 @@ def test_across_the_bend_both_sides_are_put_in_order_when_the_plane_moved_rows_o
     X, f = squeezed()
     X[0, 6] = X[0, 7] + 0.005  # a child row out of order; the parent side is in order
     f["hit"][0][:] = True
-    want = X.copy()
-    want[0, 6] = X[0, 7] - LEAST
-    Order._order_across(X, f, 0)
-    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    assert_put_in_order_across(X, f, 6, 7)
 
 
 def test_across_the_bend_the_first_row_the_plane_moved_is_ordered_against_the_row_beyond():
     X, f = squeezed()
     X[0, 1] = X[0, 0] + 0.005  # row 1 came back past row 0
     f["hit"][0][1] = True
-    want = X.copy()
-    want[0, 1] = X[0, 0] - LEAST
-    Order._order_across(X, f, 0)
-    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    assert_put_in_order_across(X, f, 1, 0)
 
 
 def test_skin_a_wall_width_from_its_wall_is_still_put_in_order_across_the_bend():
