@@ -20,18 +20,22 @@ KEEP_OUT_PASSES = 12  # at most this many pushes again off each bone of a joint
 RELEASE_FROM, RELEASE_TO = 115.0, 125.0
 
 
-def between(ends, lo, hi) -> float:
-    """0 up to lo degrees between a joint's posed bones (ends (2, 2, 3): each bone's head and
-    tail), 1 from hi, linear between."""
+def bones_angle(ends) -> float:
+    """The angle in degrees between a joint's posed bones (ends (2, 2, 3): each bone's head
+    and tail), 0 straight."""
     da, db = ends[0, 1] - ends[0, 0], ends[1, 1] - ends[1, 0]
-    theta = np.degrees(np.arccos(np.clip(da @ db / np.sqrt((da @ da) * (db @ db)), -1, 1)))
+    return float(np.degrees(np.arccos(np.clip(da @ db / np.sqrt((da @ da) * (db @ db)), -1, 1))))
+
+
+def ramp(theta, lo, hi) -> float:
+    """0 up to lo, 1 from hi, linear between."""
     return min(max((theta - lo) / (hi - lo), 0.0), 1.0)
 
 
 def released(ends) -> float:
     """How far a joint's rows at the crease are let go, 0 to 1, for its posed bones' ends
     (2, 2, 3): 0 up to RELEASE_FROM degrees between the bones, 1 from RELEASE_TO."""
-    return between(ends, RELEASE_FROM, RELEASE_TO)
+    return ramp(bones_angle(ends), RELEASE_FROM, RELEASE_TO)
 
 
 class KeepOut:

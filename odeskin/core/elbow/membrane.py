@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .common import _segment_distance, _volume
-from .keepout import BONE_CLEARANCE, between, released
+from .keepout import BONE_CLEARANCE, RELEASE_FROM, RELEASE_TO, bones_angle, ramp
 from .wall import RESTORE_CLEAR
 
 # damped Jacobi steps of the pressed membrane's relaxation (2 already unfold the bench limb's
@@ -171,7 +171,8 @@ class Membrane:
             Q, hq = P[:, lo:hi], h[lo:hi, None].transpose(1, 0, 2)
             need = BONE_CLEARANCE * s.clearance * sc
             ends = f["bones"][i]
-            release = released(ends)
+            theta = bones_angle(ends)
+            release = ramp(theta, RELEASE_FROM, RELEASE_TO)
             # held off the bones: no slide within the keep-out, all of it from twice as far
             # (by where the skin stands before the slide, which moves it by a fraction of that)
             Qp = np.moveaxis(Q, 0, -1)
@@ -192,7 +193,7 @@ class Membrane:
             # the twisted steps' share: f["twist"] is the twist times how far the joint's crease
             # has closed (twist.creased: a straight joint's twist presses no crease)
             twisted = min(max(float(f["twist"][i]) - TWIST_FROM, 0.0) / HOLD_TWIST, 1.0)
-            closed = between(ends, CLOSE_FROM, CLOSE_TO) if s.close_steps else 0.0
+            closed = ramp(theta, CLOSE_FROM, CLOSE_TO) if s.close_steps else 0.0
             further = max(twisted, closed)  # the further steps' share
             steps = MEMBRANE_STEPS + max(TWIST_STEPS if twisted > 0.0 else 0, s.close_steps if closed > 0.0 else 0)
             ht = hq  # the further steps' weights: a closed joint's whole sheet

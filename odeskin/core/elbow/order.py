@@ -95,9 +95,8 @@ class Order:
             if flip:
                 move = move[::-1]
             t = s.sig[a:b] * (qd[1] - En[1] @ f["J"][i]) - s.wall[a:b] * sc  # how far past its wall
-            full = move.copy()
-            move[t < -s.width * sc] = 0.0
-            if s.two is not None and s.two[a:b].any():
+            share = (t >= -s.width * sc).astype(float)  # how far each vertex is held in the crease
+            if s.two is not None:
                 # the rows at the joint, drawn to the plane from both sides, have no wall of
                 # their own (theirs is where they stood at rest, so they always stand at it):
                 # they are in the crease as far as the more pressed of their neighbours holds
@@ -109,13 +108,14 @@ class Order:
                 # slides them, the elliptic bench limb bent and twisted 90 degrees crossed
                 # itself in 26 pairs over 144 poses, against 17 held as if pressed; by the more
                 # pressed, in 20)
-                dw = (f["n"][i] @ whole.reshape(3, -1)).reshape(whole.shape[1:])
-                ta = s.sig * (dw - f["n"][i] @ f["J"][i]) - s.wall * sc
-                tw = s.two.nonzero()[0]
-                tw = tw[(tw > 0) & (tw < len(ta) - 1)]
-                tw = tw[(tw >= a) & (tw < b)]
-                g = np.clip(np.maximum(ta[tw - 1], ta[tw + 1]) * (1.0 / (s.width * sc)) + 1.0, 0.0, 1.0)
-                move[tw - a] = full[tw - a] * g
+                tw = a + s.two[a:b].nonzero()[0]
+                tw = tw[(tw > 0) & (tw < len(s.sig) - 1)]
+                if len(tw):
+                    nb = np.stack([tw - 1, tw + 1])  # (2, rows at the joint): their neighbours
+                    tn = s.sig[nb] * (np.einsum("i,irkm->rkm", En[1], whole[:, nb]) - En[1] @ f["J"][i]) \
+                        - s.wall[nb] * sc
+                    share[tw - a] = np.clip(tn.max(axis=0) * (1.0 / (s.width * sc)) + 1.0, 0.0, 1.0)
+            move *= share
             Y += e[:, None, None] * (f["fade"][i] * bent * move)
             changed = True
         if changed and not isinstance(s.rows, slice):
