@@ -45,6 +45,10 @@ def elbow(rings, h, t, m, sub=2):
 @settings(max_examples=20, deadline=None)
 @given(log_s=st.floats(-2.0, 2.0), axis=st.floats(0.0, 180.0), bend=st.floats(0.0, 160.0),
        twist=st.floats(-179.0, 179.0), ellipse=st.sampled_from([1.0, 1.8]))
+# found exploring: the keep-out's passes off one bone and then the other pushed a vertex again
+# for a rounding error at one scale and not at the other (0.76 mm apart at 1 m and at 10 m)
+@example(log_s=1.0, axis=0.0, bend=131.0, twist=179.0, ellipse=1.0)
+@example(log_s=2.0, axis=0.0, bend=140.0, twist=179.0, ellipse=1.0)
 def test_a_scaled_limb_poses_to_the_same_skin_scaled(log_s, axis, bend, twist, ellipse):
     """A limb modelled in centimetres or in kilometres is the same limb: its posed skin is the
     metre limb's skin scaled, to 1e-6 of its size, from 1 cm to 100 m."""

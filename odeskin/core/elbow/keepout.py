@@ -124,9 +124,14 @@ class KeepOut:
         w -= ab @ h
         u = np.minimum(np.maximum(w / ab2, 0.0), 1.0)
         dd = np.einsum("ij,ij->j", Zf, Zf) - 2.0 * hz + h @ h - u * (2.0 * w - u * ab2)
-        if dd.min() >= need * need:
+        # a vertex at the keep-out distance to rounding (a push put it there) is clear of it:
+        # the passes off one bone and then the other stop the same way at any armature scale
+        # (pushed again for a rounding error, the bench limb bent 131 degrees and twisted 179
+        # came out 0.76 mm apart at 1 m and at 10 m)
+        lim = need * need * (1.0 - 1e-9)
+        if dd.min() >= lim:
             return rows[:0]
-        close = (dd < need * need).nonzero()[0]
+        close = (dd < lim).nonzero()[0]
         e = Zf[:, close] - h[:, None] - ab[:, None] * u[close]  # from the nearest point
         dist = np.sqrt((e * e).sum(axis=0))
         push = f["fade"][i] * np.maximum(need / np.maximum(dist, 1e-300) - 1.0, 0.0)
