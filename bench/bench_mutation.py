@@ -54,7 +54,7 @@ def main(argv=None):
     if mutmut is None:
         raise SystemExit("mutmut is not installed: python -m pip install mutmut")
     work = Path(tempfile.mkdtemp(prefix="odeskin-mutation-"))
-    for part in ("odeskin", "tests/core", "tests/kit", "bench/fem.py", "bench/fem_dolfinx.py", "sample_blends/makehuman", "pytest.ini"):
+    for part in ("odeskin", "tests/conftest.py", "tests/core", "tests/kit", "bench/fem.py", "bench/fem_dolfinx.py", "sample_blends/makehuman", "pytest.ini"):
         src = ROOT / part
         dst = work / part
         if src.is_dir():
