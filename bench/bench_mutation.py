@@ -71,7 +71,6 @@ def main(argv=None):
             names = [n for n in names if any(_module(p) in n for p in a.only)]
         if not names:
             raise SystemExit(f"no surviving mutants named in {a.again}")
-        run([mutmut, "run", "--max-children", str(a.max_children), "no-such-mutant"], work)
     elif a.sample > 0:
         # generate the mutants and the tests' coverage (a run that matches no mutant stops
         # there), list them, and judge a sample of them
