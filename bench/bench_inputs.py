@@ -25,6 +25,50 @@ def crossings(ev, bend, axis, twist=0.0):
     return contact.grid_crossings(ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, bend, axis, twist)))
 
 
+HALVINGS = 6  # a half-degree step halved this many times: 0.0078 degrees, the forearm's tip 0.14 mm
+
+
+def jump(skin, a, b):
+    """What is left of the move between parameters a and b (skin(x): the skin at x) after
+    halving the step HALVINGS times, keeping the half that moves more (m): a jump stays whole
+    however small the step, a motion (however fast) shrinks with it."""
+    Xa, Xb = skin(a), skin(b)
+    for _ in range(HALVINGS):
+        c = 0.5 * (a + b)
+        Xc = skin(c)
+        if np.abs(Xc - Xa).max() >= np.abs(Xb - Xc).max():
+            b, Xb = c, Xc
+        else:
+            a, Xa = c, Xc
+    return float(np.linalg.norm(Xb - Xa, axis=-1).max())
+
+
+def jumps_table():
+    """The largest jump over half-degree steps of the bend and of the twist, on a grid of poses."""
+    print("\n### Jumps: a half-degree step of the bend or of the twist halved six times (to 0.008 degrees, "
+          "where the forearm's tip moves 0.14 mm); the largest move of any vertex left, in mm, over the "
+          "steps from each pose (bent about X and about an axis 31 degrees off it); a motion leaves a "
+          "fraction of a millimetre, a jump its own size\n")
+    bends, twists = (30, 60, 90, 120, 135, 150), (-90, -60, -30, 0, 30, 60, 90)
+    print("| limb | bend | " + " | ".join(f"twist {t}" for t in twists) + " |")
+    print("|---|---|" + "---|" * len(twists))
+    from tests.core.test_elbow_inputs import fine_limb
+    for name, ev in (("round 33 x 32, Resolution 2", elbow(*make_limb())),
+                     ("elliptic 33 x 32, Resolution 2", elbow(*make_limb(ellipse=1.8))),
+                     ("round 17 x 64, Resolution 8", fine_limb())):
+        m, h = ev.rig.rest_pose, ev.rig.heads
+        for b in bends:
+            cells = []
+            for t in twists:
+                worst = 0.0
+                for axis in (0.0, 31.0):
+                    worst = max(worst,
+                                jump(lambda x: ev.evaluate(pose_of(m, h, x, axis, t)), b, b + 0.5),
+                                jump(lambda x: ev.evaluate(pose_of(m, h, b, axis, x)), t, t + 0.5))
+                cells.append(f"{1000 * worst:.1f}")
+            print(f"| {name} | {b} | " + " | ".join(cells) + " |", flush=True)
+
+
 def main():
     print("## The default joint over the space of inputs\n")
     print("### Bend axis: the bench limb (two 1 m bones, radius 150 mm), round or elliptic (1.8), bent about "
@@ -87,6 +131,7 @@ def main():
             c = big.evaluate(pose_of(big.rig.rest_pose, big.rig.heads, b, 31.0, 40.0))
             worst = max(worst, float(np.abs(c / s - a).max() / one.rig.size))
         print(f"| {s:g} | {worst:.1e} |", flush=True)
+    jumps_table()
 
 
 if __name__ == "__main__":

@@ -398,3 +398,41 @@ def test_the_elbows_closed_volume_and_segment_distance_are_exact_on_simple_shape
     d, foot = _segment_distance(P, head, tail)
     assert np.allclose(d, [0.3, np.hypot(0.4, 0.5), np.hypot(0.2, 0.7)], atol=1e-12)
     assert np.allclose(foot, [[0, 0, 0.5], [0, 0, 1.0], [0, 0, 0]], atol=1e-12)
+
+
+def fine_limb():
+    """The compiled bench's limb: 17 rings of 64 points at Resolution 8 (129 rows)."""
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=17, n_points=64, radius=0.15, bulge=0.3)
+    return elbow(rings, h, t, m, sub=8)
+
+
+FINE = fine_limb()
+STEP = 0.025  # degrees: the forearm's tip, 1 m from the joint, moves 0.44 mm
+
+
+@settings(max_examples=6, deadline=None)
+@given(bend=st.floats(100.0, 160.0), axis=st.floats(0.0, 180.0))
+# found by second differences at half-degree steps: pushed off the parent bone a crease vertex
+# landed on the child bone's axis and went from there in any direction (10 mm at 134.9); the
+# give took the area lost on a spread of the rows that moved as a row came in (6 mm at 140.5)
+@example(bend=134.8, axis=0.0)
+@example(bend=140.4, axis=0.0)
+def test_the_skin_moves_continuously_as_the_joint_closes(bend, axis):
+    """Turned by a fortieth of a degree at a time through a fifth of a degree, no vertex of the
+    skin jumps: a step of more than 2 mm (4.5 times the forearm's tip) is taken again in two
+    halves, and the larger half is at most three quarters of the whole, where a jump stays
+    whole however small the turn (a crease that slides fast, as where the forearm's skin comes
+    down onto the upper arm's past 157 degrees, halves with it)."""
+    m, h = FINE.rig.rest_pose, FINE.rig.heads
+
+    def skin(b):
+        return FINE.evaluate(pose_of(m, h, b, axis))
+
+    X = [skin(bend + STEP * k) for k in range(9)]
+    for k in range(8):
+        whole = np.linalg.norm(X[k + 1] - X[k], axis=-1).max()
+        if whole <= 2e-3:
+            continue
+        mid = skin(bend + STEP * (k + 0.5))
+        half = max(np.linalg.norm(mid - X[k], axis=-1).max(), np.linalg.norm(X[k + 1] - mid, axis=-1).max())
+        assert half <= 0.75 * whole, (bend + STEP * k, whole, half)

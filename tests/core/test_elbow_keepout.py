@@ -61,7 +61,7 @@ def test_a_vertex_too_near_a_bone_goes_out_to_half_its_clearance_radially():
     want = X.copy()
     want[[0, 2], 8, 1] = P[[0, 2]] * NEED / r  # out to 75 mm, in the same direction
     s = f["sides"][0]
-    moved = KeepOut._push(X, np.arange(10), s, 0, 1, f["bones"], f)
+    moved = KeepOut._push(X, np.arange(10), s, 0, f["bones"], f)
     np.testing.assert_allclose(X, want, rtol=0, atol=1e-12)
     assert list(moved) == [8]
 
@@ -70,7 +70,7 @@ def test_a_faded_joint_pushes_part_of_the_way():
     X, f = side(SIG)
     X[[0, 2], 8, 1] *= 0.2
     f["fade"] = [0.5]
-    KeepOut._push(X, np.arange(10), f["sides"][0], 0, 1, f["bones"], f)
+    KeepOut._push(X, np.arange(10), f["sides"][0], 0, f["bones"], f)
     # halfway from 30 mm to 75 mm
     assert np.hypot(X[0, 8, 1], X[2, 8, 1]) == pytest.approx(0.5 * (0.2 * CLEAR + NEED), abs=1e-12)
 
@@ -79,7 +79,7 @@ def test_skin_clear_of_the_bone_is_not_pushed():
     X, f = side(SIG)
     X[[0, 2], 8, 1] *= 0.51  # 76.5 mm: just clear of 75
     before = X.copy()
-    moved = KeepOut._push(X, np.arange(10), f["sides"][0], 0, 1, f["bones"], f)
+    moved = KeepOut._push(X, np.arange(10), f["sides"][0], 0, f["bones"], f)
     np.testing.assert_array_equal(X, before)
     assert len(moved) == 0
 
@@ -90,8 +90,7 @@ def test_the_keep_out_scales_with_the_armature():
         X, f = side(SIG, scale=scale)
         X[[0, 2], 8, 1] *= 0.2
         X[[0, 2], 2, 3] *= 0.4
-        for k in range(2):
-            KeepOut._push(X, np.arange(10), f["sides"][0], 0, k, f["bones"], f)
+        KeepOut._push(X, np.arange(10), f["sides"][0], 0, f["bones"], f)
         out.append(X / scale)
     np.testing.assert_allclose(out[1], out[0], rtol=0, atol=1e-12)
     assert np.hypot(out[0][0, 2, 3], out[0][2, 2, 3]) == pytest.approx(NEED, abs=1e-12)
@@ -103,7 +102,7 @@ def test_a_push_past_the_sides_wall_comes_back_onto_the_wall_along_its_normal():
     s.wall[:] = 0.0  # the wall on the plane z = 0: the child side (sig -1) may not go below it
     X[:, 7, 1] = (0.01, X[1, 7, 1], -0.02)  # 22 mm from the bone, 20 mm past the wall
     y = X[1, 7, 1]
-    KeepOut._push(X, np.arange(10), s, 0, 1, f["bones"], f)
+    KeepOut._push(X, np.arange(10), s, 0, f["bones"], f)
     k = NEED / np.hypot(0.01, 0.02)  # pushed out radially ...
     np.testing.assert_allclose(X[:, 7, 1], (0.01 * k, y, 0.0), rtol=0, atol=1e-12)  # ... then back up onto z = 0
 
@@ -117,7 +116,7 @@ def test_the_skin_at_the_joint_is_let_go_as_the_bones_close_on_it(bend, kept):
     s = f["sides"][0]
     s.sig[5] = 1.0
     X[:, 5, 1] = (0.02, 0.0, 0.0)  # 20 mm from both bones, at the joint
-    KeepOut._push(X, np.array([5]), s, 0, 0, f["bones"], f)
+    KeepOut._push(X, np.array([5]), s, 0, f["bones"], f)
     # pushed by the share the bones leave it: all of it up to 115 degrees between the bones,
     # none from 125, half at 120
     assert X[0, 5, 1] == pytest.approx(0.02 + kept * (NEED - 0.02), abs=1e-12)
@@ -128,9 +127,9 @@ def test_rows_not_in_one_run_are_pushed_where_they_are():
     X[[0, 2], 8, 1] *= 0.2
     X[[0, 2], 6, 2] *= 0.3
     want = X.copy()
-    KeepOut._push(want, np.arange(10), f["sides"][0], 0, 1, f["bones"], f)
+    KeepOut._push(want, np.arange(10), f["sides"][0], 0, f["bones"], f)
     got = X.copy()
-    moved = KeepOut._push(got, np.array([6, 8]), f["sides"][0], 0, 1, f["bones"], f)
+    moved = KeepOut._push(got, np.array([6, 8]), f["sides"][0], 0, f["bones"], f)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
     assert list(moved) == [6, 8]
 
@@ -291,3 +290,41 @@ def test_a_side_with_rows_at_the_joint_still_brings_its_other_skin_back_onto_its
     want[2, 7, 1] = 0.0
     TwoJoints()._keep_out(X, None, f)
     np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_skin_squeezed_between_two_bones_goes_out_between_them_to_clear_both():
+    # bones 45 degrees apart (bent 135): a vertex on the bisector of the angle between them,
+    # 100 mm from the joint, is 38 mm from each bone's axis.  Clear of both it is 75 mm from
+    # each: on the bisector, 75 / sin(22.5 degrees) = 196 mm from the joint, in one push
+    X, f = side(SIG, bend_deg=135.0)
+    b = np.radians(135.0)
+    bisector = np.array([0.0, -1.0, 0.0]) + np.array([0.0, np.cos(b), np.sin(b)])
+    bisector /= np.linalg.norm(bisector)
+    X[:, 4, 1] = 0.1 * bisector
+    KeepOut._push(X, np.arange(10), f["sides"][0], 0, f["bones"], f)
+    np.testing.assert_allclose(X[:, 4, 1], NEED / np.sin(np.radians(22.5)) * bisector, rtol=0, atol=1e-12)
+
+
+def test_skin_pushed_off_one_bone_onto_the_others_axis_moves_with_the_skin():
+    # bones 30 degrees apart (bent 150).  P lies on the child bone's axis, 75 mm (the keep-out
+    # distance) from the parent's; the vertex is 65 mm straight below it, 10 mm from the
+    # parent's axis, so a push off the parent alone puts it on the child's axis, where no
+    # direction is radial.  However the vertex stands within a micrometre of there, the step
+    # puts it in the same place, clear of both bones
+    u = np.array([0.0, np.cos(np.radians(150.0)), np.sin(np.radians(150.0))])
+    P = 0.15 * u
+    x = P - np.array([0.0, 0.0, NEED - 0.01])
+    got = []
+    for dx in ([0, 0, 0], [1e-6, 0, 0], [0, 1e-6, 0], [0, 0, 1e-6], [-1e-6, 0, 0], [0, 0, -1e-6]):
+        X, f = side(SIG, bend_deg=150.0)
+        X[:, 4, 1] = x + np.array(dx, float)
+        f["hit"][0][4] = True
+        Joint()._keep_out(X, None, f)
+        got.append(X[:, 4, 1].copy())
+        b = f["bones"][0]
+        for k in range(2):
+            a, d = b[k, 0], b[k, 1] - b[k, 0]
+            t = np.clip((got[-1] - a) @ d / (d @ d), 0.0, 1.0)
+            assert np.linalg.norm(got[-1] - a - t * d) >= NEED - 1e-4  # clear of both bones
+    spread = max(np.linalg.norm(g - got[0]) for g in got)
+    assert spread < 1e-4  # 100 times the move of the skin at most, not a jump

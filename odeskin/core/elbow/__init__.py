@@ -49,8 +49,9 @@ eq. 1) with three additions, each a force or a boundary condition of the same OD
   narrowest beside it from 83 % to 90 %; the rigid rows the crease reaches, past the key
   rings, bulge by up to 6 mm, 4 % of the radius, where the physical reference moves by up to
   36 mm).  The pressure is found with this give.  The bones' keep-out follows the plane
-  step, once the pressure is known: a push off each bone of the joint, then the skin a push
-  moved is pushed off the other bone again, while any moves (at most KEEP_OUT_PASSES times).
+  step, once the pressure is known: the least push that clears both bones of the joint to
+  first order (radially off the one bone the skin is too near, out between them where it is
+  too near both), again on the skin it moved, while any moves (at most KEEP_OUT_PASSES times).
   A push that carries skin past its side's wall (near the joint, where the bones meet on the
   plane) is undone along the plane's normal, down to the wall, so from about 115 degrees the
   crease may come nearer the bones than the keep-out; once every joint has pushed, each

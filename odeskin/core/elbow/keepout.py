@@ -1,12 +1,16 @@
 """The bones' keep-out: no skin nearer a bone of a joint than BONE_CLEARANCE of its rest clearance.
 
-After the plane step, once the pressure is known: a push off each bone of the joint, radially
-from it, then the skin a push moved is pushed off the other bone again, while any moves (at
-most KEEP_OUT_PASSES times): flesh cannot pass through bone.  A push that carries skin past its
-side's wall (near the joint, where the bones meet on the plane) is undone along the plane's
-normal, down to the wall; and since a row may lie in the contact of two joints (a twist joint
-inside the thigh, whose contact reaches the knee's rows), every side is brought back onto its
-wall once all the joints have pushed.
+After the plane step, once the pressure is known: the least push that clears both bones of the
+joint (each bone's keep-out a capsule round it, to first order), then again on the skin it
+moved, while any moves (at most KEEP_OUT_PASSES times): flesh cannot pass through bone.  Skin
+too near one bone goes out radially from it; skin squeezed between two bones that close on it
+goes out between them.  (Pushed off one bone and then the other, it was thrown onto the other
+bone's axis and from there in a direction a hair of the pose decided: the bench limb bent
+134.9 degrees at Resolution 8 had a crease vertex 160 mm off where 134.85 and 134.95 put it.)
+A push that carries skin past its side's wall (near the joint, where the bones meet on the
+plane) is undone along the plane's normal, down to the wall; and since a row may lie in the
+contact of two joints (a twist joint inside the thigh, whose contact reaches the knee's rows),
+every side is brought back onto its wall once all the joints have pushed.
 """
 from __future__ import annotations
 
@@ -15,7 +19,11 @@ import numpy as np
 from .common import _run
 
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
-KEEP_OUT_PASSES = 12  # at most this many pushes again off each bone of a joint
+# at most this many pushes off a joint's bones: each clears both to first order, and the
+# capsules' curvature (and the wall the skin is held back onto) leaves a remainder the next
+# takes (on the bench limb at Resolution 8 the last of 24 moves the skin by 0.01 mm at 120
+# degrees, 0.2 mm at 150 and 0.3 mm at 160)
+KEEP_OUT_PASSES = 24
 # the angle between a joint's bones over which its rows at the joint are let go (membrane.py)
 RELEASE_FROM, RELEASE_TO = 115.0, 125.0
 
@@ -55,22 +63,17 @@ class KeepOut:
             free = f["hit"][i] | (s.carrier < 0)  # rows no longer a rigid copy of their rest
             moved = f["hit"][i] | s.own
             touched = bool(f["hit"][i].any())
-            last = [None, None]  # the rows each bone's push moved
-            for k in range(2):
-                rows = self._near(s, i, k, Mrel, bones, f, free)
-                last[k] = self._push(Y, rows, s, i, k, bones, f) if len(rows) else rows
-                if len(last[k]):
-                    free = free.copy()
-                    free[last[k]] = True  # moved: tested in full for the other bone
-                    moved[last[k]] = True
-                    touched = True
-            # a push off one bone may bring skin nearer the other: the rows it moved are
-            # pushed off the other again, while any move
+            # both bones push at once, each radially out to its keep-out distance, the pushes
+            # summed, then back onto the wall; again on the rows that moved, while any move
+            rows = np.union1d(self._near(s, i, 0, Mrel, bones, f, free),
+                              self._near(s, i, 1, Mrel, bones, f, free))
             for _ in range(KEEP_OUT_PASSES):
-                if not len(last[1]):
+                if not len(rows):
                     break
-                for k in range(2):
-                    last[k] = self._push(Y, last[1 - k], s, i, k, bones, f) if len(last[1 - k]) else last[1 - k]
+                rows = self._push(Y, rows, s, i, bones, f)
+                if len(rows):
+                    moved[rows] = True
+                    touched = True
             f["moved"].append(moved)
             f["touched"].append(touched)
             if not isinstance(s.rows, slice):
@@ -110,42 +113,78 @@ class KeepOut:
         return test.nonzero()[0]
 
     @staticmethod
-    def _push(Y, rows, s, i, k, bones, f):
-        """Push the vertices of Y's rows nearer bone k of joint i than its keep-out distance
-        out to it, radially from the bone; the rows that moved."""
-        need = BONE_CLEARANCE * s.clearance[k] * f["scale"][i]
-        h, ab = bones[i, k, 0], bones[i, k, 1] - bones[i, k, 0]
-        ab2 = max(float(ab @ ab), 1e-300)
-        # squared distances from the segment h + u ab, 0 <= u <= 1, as
-        # |q|^2 - 2 u (ab . q) + u^2 |ab|^2 with q = x - h, by two products
+    def _push(Y, rows, s, i, bones, f):
+        """Push the vertices of Y's rows nearer a bone of joint i than its keep-out distance out
+        to it, off both bones at once, then back onto the wall; the rows that moved.
+
+        Each bone's keep-out is a capsule round it: a vertex d short of it (d = need - distance,
+        negative where clear) is clear once it has moved by at least d along its direction
+        from the bone (to first order).  The push is the least move that does that for both
+        bones: radially off the one bone it is too near, exactly to its keep-out distance,
+        unless that carries it into the other bone's; then out between them (from a vertex at
+        the joint, where both bones end, the larger of the two radial pushes).  It moves
+        continuously with the pose: pushed off one bone and then the other, skin squeezed
+        between two closing bones was thrown onto the other's axis and from there in a
+        direction a hair of the pose decided."""
         Z = Y[:, _run(rows)]  # a view where the rows are one run: pushed in place
         Zf = Z.reshape(3, -1)  # (a copy where Z is not contiguous)
-        w, hz = np.array((ab, h)) @ Zf  # one pass over the points for both products
-        w -= ab @ h
-        u = np.minimum(np.maximum(w / ab2, 0.0), 1.0)
-        dd = np.einsum("ij,ij->j", Zf, Zf) - 2.0 * hz + h @ h - u * (2.0 * w - u * ab2)
-        # a vertex at the keep-out distance to rounding (a push put it there) is clear of it:
-        # the passes off one bone and then the other stop the same way at any armature scale
-        # (pushed again for a rounding error, the bench limb bent 131 degrees and twisted 179
-        # came out 0.76 mm apart at 1 m and at 10 m)
-        lim = need * need * (1.0 - 1e-9)
-        if dd.min() >= lim:
-            return rows[:0]
-        close = (dd < lim).nonzero()[0]
-        e = Zf[:, close] - h[:, None] - ab[:, None] * u[close]  # from the nearest point
-        dist = np.sqrt((e * e).sum(axis=0))
-        push = f["fade"][i] * np.maximum(need / np.maximum(dist, 1e-300) - 1.0, 0.0)
+        at = None
         if s.two is not None:
+            at = np.broadcast_to(s.two[rows][:, None], (len(rows), Z.shape[2])).reshape(-1)
+        short, unit = [], []
+        for k in range(2):
+            need = BONE_CLEARANCE * s.clearance[k] * f["scale"][i]
+            h, ab = bones[i, k, 0], bones[i, k, 1] - bones[i, k, 0]
+            ab2 = max(float(ab @ ab), 1e-300)
+            # squared distances from the segment h + u ab, 0 <= u <= 1, as
+            # |q|^2 - 2 u (ab . q) + u^2 |ab|^2 with q = x - h, by two products
+            w, hz = np.array((ab, h)) @ Zf  # one pass over the points for both products
+            w -= ab @ h
+            u = np.minimum(np.maximum(w / ab2, 0.0), 1.0)
+            dd = np.einsum("ij,ij->j", Zf, Zf) - 2.0 * hz + h @ h - u * (2.0 * w - u * ab2)
+            e = Zf - h[:, None] - ab[:, None] * u  # from the nearest point
+            dist = np.sqrt(np.maximum(dd, 0.0))
+            d = need - dist
+            # a vertex at the keep-out distance to rounding (a push put it there) is clear of
+            # it: the passes stop the same way at any armature scale (pushed again for a
+            # rounding error, the bench limb bent 131 degrees and twisted 179 came out 0.76 mm
+            # apart at 1 m and at 10 m)
+            clear = dd >= need * need * (1.0 - 1e-9)
+            d[clear] = np.minimum(d[clear], 0.0)
+            short.append(d)
+            unit.append(e * (1.0 / np.maximum(dist, 1e-300)))
+        d0, d1 = short
+        if max(d0.max(), d1.max()) <= 0.0:
+            return rows[:0]
+        c = np.einsum("ij,ij->j", unit[0], unit[1])
+        # the least move m with m . unit_k >= d_k for both bones: none, off one bone, or off both
+        a = np.where(d0 > 0.0, d0, 0.0)
+        b = np.zeros_like(a)
+        one = (d0 > 0.0) & (d0 * c >= d1)
+        other = ~one & (d1 > 0.0) & (d1 * c >= d0)
+        a[other], b[other] = 0.0, d1[other]
+        both = ~one & ~other & ((d0 > 0.0) | (d1 > 0.0))
+        if both.any():
+            # the two bones on either side of it: out between them.  Where they lie almost
+            # opposite (a joint closed flat on the skin between), at most ten times as far as
+            # the deeper push, and the next pass goes on from there
+            det = np.maximum(1.0 - c[both] ** 2, 1e-2)
+            a[both] = np.maximum(d0[both] - c[both] * d1[both], 0.0) / det
+            b[both] = np.maximum(d1[both] - c[both] * d0[both], 0.0) / det
+        scale = np.full(a.shape, f["fade"][i])
+        if at is not None:
             # rows at the joint, held on the bisecting plane from both sides: once the bones
             # meet near it (RELEASE_FROM to RELEASE_TO degrees between them, as the membrane
-            # lets go) the crease's skin lies between the bones and is not pushed off one of
-            # them, which would throw it across the other's side (the joint's row of an
-            # elliptic limb bent 142 degrees about a slant axis: 68 mm, and the order left a
-            # fold)
-            at = np.broadcast_to(s.two[rows][:, None], (len(rows), Z.shape[2])).reshape(-1)[close]
-            if at.any():
-                push = np.where(at, push * (1.0 - released(f["bones"][i])), push)
-        Zf[:, close] += e * push
+            # lets go) the crease's skin lies between the bones and is not pushed off them,
+            # which would throw it across the other's side (the joint's row of an elliptic limb
+            # bent 142 degrees about a slant axis: 68 mm, and the order left a fold)
+            scale[at] *= 1.0 - released(f["bones"][i])
+        a *= scale
+        b *= scale
+        close = np.flatnonzero((a > 0.0) | (b > 0.0))
+        if not len(close):
+            return rows[:0]
+        Zf[:, close] += unit[0][:, close] * a[close] + unit[1][:, close] * b[close]
         # a push near the joint, where the bones meet on the bisecting plane, may carry skin
         # past its side's wall: it is brought back onto the wall, along the plane's normal
         # (rows at the joint, drawn towards the plane from both sides, have no wall)
@@ -153,7 +192,7 @@ class KeepOut:
         sig = np.broadcast_to(s.sig[rows], (len(rows), Z.shape[2])).reshape(-1)[close]
         past = sig * (n @ Zf[:, close] - n @ f["J"][i]) - wall
         if s.two is not None:
-            past[np.broadcast_to(s.two[rows][:, None], (len(rows), Z.shape[2])).reshape(-1)[close]] = 0.0
+            past[at[close]] = 0.0
         if past.max() > 0.0:
             Zf[:, close] -= np.outer(n, sig * np.maximum(past, 0.0))
         if not np.may_share_memory(Zf, Y):

@@ -89,7 +89,7 @@ MEMBRANE_RATE = 0.5
 # RELEASE_FROM to RELEASE_TO degrees between the bones it is let go: there the bones' inner
 # sides meet near the wall (the bench limb's crease holds skin nearer them than the keep-out
 # from about 115 degrees), the skin cannot be both on the wall and clear of both bones, and
-# the pushes off one bone and then the other would send a crease vertex across the joint
+# the pushes off the bones would send a crease vertex across the joint
 # (RELEASE_FROM, RELEASE_TO: keepout.py, whose rows at the joint are let go over the same range)
 
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .common import _P1, _P2, _run
-from .pressure import SECANT_COLUMNS, SECANT_ROWS, _spread
+from .pressure import SECANT_COLUMNS
 
 # contact acts on skin within this many joint radii of the joint (see above): a point h from
 # its bone's line and d along it from the joint reaches the bisecting plane once
@@ -124,11 +124,13 @@ class Wall:
             return
         at = _run(sel)
         k, C = len(sel), Y.shape[2] - 1
-        # the area lost, on at most SECANT_ROWS of the rows (linear between them: it varies
-        # smoothly along the skin) and SECANT_COLUMNS points of each ring
-        sub = sel if k <= SECANT_ROWS else sel[_spread(k)]
+        # the area lost, on every row it takes and SECANT_COLUMNS points of each ring (on a
+        # spread of the rows, linear between them, the spread moved as a row came in or left,
+        # and the give of the others jumped: 6 mm on the bench limb's crease between 140.5 and
+        # 140.525 degrees at Resolution 8)
+        sub = sel
         cs = C // SECANT_COLUMNS if C > SECANT_COLUMNS and C % (C // SECANT_COLUMNS) == 0 else 1
-        Zs = Y[:, at if k <= SECANT_ROWS else sub, ::cs]
+        Zs = Y[:, at, ::cs]
         Z = np.concatenate([Zs, Zs - n[:, None, None] * g[sub, ::cs]], axis=1)  # and before
         qa, qb = Z[:, :, :-1], Z[:, :, 1:]
         S = np.matmul(qa.transpose(1, 0, 2), qb.transpose(1, 2, 0))  # (rows, 3, 3): sum qa_j qb_k
@@ -144,8 +146,6 @@ class Wall:
         # by delta over the ring's mean radius (perimeter / 2 pi)
         grow = np.maximum(lost, 0.0) * (np.pi / np.maximum(perimeter * perimeter, 1e-300)) \
             * np.minimum(gm[sub] - 1.0, 1.0)
-        if ks < k:
-            grow = np.interp(sel, sub, grow)
         # how far each point is short of its wall: nothing within RESTORE_CLEAR wall widths,
         # all from twice as far
         t = s.sig[at] * dist[at, :-1] - s.wall[at, :-1] * scale
