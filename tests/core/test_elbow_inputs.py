@@ -407,6 +407,7 @@ def fine_limb():
 
 
 FINE = fine_limb()
+ELBOWS = {e: elbow(*make_limb(ellipse=e)) for e in (1.0, 1.8)}
 STEP = 0.025  # degrees: the forearm's tip, 1 m from the joint, moves 0.44 mm
 
 
@@ -436,3 +437,45 @@ def test_the_skin_moves_continuously_as_the_joint_closes(bend, axis):
         mid = skin(bend + STEP * (k + 0.5))
         half = max(np.linalg.norm(mid - X[k], axis=-1).max(), np.linalg.norm(X[k + 1] - mid, axis=-1).max())
         assert half <= 0.75 * whole, (bend + STEP * k, whole, half)
+
+
+def assert_no_jump(skin, x0, step=STEP, n=8):
+    """Over n steps of `step` from x0 (skin(x): the skin at x), no vertex jumps: a step of
+    more than 2 mm is taken again in two halves, and the larger half is at most three quarters
+    of the whole (a motion, however fast, halves with the step; a jump stays whole)."""
+    X = [skin(x0 + step * k) for k in range(n + 1)]
+    for k in range(n):
+        whole = np.linalg.norm(X[k + 1] - X[k], axis=-1).max()
+        if whole <= 2e-3:
+            continue
+        mid = skin(x0 + step * (k + 0.5))
+        half = max(np.linalg.norm(mid - X[k], axis=-1).max(), np.linalg.norm(X[k + 1] - mid, axis=-1).max())
+        assert half <= 0.75 * whole, (x0 + step * k, whole, half)
+
+
+@settings(max_examples=8, deadline=None)
+@given(bend=st.floats(20.0, 100.0), twist=st.floats(-90.0, 90.0), axis=st.floats(0.0, 180.0),
+       ellipse=st.sampled_from([1.0, 1.8]), which=st.sampled_from(["bend", "twist"]))
+# found by inputs.md's jumps table: the order across the bend took a vertex in at once as it
+# came within a wall width of its wall, and put every row nearer the joint in order against a
+# row the plane step began to move (15 mm on the round limb bent 60 and twisted 90, 13 mm on the
+# elliptic one bent 30 and twisted -60)
+@example(bend=60.0, twist=90.0, axis=0.0, ellipse=1.0, which="bend")
+@example(bend=30.0, twist=-60.0, axis=0.0, ellipse=1.8, which="twist")
+@example(bend=90.0, twist=90.0, axis=0.0, ellipse=1.0, which="bend")
+def test_a_twisted_joint_moves_continuously_as_it_bends_and_turns(bend, twist, axis, ellipse, which):
+    ev = ELBOWS[ellipse]
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    if which == "bend":
+        assert_no_jump(lambda b: ev.evaluate(pose_of(m, h, b, axis, twist)), bend)
+    else:
+        assert_no_jump(lambda t: ev.evaluate(pose_of(m, h, bend, axis, t)), twist)
+
+
+@pytest.mark.parametrize("bend, twist", [(60.0, 90.0), (60.0, -90.0), (30.0, 90.0)])
+def test_a_fine_twisted_joint_moves_continuously(bend, twist):
+    """The compiled bench's limb at Resolution 8, where the order's jumps were largest (67 mm
+    bent 60 and twisted 90)."""
+    m, h = FINE.rig.rest_pose, FINE.rig.heads
+    assert_no_jump(lambda b: FINE.evaluate(pose_of(m, h, b, 0.0, twist)), bend)
+    assert_no_jump(lambda t: FINE.evaluate(pose_of(m, h, bend, 0.0, t)), twist)

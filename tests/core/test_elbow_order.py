@@ -37,8 +37,14 @@ def side(sig, scale=1.0, columns=5, rows=None):
     X[1] = np.linspace(0.0, 0.1, columns) * scale  # spread along the line's third direction
     X[2] = rest * scale
     f = dict(sides=[s], n=[N], J=[np.zeros(3)], scale=[scale], fade=[1.0], touched=[True],
-             moved=[np.zeros(R, bool)], hit=[np.zeros(R, bool)], across=[np.zeros(3)])
+             moved=[np.zeros(R, bool)], hit=[np.zeros(R, bool)], depth=[np.zeros(R)], across=[np.zeros(3)])
     return X, f
+
+
+def press(f, rows, depth=1.0):
+    """The plane step moved these rows of the side, each by `depth` wall widths at most."""
+    f["hit"][0][rows] = True
+    f["depth"][0][rows] = depth
 
 
 def ordered_along_normal(z, tol=1e-12):
@@ -222,7 +228,7 @@ def assert_put_in_order_across(X, f, row, beyond):
 
 def test_rows_in_order_across_the_bend_do_not_move():
     X, f = squeezed()
-    f["hit"][0][:] = True
+    press(f, np.s_[:])
     before = X.copy()
     Order._order_across(X, f, 0)
     np.testing.assert_array_equal(X, before)
@@ -231,21 +237,21 @@ def test_rows_in_order_across_the_bend_do_not_move():
 def test_a_parent_row_that_came_back_across_the_bend_is_put_in_order():
     X, f = squeezed()
     X[0, 3] = X[0, 2] + 0.005  # row 3 came back 5 mm past row 2 (nearer the joint, it should be short of it)
-    f["hit"][0][2:4] = True
+    press(f, np.s_[2:4])
     assert_put_in_order_across(X, f, 3, 2)
 
 
 def test_a_child_row_that_came_back_across_the_bend_is_put_in_order():
     X, f = squeezed()
     X[0, 6] = X[0, 7] + 0.005  # the child's row 6 passed row 7 beyond it
-    f["hit"][0][6:8] = True
+    press(f, np.s_[6:8])
     assert_put_in_order_across(X, f, 6, 7)  # the row nearer the joint gives way
 
 
 def test_skin_clear_of_its_wall_is_not_put_in_order_across_the_bend():
     X, f = squeezed()
     X[0, 3] = X[0, 2] + 0.005
-    f["hit"][0][2:4] = True
+    press(f, np.s_[2:4])
     X[2, 3] = -1.5 * WIDTH  # row 3 a wall width and a half short of its wall (the plane)
     before = X.copy()
     Order._order_across(X, f, 0)
@@ -255,27 +261,74 @@ def test_skin_clear_of_its_wall_is_not_put_in_order_across_the_bend():
     np.testing.assert_allclose(X[0, 3], X[0, 2] - LEAST, rtol=0, atol=1e-15)
 
 
-def test_only_the_rows_the_plane_moved_are_put_in_order_across_the_bend_against_the_row_beyond_them():
-    # the parent side: rows 2 and 4 came back across the bend, but the plane moved only row 3
+def test_a_row_out_of_contact_holds_no_order_across_the_bend():
+    # the parent side: rows 2-4 came back across the bend, each 5 mm past the row beyond it,
+    # and the plane moved only row 3, so rows 2-4 are in contact (row 3 and its neighbours)
+    # and row 1 is not: row 2 stays where it is, and rows 3 and 4 come back short of it
     X, f = squeezed()
     X[0, 2] = X[0, 1] + 0.005
     X[0, 3] = X[0, 2] + 0.005
     X[0, 4] = X[0, 3] + 0.005
-    f["hit"][0][3] = True
-    assert_put_in_order_across(X, f, 3, 2)  # against row 2, further from the joint, which stays
-    # the child side: rows 5 and 7 came back, the plane moved only row 6
+    press(f, np.s_[3])
+    want = X.copy()
+    want[0, 3] = X[0, 2] - LEAST
+    want[0, 4] = X[0, 2] - 2 * LEAST
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    # the child side: rows 7-5 came back past the row beyond each, the plane moved only row 6
     X, f = squeezed()
     X[0, 7] = X[0, 8] + 0.005
     X[0, 6] = X[0, 7] + 0.005
     X[0, 5] = X[0, 6] + 0.005
-    f["hit"][0][6] = True
-    assert_put_in_order_across(X, f, 6, 7)
+    press(f, np.s_[6])
+    want = X.copy()
+    want[0, 6] = X[0, 7] - LEAST
+    want[0, 5] = X[0, 7] - 2 * LEAST
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_a_row_comes_into_contact_as_the_plane_moves_it_and_holds_the_order_as_far_as_it_is_in():
+    # row 2 of the parent side, 5 mm further across the bend than row 3 nearer the joint: row 3
+    # is in order against it.  Pressed by nothing, row 2 holds nothing; moved by ORDER_ONSET
+    # (a twentieth of a wall width) or more, it holds row 3 all the way; between, the deeper
+    # the further, and no small step of the depth moves it far (a ramp, not a switch)
+    depths = np.linspace(0.0, 0.06, 61)
+    got = []
+    for depth in depths:
+        X, f = squeezed()
+        X[0, 3] = X[0, 2] + 0.005
+        f["depth"][0][2] = depth
+        f["hit"][0][2] = depth > 0
+        f["hit"][0][3] = True  # row 3 itself pressed a hair (it is on its wall)
+        f["depth"][0][3] = 1e-9
+        before = X[0, 3].copy()
+        Order._order_across(X, f, 0)
+        got.append(float((before - X[0, 3]).mean()))
+    full = 0.005 + LEAST
+    assert got[0] == pytest.approx(0.0, abs=1e-9)
+    assert all(g == pytest.approx(full, abs=1e-12) for g in got[50:])  # from 0.05 on
+    assert all(b >= a - 1e-15 for a, b in zip(got, got[1:]))  # the deeper, the further
+    assert max(np.diff(got)) < 0.3 * full  # a thousandth of a wall width moves it less than a third
+
+
+def test_skin_just_beyond_a_wall_width_from_its_wall_is_taken_into_the_order_part_of_the_way():
+    # all of the way a wall width short of its wall, none 1.1 widths short (ORDER_RAMP), half
+    # at 1.05, a quarter at 1.075
+    for short, share in ((1.0, 1.0), (1.05, 0.5), (1.075, 0.25), (1.1, 0.0), (1.2, 0.0)):
+        X, f = squeezed()
+        X[0, 3] = X[0, 2] + 0.005
+        press(f, np.s_[2:4])
+        X[2, 3] = -short * WIDTH
+        before = X[0, 3].copy()
+        Order._order_across(X, f, 0)
+        np.testing.assert_allclose(before - X[0, 3], share * (0.005 + LEAST), rtol=0, atol=1e-12)
 
 
 def test_a_straight_joint_has_no_order_across_the_bend():
     X, f = squeezed()
     X[0, 3] = X[0, 2] + 0.005
-    f["hit"][0][:] = True
+    press(f, np.s_[:])
     f["across"] = [np.zeros(3)]
     before = X.copy()
     Order._order_across(X, f, 0)
@@ -292,7 +345,7 @@ def test_the_order_across_the_bend_is_the_same_for_a_scaled_armature():
         X[0, 6] = X[0, 7] + 0.005 * scale
         X[2, 3] = (0.5 - 1.2) * WIDTH * scale  # parent side: 1.2 wall widths short of its wall, stays
         X[2, 6] = 0.0  # child side: half a width short of its wall, put in order
-        f["hit"][0][:] = True
+        press(f, np.s_[:])
         Order._order_across(X, f, 0)
         out.append(X / scale)
     np.testing.assert_allclose(out[1], out[0], rtol=0, atol=1e-12)
@@ -305,11 +358,11 @@ def test_rows_not_in_one_run_are_put_in_order_across_the_bend_where_they_are():
     Xs, fs = squeezed()
     Xs[0, 3] = Xs[0, 2] + 0.005
     Xs[0, 6] = Xs[0, 7] + 0.005
-    fs["hit"][0][:] = True
+    press(fs, np.s_[:])
     X = np.full((3, 21, 5), 7.0)
     X[:, where] = Xs
     _, f = squeezed(rows=where)
-    f["hit"][0][:] = True
+    press(f, np.s_[:])
     Order._order_across(Xs, fs, 0)
     Order._order_across(X, f, 0)
     np.testing.assert_array_equal(X[:, where], Xs)
@@ -358,21 +411,21 @@ def test_two_child_rows_in_a_window_order_as_the_child_side_does():
 def test_across_the_bend_both_sides_are_put_in_order_when_the_plane_moved_rows_on_both():
     X, f = squeezed()
     X[0, 6] = X[0, 7] + 0.005  # a child row out of order; the parent side is in order
-    f["hit"][0][:] = True
+    press(f, np.s_[:])
     assert_put_in_order_across(X, f, 6, 7)
 
 
 def test_across_the_bend_the_first_row_the_plane_moved_is_ordered_against_the_row_beyond():
     X, f = squeezed()
     X[0, 1] = X[0, 0] + 0.005  # row 1 came back past row 0
-    f["hit"][0][1] = True
+    press(f, np.s_[1])
     assert_put_in_order_across(X, f, 1, 0)
 
 
 def test_skin_a_wall_width_from_its_wall_is_still_put_in_order_across_the_bend():
     X, f = squeezed()
     X[0, 3] = X[0, 2] + 0.005
-    f["hit"][0][2:4] = True
+    press(f, np.s_[2:4])
     X[2, 3] = -WIDTH  # exactly a wall width short of its wall
     Order._order_across(X, f, 0)
     np.testing.assert_allclose(X[0, 3], X[0, 2] - LEAST, rtol=0, atol=1e-15)
@@ -391,7 +444,7 @@ def test_a_row_at_the_joint_is_put_in_order_across_the_bend_as_far_as_a_neighbou
         X[2, 5] = depth * WIDTH  # child neighbour (sig -1): short of its wall above it
         X[0] = np.array([5, 4, 3, 2, 3, 2, 3, 4, 5])[:, None] * 0.01  # the joint row 10 mm back past row 3
         f["across"] = [-0.7 * E]
-        f["hit"][0][:] = True
+        press(f, np.s_[:])
         x3 = X[0, 3].copy()
         Order._order_across(X, f, 0)
         out[depth] = X[0, 4] - (x3 - LEAST)  # how far short of its place in the order it is left
@@ -406,7 +459,7 @@ def test_a_row_at_the_joint_is_put_in_order_across_the_bend_as_far_as_a_neighbou
     X[2, 5] = 1.5 * WIDTH  # the child neighbour clear of its wall, the parent one on it
     X[0] = np.array([5, 4, 3, 2, 3, 2, 3, 4, 5])[:, None] * 0.01
     f["across"] = [-0.7 * E]
-    f["hit"][0][:] = True
+    press(f, np.s_[:])
     x3 = X[0, 3].copy()
     Order._order_across(X, f, 0)
     np.testing.assert_allclose(X[0, 4], x3 - LEAST, atol=1e-15)
@@ -419,7 +472,7 @@ def test_a_joint_barely_bent_has_next_to_no_crease_to_order_across():
     for k in (0.04, 0.2, 0.4, 0.8):
         X, f = squeezed()
         X[0, 3] = X[0, 2] + 0.005
-        f["hit"][0][2:4] = True
+        press(f, np.s_[2:4])
         f["across"] = [-k * E]
         x3 = X[0, 3].copy()
         Order._order_across(X, f, 0)

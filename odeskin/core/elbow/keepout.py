@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import _run
 
 BONE_CLEARANCE = 0.5  # the skin keeps at least this fraction of a bone's rest clearance
 # at most this many pushes off a joint's bones: each clears both to first order, and the
 # capsules' curvature (and the wall the skin is held back onto) leaves a remainder the next
-# takes (on the bench limb at Resolution 8 the last of 24 moves the skin by 0.01 mm at 120
-# degrees, 0.2 mm at 150 and 0.3 mm at 160)
-KEEP_OUT_PASSES = 24
+# takes.  After 8 / 12 / 24 passes the bench limb's skin (33 x 32 at Resolution 2, and 17 x 64
+# at Resolution 8) bent 120-160 degrees is at most 0.5 / 0.3 / 0.07 mm from where 400 put it
+KEEP_OUT_PASSES = 12
 # the angle between a joint's bones over which its rows at the joint are let go (membrane.py)
 RELEASE_FROM, RELEASE_TO = 115.0, 125.0
 
@@ -67,12 +66,14 @@ class KeepOut:
             # summed, then back onto the wall; again on the rows that moved, while any move
             rows = np.union1d(self._near(s, i, 0, Mrel, bones, f, free),
                               self._near(s, i, 1, Mrel, bones, f, free))
+            C = Y.shape[2]
+            at = (rows[:, None] * C + np.arange(C)).ravel()  # their vertices, flat
             for _ in range(KEEP_OUT_PASSES):
-                if not len(rows):
+                if not len(at):
                     break
-                rows = self._push(Y, rows, s, i, bones, f)
-                if len(rows):
-                    moved[rows] = True
+                at = self._push_at(Y, at, s, i, bones, f)  # a vertex that did not move is clear
+                if len(at):
+                    moved[np.unique(at // C)] = True
                     touched = True
             f["moved"].append(moved)
             f["touched"].append(touched)
@@ -112,10 +113,17 @@ class KeepOut:
             test[rows] |= np.sqrt((ec * ec).sum(axis=0)) - stretch * rho < need
         return test.nonzero()[0]
 
+    @classmethod
+    def _push(cls, Y, rows, s, i, bones, f):
+        """_push_at on every vertex of Y's rows; the rows that moved."""
+        C = Y.shape[2]
+        at = cls._push_at(Y, (np.asarray(rows)[:, None] * C + np.arange(C)).ravel(), s, i, bones, f)
+        return np.unique(at // C)
+
     @staticmethod
-    def _push(Y, rows, s, i, bones, f):
-        """Push the vertices of Y's rows nearer a bone of joint i than its keep-out distance out
-        to it, off both bones at once, then back onto the wall; the rows that moved.
+    def _push_at(Y, at, s, i, bones, f):
+        """Push the vertices `at` of Y (flat indices over its rows and columns) nearer a bone of joint i than its keep-out distance out
+        to it, off both bones at once, then back onto the wall; the vertices that moved.
 
         Each bone's keep-out is a capsule round it: a vertex d short of it (d = need - distance,
         negative where clear) is clear once it has moved by at least d along its direction
@@ -126,11 +134,10 @@ class KeepOut:
         continuously with the pose: pushed off one bone and then the other, skin squeezed
         between two closing bones was thrown onto the other's axis and from there in a
         direction a hair of the pose decided."""
-        Z = Y[:, _run(rows)]  # a view where the rows are one run: pushed in place
-        Zf = Z.reshape(3, -1)  # (a copy where Z is not contiguous)
-        at = None
-        if s.two is not None:
-            at = np.broadcast_to(s.two[rows][:, None], (len(rows), Z.shape[2])).reshape(-1)
+        C = Y.shape[2]
+        r, col = np.divmod(at, C)
+        Zf = Y[:, r, col]  # (3, n): a copy, written back where it moved
+        two = s.two[r] if s.two is not None else None
         short, unit = [], []
         for k in range(2):
             need = BONE_CLEARANCE * s.clearance[k] * f["scale"][i]
@@ -155,7 +162,7 @@ class KeepOut:
             unit.append(e * (1.0 / np.maximum(dist, 1e-300)))
         d0, d1 = short
         if max(d0.max(), d1.max()) <= 0.0:
-            return rows[:0]
+            return at[:0]
         c = np.einsum("ij,ij->j", unit[0], unit[1])
         # the least move m with m . unit_k >= d_k for both bones: none, off one bone, or off both
         a = np.where(d0 > 0.0, d0, 0.0)
@@ -172,29 +179,28 @@ class KeepOut:
             a[both] = np.maximum(d0[both] - c[both] * d1[both], 0.0) / det
             b[both] = np.maximum(d1[both] - c[both] * d0[both], 0.0) / det
         scale = np.full(a.shape, f["fade"][i])
-        if at is not None:
+        if two is not None:
             # rows at the joint, held on the bisecting plane from both sides: once the bones
             # meet near it (RELEASE_FROM to RELEASE_TO degrees between them, as the membrane
             # lets go) the crease's skin lies between the bones and is not pushed off them,
             # which would throw it across the other's side (the joint's row of an elliptic limb
             # bent 142 degrees about a slant axis: 68 mm, and the order left a fold)
-            scale[at] *= 1.0 - released(f["bones"][i])
+            scale[two] *= 1.0 - released(f["bones"][i])
         a *= scale
         b *= scale
         close = np.flatnonzero((a > 0.0) | (b > 0.0))
         if not len(close):
-            return rows[:0]
+            return at[:0]
         Zf[:, close] += unit[0][:, close] * a[close] + unit[1][:, close] * b[close]
         # a push near the joint, where the bones meet on the bisecting plane, may carry skin
         # past its side's wall: it is brought back onto the wall, along the plane's normal
         # (rows at the joint, drawn towards the plane from both sides, have no wall)
-        n, wall = f["n"][i], s.wall[rows].reshape(-1)[close] * f["scale"][i]
-        sig = np.broadcast_to(s.sig[rows], (len(rows), Z.shape[2])).reshape(-1)[close]
+        n, wall = f["n"][i], s.wall[r[close], col[close]] * f["scale"][i]
+        sig = s.sig[r[close], 0]
         past = sig * (n @ Zf[:, close] - n @ f["J"][i]) - wall
-        if s.two is not None:
-            past[at[close]] = 0.0
+        if two is not None:
+            past[two[close]] = 0.0
         if past.max() > 0.0:
             Zf[:, close] -= np.outer(n, sig * np.maximum(past, 0.0))
-        if not np.may_share_memory(Zf, Y):
-            Y[:, rows] = Zf.reshape(Z.shape)
-        return rows[np.unique(close // Z.shape[2])]
+        Y[:, r[close], col[close]] = Zf[:, close]
+        return at[close]

@@ -13,6 +13,21 @@ import numpy as np
 from .pressure import PRESSURE_ACROSS
 
 ORDER_STEP = 1e-3  # the least step along the plane's normal between rows put in order, in wall widths
+# the order across the bend takes in skin over this much more than a wall width from its wall
+# (0 from ORDER_RAMP + 1 widths out, all of it from 1), and the rows the plane step has moved by
+# up to ORDER_ONSET of a wall width hold the rows nearer the joint in order as far as it moved
+# them (and their neighbours as much): ramps, so the skin moves continuously with the pose.
+# Taken in at once, at a wall width, a vertex that the twist's spiral left far across the bend
+# from the row beyond it was put in order in one step, and a row the plane step began to move
+# put every row nearer the joint in order against it: on the bench limb bent 60 degrees and
+# twisted 90, jumps of 67 mm at Resolution 8 and 15 mm at Resolution 2 in a step of a hundredth
+# of a degree.  Over the elliptic bench limb bent 60-150 degrees about six axes and twisted
+# +-30/60/90 (144 poses), a ramp of 0.1 / 0.25 / 0.5 / 1 width crossed itself in 18 / 20 / 24 /
+# 33 pairs (20 taken in at once), every one leaving no jump over 1.2 mm (inputs.md's jumps
+# table: that is the crease at 150 degrees, a motion that shrinks with the step); an onset of
+# 0.025 / 0.05 / 0.1 width left jumps of 4.5 / 1.2 / 1.2 mm and 18 / 19 pairs at 0.05 / 0.1
+ORDER_RAMP = 0.1
+ORDER_ONSET = 0.05
 
 
 class Order:
@@ -54,12 +69,14 @@ class Order:
 
     @staticmethod
     def _order_across(X, f, i):
-        """The rows the plane step moved, in order along the plane itself: along every line,
-        each side's rows come nearer the joint across the bend (along e, the direction in the
-        plane that points into the crease) as they come nearer the joint along the limb, so a
-        line squeezed against the wall does not loop back over itself in the crease.  Only
-        skin within a wall width of its wall moves, along e (so its distance from the plane,
-        and the order along the plane's normal, stay as they are)."""
+        """The skin at the wall, in order along the plane itself: along every line, each
+        side's rows come nearer the joint across the bend (along e, the direction in the plane
+        that points into the crease) as they come nearer the joint along the limb, so a line
+        squeezed against the wall does not loop back over itself in the crease.  The rows in
+        contact (the plane step moved them, or a neighbour) hold the rows nearer the joint to
+        that order, and skin within a wall width of its wall (and part of the way up to
+        ORDER_RAMP more) moves to it, along e (so its distance from the plane, and the order
+        along the plane's normal, stay as they are)."""
         k = float(np.sqrt(f["across"][i] @ f["across"][i]))
         if k < 1e-9:
             return  # straight: no direction across the bend
@@ -80,22 +97,21 @@ class Order:
         sc = f["scale"][i]
         step = ORDER_STEP * s.width * sc
         En = np.array((e, f["n"][i]))
+        # how far each row is in contact: its largest plane step, all in at ORDER_ONSET wall
+        # widths, and its neighbours as much (a row beside the contact holds the order too)
+        held = np.minimum(f["depth"][i] * (1.0 / ORDER_ONSET), 1.0)
+        held[1:] = np.maximum(held[1:], held[:-1].copy())
+        held[:-1] = np.maximum(held[:-1], np.minimum(f["depth"][i][1:] * (1.0 / ORDER_ONSET), 1.0))
         changed = False
-        for a, b, flip in ((max(int(hit[0]) - 1, 0), min(int(hit[-1]) + 1, pe), False),
-                           (max(int(hit[0]), cs), min(int(hit[-1]) + 2, len(s.sig)), True)):
+        for a, b, flip in ((0, pe, False), (cs, len(s.sig), True)):
             if b - a < 2:
                 continue
             Y = whole[:, a:b]
             qd = (En @ Y.reshape(3, -1)).reshape((2,) + Y.shape[1:])  # along e and along n
-            q = qd[0, ::-1] if flip else qd[0]
-            qk = q + step * np.arange(len(q))[:, None]
-            move = np.minimum.accumulate(qk, axis=0) - qk  # non-increasing towards the joint (0 where it is)
-            if not move.any():
-                continue
-            if flip:
-                move = move[::-1]
             t = s.sig[a:b] * (qd[1] - En[1] @ f["J"][i]) - s.wall[a:b] * sc  # how far past its wall
-            share = (t >= -s.width * sc).astype(float)  # how far each vertex is held in the crease
+            # how far each vertex is taken into the order: 0 ORDER_RAMP + 1 wall widths short of
+            # its wall, all of it from a wall width
+            share = np.clip((t * (1.0 / (s.width * sc)) + 1.0) * (1.0 / ORDER_RAMP) + 1.0, 0.0, 1.0)
             if s.two is not None:
                 # the rows at the joint, drawn to the plane from both sides, have no wall of
                 # their own (theirs is where they stood at rest, so they always stand at it):
@@ -115,7 +131,26 @@ class Order:
                     tn = s.sig[nb] * (np.einsum("i,irkm->rkm", En[1], whole[:, nb]) - En[1] @ f["J"][i]) \
                         - s.wall[nb] * sc
                     share[tw - a] = np.clip(tn.max(axis=0) * (1.0 / (s.width * sc)) + 1.0, 0.0, 1.0)
-            move *= share
+            q = qd[0]
+            # from the far end towards the joint: each vertex no further across the bend than
+            # the rows beyond it hold it (by ORDER_STEP less a row), as far as it is in the
+            # order; a row holds the rows nearer the joint where it stands once ordered, as far
+            # as it is in contact (a row out of contact is lifted clear of the bound by `lift`)
+            order = np.arange(b - a)[::-1] if flip else np.arange(b - a)
+            qk = q + step * np.arange(b - a)[::-1 if flip else 1][:, None]
+            hr = held[a:b]
+            live = order[(share[order].max(axis=1) > 0.0) | (hr[order] > 0.0)]
+            if not len(live):
+                continue
+            lift = float(np.ptp(q)) + s.width * sc
+            move = np.zeros_like(q)
+            bound = np.full(q.shape[1:], np.inf)
+            for r in live:
+                mv = share[r] * np.minimum(bound - qk[r], 0.0)
+                move[r] = mv
+                np.minimum(bound, qk[r] + mv + (1.0 - hr[r]) * lift, out=bound)
+            if not move.any():
+                continue
             Y += e[:, None, None] * (f["fade"][i] * bent * move)
             changed = True
         if changed and not isinstance(s.rows, slice):

@@ -177,6 +177,7 @@ class Wall:
         the soft wall's onset is not touched."""
         J, n, Mrel = f["J"], f["n"], f["Mrel"]
         f["hit"] = []
+        f["depth"] = []  # per side: each row's largest plane step, in wall widths
         for i, s in enumerate(f["sides"]):
             Y = X[:, s.rows]
             a = s.width * f["scale"][i]
@@ -188,6 +189,7 @@ class Wall:
                 dc = (n[i] @ R) @ c0 + (n[i] @ Mrel[b, :3, 3] - Jn)
                 test[rows] |= s.sig[rows, 0] * dc + stretch * rho - s.wall_min[rows] * f["scale"][i] > -a
             moved = np.zeros(len(test), bool)
+            depth = np.zeros(len(test))
             idx = test.nonzero()[0]
             if len(idx):  # the rows from the first tested to the last (the plane step is the
                 lo, hi = int(idx[0]), int(idx[-1]) + 1  # identity on the others among them)
@@ -200,6 +202,8 @@ class Wall:
                 self._restore(n[i], Z, t, dist + g, g, f["scale"][i], gmax,
                               None if s.own is None else ~s.own[lo:hi])
                 moved[lo:hi] = gmax > 1e-12 * a
+                depth[lo:hi] = gmax * (1.0 / a)
             f["hit"].append(moved)
+            f["depth"].append(depth)
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = Y
