@@ -105,18 +105,21 @@ def main():
             print(f"| {'round' if ell == 1.0 else 'elliptic'} | {axis:g} deg | {10 * w}-{10 * w + 10} deg | "
                   f"{ratio[w]:.1f} | " + " ".join(f"{r:.1f}" for r in ratio) + f" | {area:.2f} |", flush=True)
 
-    print("\n### Twist of the child about its own axis: smallest ring area over rest / crossing pairs\n")
+    print("\n### Twist of the child about its own axis: smallest ring area over rest / crossing pairs, on the "
+          "bench limb of 33 rings of 32 points at Resolution 2 and of 17 rings of 64 points at Resolution 8\n")
     twists = (45, 90, 135, 170, 180, 190, 270, 359)
-    ev = elbow(*make_limb())
-    A0 = metrics.ring_areas(ev.evaluate(ev.rig.rest_pose))
-    print("| bend | " + " | ".join(f"{t} deg" for t in twists) + " |")
-    print("|---|" + "---|" * len(twists))
-    for b in (0, 30, 60, 120):
-        cells = []
-        for t in twists:
-            X = ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, b, 0.0, t))
-            cells.append(f"{(metrics.ring_areas(X) / A0).min():.2f} / {contact.grid_crossings(X)}")
-        print(f"| {b} | " + " | ".join(cells) + " |", flush=True)
+    from tests.core.test_elbow_inputs import fine_limb
+    print("| limb | bend | " + " | ".join(f"{t} deg" for t in twists) + " |")
+    print("|---|---|" + "---|" * len(twists))
+    for name, ev, bends in (("33 x 32, Resolution 2", elbow(*make_limb()), (0, 30, 60, 120)),
+                            ("17 x 64, Resolution 8", fine_limb(), (0, 30, 60, 90, 120))):
+        A0 = metrics.ring_areas(ev.evaluate(ev.rig.rest_pose))
+        for b in bends:
+            cells = []
+            for t in twists:
+                X = ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, b, 0.0, t))
+                cells.append(f"{(metrics.ring_areas(X) / A0).min():.2f} / {contact.grid_crossings(X)}")
+            print(f"| {name} | {b} | " + " | ".join(cells) + " |", flush=True)
 
     print("\n### Scale: the limb modelled at scale s, posed (90 / 120 / 150 degrees about an axis 31 degrees "
           "off X, twisted 40), divided by s, against the 1 m limb\n")
