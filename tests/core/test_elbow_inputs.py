@@ -479,3 +479,15 @@ def test_a_fine_twisted_joint_moves_continuously(bend, twist):
     m, h = FINE.rig.rest_pose, FINE.rig.heads
     assert_no_jump(lambda b: FINE.evaluate(pose_of(m, h, b, 0.0, twist)), bend)
     assert_no_jump(lambda t: FINE.evaluate(pose_of(m, h, bend, 0.0, t)), twist)
+
+
+@pytest.mark.parametrize("bend, twist", [
+    pytest.param(60.0, 90.0, marks=pytest.mark.xfail(strict=True, reason="3 pairs are left in the crease")),
+    pytest.param(90.0, 90.0, marks=pytest.mark.xfail(strict=True, reason="a pair is left in the crease")),
+    (60.0, -90.0), (90.0, -90.0), (60.0, 270.0), (90.0, 270.0)])
+def test_a_fine_twisted_joint_does_not_cross_itself(bend, twist):
+    """The bench limb at Resolution 8 (10 rows to a radius) bent and twisted as far as a forearm
+    turns: its twisted sheet relaxes over as much of its radius as a coarser one's does (40
+    further steps left it folded in 8-41 pairs)."""
+    m, h = FINE.rig.rest_pose, FINE.rig.heads
+    assert contact.grid_crossings(FINE.evaluate(pose_of(m, h, bend, 0.0, twist))) == 0

@@ -70,6 +70,19 @@ HOLD_TWIST = np.radians(10.0)
 # to a radius) they folded in 5-8 pairs with 24-40 more, none with up to 16.
 CLOSE_FROM, CLOSE_TO = 135.0, 145.0
 CLOSE_REACH = 0.3
+# a twisted joint's further steps relax its sheet over at least TWIST_REACH of its radius, the
+# reach TWIST_STEPS give the bench limb at Resolution 2 (5 rows to a radius), where they were
+# measured: k steps relax sqrt(k) / 2 rows, so a finer mesh takes more, up to TWIST_STEPS_MAX.
+# The bench limb of 17 rings of 64 points at Resolution 8 (10 rows to a radius) bent 60 and 90
+# degrees and twisted +-60, +-90 and 270 crossed itself in 8, 20, 17, 41 and 8-17 pairs with 40
+# further steps, and in 0-3 with 153; each such frame costs it half as much again (5.8 -> 8.6 ms)
+TWIST_REACH = 0.635
+TWIST_STEPS_MAX = 160
+
+
+def twist_steps(rows_per_radius: float) -> int:
+    """The further membrane steps of a twisted joint, for its rows per joint radius."""
+    return int(min(TWIST_STEPS_MAX, max(TWIST_STEPS, np.ceil(4.0 * (TWIST_REACH * rows_per_radius) ** 2))))
 
 
 def close_steps(rows_per_radius: float) -> int:
@@ -126,7 +139,7 @@ class Membrane:
         """The pressed skin of each side of X (3, rows, M + 1), in place, relaxed in the wall's
         plane towards the mean of its four neighbours along the lines and round the rings (and
         the rows of a twisted joint's patch between its key rows, which the twist turned, some
-        steps further: TWIST_STEPS; segs: each joint's segment, key row to key row).  Returns
+        steps further: twist_steps; segs: each joint's segment, key row to key row).  Returns
         where the skin is clear of the walls (rows, M + 1), 0 to 1, if any slid, else None."""
         free = None
         for i, s in enumerate(f["sides"]):
@@ -195,7 +208,7 @@ class Membrane:
             twisted = min(max(float(f["twist"][i]) - TWIST_FROM, 0.0) / HOLD_TWIST, 1.0)
             closed = ramp(theta, CLOSE_FROM, CLOSE_TO) if s.close_steps else 0.0
             further = max(twisted, closed)  # the further steps' share
-            steps = MEMBRANE_STEPS + max(TWIST_STEPS if twisted > 0.0 else 0, s.close_steps if closed > 0.0 else 0)
+            steps = MEMBRANE_STEPS + max(s.twist_steps if twisted > 0.0 else 0, s.close_steps if closed > 0.0 else 0)
             ht = hq  # the further steps' weights: a closed joint's whole sheet
             if twisted > 0.0:
                 # only the rows the twist turned slide further.  The key rows and the skin beyond

@@ -7,7 +7,7 @@ import numpy as np
 from .. import beam, transforms as tf
 from .common import _cm, _run, _segment_distance, _unit, _volume
 from .keepout import KeepOut
-from .membrane import Membrane, close_steps
+from .membrane import Membrane, close_steps, twist_steps
 from .order import ORDER_STEP, Order
 from .pressure import SECANT_COLUMNS, SECANT_ROWS, Pressure
 from .tangents import Tangents
@@ -165,6 +165,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
             out_sides[-1].order = self._order_steps(sig, np.concatenate([dd, dd[:, :1]], axis=1),
                                                     ORDER_STEP * width)
             out_sides[-1].close_steps = close_steps(radii[i] / spacing)
+            out_sides[-1].twist_steps = twist_steps(radii[i] / spacing)
         segs = [as_index(np.arange(r0, r1 + 1)) for (r0, r1) in self.seg]
         # each joint's span: its segment and its contact rows, which reach past the key rings
         # (the membrane's slide moves them all: its volume is measured over the span, so that

@@ -65,6 +65,7 @@ class _Side:
     order: tuple = ()     # the rows' order along the plane's normal (Elbow._order_steps)
     own: np.ndarray = None  # (R,) bool: the rows of the joint's own patch
     close_steps: int = 0  # the membrane's further steps once the joint closes (membrane.close_steps)
+    twist_steps: int = 40  # and once it is twisted (membrane.twist_steps; TWIST_STEPS at least)
     parts: dict = field(default_factory=dict, repr=False)  # subset()'s, by rows
 
     def subset(self, lo, hi):
