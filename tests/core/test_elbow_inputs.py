@@ -411,34 +411,6 @@ ELBOWS = {e: elbow(*make_limb(ellipse=e)) for e in (1.0, 1.8)}
 STEP = 0.025  # degrees: the forearm's tip, 1 m from the joint, moves 0.44 mm
 
 
-@settings(max_examples=6, deadline=None)
-@given(bend=st.floats(100.0, 160.0), axis=st.floats(0.0, 180.0))
-# found by second differences at half-degree steps: pushed off the parent bone a crease vertex
-# landed on the child bone's axis and went from there in any direction (10 mm at 134.9); the
-# give took the area lost on a spread of the rows that moved as a row came in (6 mm at 140.5)
-@example(bend=134.8, axis=0.0)
-@example(bend=140.4, axis=0.0)
-def test_the_skin_moves_continuously_as_the_joint_closes(bend, axis):
-    """Turned by a fortieth of a degree at a time through a fifth of a degree, no vertex of the
-    skin jumps: a step of more than 2 mm (4.5 times the forearm's tip) is taken again in two
-    halves, and the larger half is at most three quarters of the whole, where a jump stays
-    whole however small the turn (a crease that slides fast, as where the forearm's skin comes
-    down onto the upper arm's past 157 degrees, halves with it)."""
-    m, h = FINE.rig.rest_pose, FINE.rig.heads
-
-    def skin(b):
-        return FINE.evaluate(pose_of(m, h, b, axis))
-
-    X = [skin(bend + STEP * k) for k in range(9)]
-    for k in range(8):
-        whole = np.linalg.norm(X[k + 1] - X[k], axis=-1).max()
-        if whole <= 2e-3:
-            continue
-        mid = skin(bend + STEP * (k + 0.5))
-        half = max(np.linalg.norm(mid - X[k], axis=-1).max(), np.linalg.norm(X[k + 1] - mid, axis=-1).max())
-        assert half <= 0.75 * whole, (bend + STEP * k, whole, half)
-
-
 def assert_no_jump(skin, x0, step=STEP, n=8):
     """Over n steps of `step` from x0 (skin(x): the skin at x), no vertex jumps: a step of
     more than 2 mm is taken again in two halves, and the larger half is at most three quarters
@@ -451,6 +423,21 @@ def assert_no_jump(skin, x0, step=STEP, n=8):
         mid = skin(x0 + step * (k + 0.5))
         half = max(np.linalg.norm(mid - X[k], axis=-1).max(), np.linalg.norm(X[k + 1] - mid, axis=-1).max())
         assert half <= 0.75 * whole, (x0 + step * k, whole, half)
+
+
+@settings(max_examples=6, deadline=None)
+@given(bend=st.floats(100.0, 160.0), axis=st.floats(0.0, 180.0))
+# found by second differences at half-degree steps: pushed off the parent bone a crease vertex
+# landed on the child bone's axis and went from there in any direction (10 mm at 134.9); the
+# give took the area lost on a spread of the rows that moved as a row came in (6 mm at 140.5)
+@example(bend=134.8, axis=0.0)
+@example(bend=140.4, axis=0.0)
+def test_the_skin_moves_continuously_as_the_joint_closes(bend, axis):
+    """Turned by a fortieth of a degree at a time through a fifth of a degree, no vertex of the
+    skin jumps (a crease that slides fast, as where the forearm's skin comes down onto the
+    upper arm's past 157 degrees, halves with the step)."""
+    m, h = FINE.rig.rest_pose, FINE.rig.heads
+    assert_no_jump(lambda b: FINE.evaluate(pose_of(m, h, b, axis)), bend)
 
 
 @settings(max_examples=8, deadline=None)
