@@ -99,9 +99,10 @@ class Order:
         En = np.array((e, f["n"][i]))
         # how far each row is in contact: its largest plane step, all in at ORDER_ONSET wall
         # widths, and its neighbours as much (a row beside the contact holds the order too)
-        held = np.minimum(f["depth"][i] * (1.0 / ORDER_ONSET), 1.0)
-        held[1:] = np.maximum(held[1:], held[:-1].copy())
-        held[:-1] = np.maximum(held[:-1], np.minimum(f["depth"][i][1:] * (1.0 / ORDER_ONSET), 1.0))
+        own = np.minimum(f["depth"][i] * (1.0 / ORDER_ONSET), 1.0)
+        held = own.copy()
+        np.maximum(held[1:], own[:-1], out=held[1:])
+        np.maximum(held[:-1], own[1:], out=held[:-1])
         changed = False
         for a, b, flip in ((0, pe, False), (cs, len(s.sig), True)):
             if b - a < 2:
