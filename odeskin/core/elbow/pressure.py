@@ -32,20 +32,6 @@ FOLD_HALVINGS = 4  # at most this many halvings of a step that turned the presse
 VOLUME_GIVE = 0.03
 REFINE_STEPS = 3  # at most this many steps of false position towards that band
 
-_SPREAD = {}
-
-
-def _spread(k):
-    """SECANT_ROWS indices spread evenly over range(k), both ends kept (made once per k)."""
-    key = (k, SECANT_ROWS)
-    idx = _SPREAD.get(key)
-    if idx is None:
-        if len(_SPREAD) > 256:
-            _SPREAD.clear()
-        idx = _SPREAD[key] = np.unique(np.linspace(0, k - 1, SECANT_ROWS).astype(int))
-    return idx
-
-
 
 class Pressure:
     """The Elbow's pressure step (a mixin of Elbow)."""

@@ -124,20 +124,19 @@ class Wall:
         if not len(sel):
             return
         at = _run(sel)
-        k, C = len(sel), Y.shape[2] - 1
+        C = Y.shape[2] - 1
         # the area lost, on every row it takes and SECANT_COLUMNS points of each ring (on a
         # spread of the rows, linear between them, the spread moved as a row came in or left,
         # and the give of the others jumped: 6 mm on the bench limb's crease between 140.5 and
         # 140.525 degrees at Resolution 8)
-        sub = sel
         cs = C // SECANT_COLUMNS if C > SECANT_COLUMNS and C % (C // SECANT_COLUMNS) == 0 else 1
         Zs = Y[:, at, ::cs]
-        Z = np.concatenate([Zs, Zs - n[:, None, None] * g[sub, ::cs]], axis=1)  # and before
+        Z = np.concatenate([Zs, Zs - n[:, None, None] * g[sel, ::cs]], axis=1)  # and before
         qa, qb = Z[:, :, :-1], Z[:, :, 1:]
         S = np.matmul(qa.transpose(1, 0, 2), qb.transpose(1, 2, 0))  # (rows, 3, 3): sum qa_j qb_k
         Av = (S[:, _P1, _P2] - S[:, _P2, _P1]).T  # twice the vector areas (sum of qa x qb)
         A = np.sqrt(np.einsum("ir,ir->r", Av, Av))
-        ks = len(sub)
+        ks = len(sel)
         lost = A[ks:] - A[:ks]
         if not (lost > 0.0).any():
             return
@@ -146,7 +145,7 @@ class Wall:
         # the offset delta = lost area / perimeter, taken as a scale about the ring's centre
         # by delta over the ring's mean radius (perimeter / 2 pi)
         grow = np.maximum(lost, 0.0) * (np.pi / np.maximum(perimeter * perimeter, 1e-300)) \
-            * np.minimum(gm[sub] - 1.0, 1.0)
+            * np.minimum(gm[sel] - 1.0, 1.0)
         # how far each point is short of its wall: nothing within RESTORE_CLEAR wall widths,
         # all from twice as far
         t = s.sig[at] * dist[at, :-1] - s.wall[at, :-1] * scale
