@@ -172,9 +172,10 @@ class KeepOut:
         a[other], b[other] = 0.0, d1[other]
         both = ~one & ~other & ((d0 > 0.0) | (d1 > 0.0))
         if both.any():
-            # the two bones on either side of it: out between them.  Where they lie almost
-            # opposite (a joint closed flat on the skin between), at most ten times as far as
-            # the deeper push, and the next pass goes on from there
+            # the two bones on either side of it: out between them.  Where the directions from
+            # them are within 6 degrees of opposite (a joint closed flat on the skin between),
+            # the move is taken as if they were 6 degrees off (1 - c^2 held at 0.01: at most
+            # about 20 times the deeper push), and the next pass goes on from there
             det = np.maximum(1.0 - c[both] ** 2, 1e-2)
             a[both] = np.maximum(d0[both] - c[both] * d1[both], 0.0) / det
             b[both] = np.maximum(d1[both] - c[both] * d0[both], 0.0) / det
