@@ -482,3 +482,16 @@ def test_a_joint_barely_bent_has_next_to_no_crease_to_order_across():
     np.testing.assert_allclose(moves[0.2], 0.5 * full, atol=1e-12)
     np.testing.assert_allclose(moves[0.4], full, atol=1e-12)
     np.testing.assert_allclose(moves[0.8], full, atol=1e-12)
+
+
+def test_skin_on_the_ramp_beside_a_row_out_of_contact_is_still_taken_into_the_order():
+    # the plane moved only row 2, so rows 1-3 are in contact and row 4 is not; row 4 came back
+    # 5 mm past row 3 and stands 1.05 wall widths short of its wall: half way into the order,
+    # held by row 3 though it holds nothing itself
+    X, f = squeezed()
+    X[0, 4] = X[0, 3] + 0.005
+    press(f, np.s_[2])
+    X[2, 4] = -1.05 * WIDTH
+    before = X[0, 4].copy()
+    Order._order_across(X, f, 0)
+    np.testing.assert_allclose(before - X[0, 4], 0.5 * (0.005 + LEAST), rtol=0, atol=1e-12)
