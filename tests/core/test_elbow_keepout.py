@@ -328,3 +328,19 @@ def test_skin_pushed_off_one_bone_onto_the_others_axis_moves_with_the_skin():
             assert np.linalg.norm(got[-1] - a - t * d) >= NEED - 1e-4  # clear of both bones
     spread = max(np.linalg.norm(g - got[0]) for g in got)
     assert spread < 1e-4  # 100 times the move of the skin at most, not a jump
+
+
+def test_skin_clear_of_one_bone_pushed_off_the_other_towards_it_goes_out_between_them():
+    # bones 45 degrees apart (bent 135).  The vertex is 80 mm from the parent's axis (clear of
+    # its 75) and 30 mm from the child's: pushed off the child alone it would go 45 mm towards
+    # the parent, into its keep-out.  Clear of both, it ends where both are 75 mm away: on the
+    # bisector, 75 / sin(22.5 degrees) from the joint
+    X, f = side(SIG, bend_deg=135.0)
+    z = 0.08
+    y = -z - 0.03 * np.sqrt(2.0)  # 30 mm from the child's axis, which runs along (0, -1, 1) / sqrt 2
+    X[:, 4, 1] = (0.0, y, z)
+    KeepOut._push(X, np.arange(10), f["sides"][0], 0, f["bones"], f)
+    b = np.radians(135.0)
+    bisector = np.array([0.0, -1.0, 0.0]) + np.array([0.0, np.cos(b), np.sin(b)])
+    bisector /= np.linalg.norm(bisector)
+    np.testing.assert_allclose(X[:, 4, 1], NEED / np.sin(np.radians(22.5)) * bisector, rtol=0, atol=1e-12)
