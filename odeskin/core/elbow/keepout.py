@@ -62,8 +62,8 @@ class KeepOut:
             free = f["hit"][i] | (s.carrier < 0)  # rows no longer a rigid copy of their rest
             moved = f["hit"][i] | s.own
             touched = bool(f["hit"][i].any())
-            # both bones push at once, each radially out to its keep-out distance, the pushes
-            # summed, then back onto the wall; again on the rows that moved, while any move
+            # the least push that clears both bones (_push_at), then back onto the wall; again
+            # on the vertices that moved, while any move
             rows = np.union1d(self._near(s, i, 0, Mrel, bones, f, free),
                               self._near(s, i, 1, Mrel, bones, f, free))
             C = Y.shape[2]
@@ -122,8 +122,9 @@ class KeepOut:
 
     @staticmethod
     def _push_at(Y, at, s, i, bones, f):
-        """Push the vertices `at` of Y (flat indices over its rows and columns) nearer a bone of joint i than its keep-out distance out
-        to it, off both bones at once, then back onto the wall; the vertices that moved.
+        """Push the vertices `at` of Y (flat indices over its rows and columns) nearer a bone of
+        joint i than its keep-out distance out to it, off both bones at once, then back onto the
+        wall; the vertices that moved.
 
         Each bone's keep-out is a capsule round it: a vertex d short of it (d = need - distance,
         negative where clear) is clear once it has moved by at least d along its direction
