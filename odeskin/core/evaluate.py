@@ -207,7 +207,11 @@ class Evaluator:
             idx = np.searchsorted(E.joint_patches, L.slot_patch[rows])
             p = np.zeros((len(L.slot_u), self.M))
             p[rows] = (E.pressure[idx] * rig.D_bind)[:, None] * E.weight
-            F = F + p[:, :, None] * tf.rotate(R, E.normal)
+            # along the posed unit normals, as the solve presses (pressure.py: _response); the
+            # force transforms carry a scaled armature's scale, which the pressure has already
+            N = tf.rotate(R, E.normal)
+            N /= np.maximum(np.linalg.norm(N, axis=-1, keepdims=True), 1e-300)
+            F = F + p[:, :, None] * N
         return F
 
     def row_forces(self, pose) -> np.ndarray:

@@ -310,6 +310,26 @@ def test_a_scaled_armature_scales_a_pressed_crease(scale):
     assert np.abs(tf.apply(G, a) - b).max() <= 1e-9 * ev.rig.size * max(scale, 1.0)
 
 
+@pytest.mark.parametrize("scale", [0.25, 4.0])
+def test_a_scaled_armature_scales_the_force_field_with_its_pressure(scale):
+    """The force field the skin solves (D C'''' = F, the one the panel draws), pressure
+    included: C is a length and u is not, so an armature scaled by s (every bone by the same
+    similarity) scales the skin by s and so its field by s, turned with it.  The joint bent
+    120 degrees about a slant axis presses its crease, so the pressure is a good part of F."""
+    ev = elbow(*make_limb(ellipse=1.8))
+    m, h = ev.rig.rest_pose, ev.rig.heads
+    G = np.eye(4)
+    G[:3, :3] = tf.exp_rotation(np.array([0.3, -0.2, 0.5])) * scale
+    G[:3, 3] = (0.4, -1.0, 2.0)
+    pose = pose_of(m, h, 120.0, 31.0)
+    ev.evaluate(pose)
+    assert np.all(ev._elbow.pressure > 0.0)  # the joint is pressed
+    F = ev.forces(pose)
+    ev.evaluate(G @ pose)
+    Fs = ev.forces(G @ pose)
+    assert np.abs(tf.rotate(G[:3, :3], F) - Fs).max() <= 1e-9 * np.abs(Fs).max()
+
+
 def _with_and_without_the_membrane(monkeypatch, ev, pose):
     """The skin at pose, and the skin with the membrane's slide switched off."""
     from odeskin.core.elbow import membrane
