@@ -62,6 +62,41 @@ def test_a_scaled_limb_poses_to_the_same_skin_scaled(log_s, axis, bend, twist, e
     assert np.abs(b / s - a).max() <= 1e-6 * one.rig.size
 
 
+@settings(max_examples=12, deadline=None)
+@given(g=st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3), axis=st.floats(0.0, 180.0),
+       bend=st.floats(0.0, 150.0), twist=st.floats(-90.0, 90.0), ellipse=st.sampled_from([1.0, 1.8]))
+@example(g=[0.7, -0.4, 0.2], axis=31.0, bend=120.0, twist=40.0, ellipse=1.8)
+def test_a_limb_lying_any_way_at_rest_poses_to_the_same_skin_turned(g, axis, bend, twist, ellipse):
+    """Where a limb lies in the scene at rest is no part of its shape: the limb modelled turned
+    and moved by a rigid motion G (rings, bones and rest pose), posed by the same bend and
+    twist, is the skin of the upright limb moved by G, to 1e-6 of its size (the contact's
+    reach, its wall and the order along it are found in the limb's own frame, not along the
+    scene's axes)."""
+    one = elbow(*make_limb(ellipse=ellipse))
+    rings, h, t, m = make_limb(ellipse=ellipse)
+    G = np.eye(4)
+    G[:3, :3] = tf.exp_rotation(np.asarray(g, float))
+    G[:3, 3] = (0.4, -1.0, 2.0)
+    turned = elbow(tf.apply(G, rings), tf.apply(G, h), tf.apply(G, t), G @ m)
+    pose = pose_of(m, h, bend, axis, twist)
+    a = one.evaluate(pose)
+    b = turned.evaluate(G @ pose)
+    assert np.abs(tf.apply(G, a) - b).max() <= 1e-6 * one.rig.size
+
+
+def test_a_single_precision_skin_is_single_precision_and_the_double_one_rounded():
+    """The add-on evaluates in float32 (half the work for the mesh it writes): the skin comes
+    back as float32, the double-precision skin rounded to float32's precision (1e-6 of the
+    limb, a fraction of a millimetre), at a pose that presses the crease."""
+    rings, h, t, m = make_limb(ellipse=1.8)
+    one = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
+    single = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2, dtype=np.float32)
+    pose = pose_of(m, h, 120.0, 31.0, 40.0)
+    a, b = one.evaluate(pose), single.evaluate(pose)
+    assert b.dtype == np.float32
+    assert np.abs(a - b).max() <= 1e-5 * one.rig.size
+
+
 TWISTS = [0, 45, 90, 135, 170, 179, 180, 181, 190, 225, 270, 315, 359]
 
 
