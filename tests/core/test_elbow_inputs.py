@@ -172,18 +172,19 @@ def test_a_bent_joint_follows_a_twist_without_a_jump(ellipse, bend, axis):
     assert steps.max() <= 5.0 * np.median(steps)
 
 
-@pytest.mark.parametrize("ellipse, twists", [(1.0, (-90.0, -60.0, -45.0, 45.0, 60.0, 90.0)),
-                                            (1.8, (-45.0, -30.0, -15.0, 15.0, 30.0, 45.0))])
+@pytest.mark.parametrize("ellipse", [1.0, 1.8])
 @pytest.mark.parametrize("bend", [60.0, 90.0, 120.0, 150.0])
-def test_a_bent_joint_twisted_as_a_forearm_turns_does_not_cross_itself(ellipse, twists, bend):
+def test_a_bent_joint_twisted_as_a_forearm_turns_does_not_cross_itself(ellipse, bend):
     """A bent elbow whose forearm is turned (pronation is up to 90 degrees, much of it at the
     elbow) keeps its crease clear, whatever the bend axis: the rows pressed on each other in
-    the crease take little of the twist, and the sheet they make slides on the wall to its
-    tension's equilibrium.  A round limb twisted up to +-90 degrees, and an elliptic one (axis
-    ratio 1.8) up to +-45 degrees, bent about four axes 45 degrees apart."""
-    ev = elbow(*make_limb(ellipse=ellipse))
+    the crease take little of the twist, the sheet they make slides on the wall to its
+    tension's equilibrium, and the rows at the crease's fold keep a layer of skin between them.
+    Round and elliptic limbs (axis ratio 1.8) twisted by +-30, 60 and 90 degrees, bent about
+    six axes 30 degrees apart (with a hair's step between the fold's rows, the elliptic limb
+    crossed itself in 14 pairs over 5 of these poses, at 90 and 150 degrees)."""
+    ev = ELBOWS[ellipse]
     m, h = ev.rig.rest_pose, ev.rig.heads
-    crossed = [(axis, t) for axis in range(0, 180, 45) for t in twists
+    crossed = [(axis, t) for axis in range(0, 180, 30) for t in (-90.0, -60.0, -30.0, 30.0, 60.0, 90.0)
                if contact.grid_crossings(ev.evaluate(pose_of(m, h, bend, axis, t)))]
     assert crossed == []
 

@@ -22,7 +22,7 @@ REST_STEP = 0.02  # rest rows 20 mm apart along the plane's normal
 LEAST = 1e-3 * WIDTH  # ORDER_STEP wall widths: the least step, 10 um
 
 
-def side(sig, scale=1.0, columns=5, rows=None):
+def side(sig, scale=1.0, columns=5, rows=None, layer=0.0, reach=0.0):
     """A side of len(sig) rows of `columns` vertices (the last the first again, as the
     Elbow's rings are wrapped), its rest rows REST_STEP apart along N, and the f of one joint
     at armature scale `scale`.  sig: +1 parent side, 0 at the joint, -1 child side."""
@@ -32,7 +32,7 @@ def side(sig, scale=1.0, columns=5, rows=None):
     s = SimpleNamespace(rows=slice(0, R) if rows is None else rows,
                         sig=np.where(sig == 0, 1.0, sig)[:, None], width=WIDTH,
                         wall=np.zeros((R, columns)), two=(sig == 0) if (sig == 0).any() else None)
-    s.order = Order._order_steps(sig, rest, LEAST)
+    s.order = Order._order_steps(sig, rest, LEAST, layer, reach)
     X = np.zeros((3, R, columns))
     X[1] = np.linspace(0.0, 0.1, columns) * scale  # spread along the line's third direction
     X[2] = rest * scale
@@ -70,6 +70,26 @@ def test_a_parent_row_that_fell_behind_the_row_before_it_steps_past_it():
     want[2, 4] = X[2, 3] + LEAST  # it gives way: the least step past row 3; nothing else moves
     assert Order._order_rows(X, f, 0, 0, len(SIG))
     np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+
+
+def test_rows_at_the_joints_fold_step_past_each_other_by_a_layer_of_skin():
+    """Near the plane at rest (the joint's own skin, where it turns over into the crease) the
+    least step is a layer's thickness, going over linearly to the hair's step at `reach` from
+    the plane: row 5 stood 20 mm from it at rest, row 4 40 mm and row 1 100 mm."""
+    layer, reach = 0.008, 0.05
+    X, f = side(SIG, layer=layer, reach=reach)
+    X[2, 5] = X[2, 4] - 0.005  # row 5 fell 5 mm below row 4: the pair's nearer row stood 20 mm out
+    X[2, 1] = X[2, 0] - 0.005  # and row 1 below row 0, 100 mm out: past the reach
+    want = X.copy()
+    want[2, 5] = X[2, 4] + LEAST + (layer - LEAST) * (1.0 - 0.020 / reach)
+    want[2, 1] = X[2, 0] + LEAST
+    assert Order._order_rows(X, f, 0, 0, len(SIG))
+    np.testing.assert_allclose(X, want, rtol=0, atol=1e-15)
+    # the rest pose is in order with the layers too (the rest steps, 20 mm, are the larger)
+    X, f = side(SIG, layer=layer, reach=reach)
+    before = X.copy()
+    assert Order._order_rows(X, f, 0, 0, len(SIG))
+    np.testing.assert_array_equal(X, before)
 
 
 def test_a_child_row_that_overtook_the_row_beyond_it_falls_back_behind_it():

@@ -672,7 +672,7 @@ def test_the_keep_out_moves_the_skin_off_a_bone_just_far_enough():
     half its rest clearance and no further (flesh moved off a bone just clear of it).  With
     its bones 100 mm off the limb's centre and bent towards them by 120 degrees, where the
     crease's wall holds the skin nearer than that, the skin without the keep-out touches the
-    bones (under 0.1 % of its rest clearance) and with it stays clear by a few per cent.  An
+    bones (under 1 % of its rest clearance) and with it stays clear by a few per cent.  An
     armature scaled in the scene scales the keep-out with it."""
     rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3)
     pose = limbs.bend_pose(m, h, [0.0, np.radians(115.0)])
@@ -684,7 +684,7 @@ def test_the_keep_out_moves_the_skin_off_a_bone_just_far_enough():
     assert np.abs(_bone_clearance_share(rings, h, t, m, G @ pose) / 3.0 - 0.5).max() <= 1e-6
     rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3, axis_offset=0.1)
     pose = limbs.bend_pose(m, h, [0.0, np.radians(120.0)], axis=(0, -1, 0))
-    assert np.all(_bone_clearance_share(rings, h, t, m, pose, keep_out=False) < 0.001)
+    assert np.all(_bone_clearance_share(rings, h, t, m, pose, keep_out=False) < 0.01)
     assert np.all(_bone_clearance_share(rings, h, t, m, pose) > 0.02)
 
 

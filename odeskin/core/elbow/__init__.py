@@ -86,7 +86,7 @@ from __future__ import annotations
 from .common import _cm, _run, _segment_distance, _unit, _volume
 from .keepout import BONE_CLEARANCE, KEEP_OUT_PASSES, RELEASE_FROM, RELEASE_TO
 from .membrane import MEMBRANE_RATE, MEMBRANE_STEPS
-from .order import ORDER_STEP
+from .order import LAYER_REACH, LAYER_STEP, ORDER_STEP
 from .pressure import ACROSS_ONSET, FOLD_HALVINGS, PRESSURE_ACROSS, SECANT_COLUMNS, SECANT_ROWS, SLOPE_RANGE
 from .solve import Elbow
 from .tangents import MAX_TANGENT_SCALE
@@ -94,7 +94,7 @@ from .twist import TWIST_ONSET
 from .wall import CONTACT_REACH, CREASE_GAP, FREE_REACH, GIVE_ONSET, RESTORE_CLEAR, WALL_WIDTH, _Side
 
 __all__ = ["Elbow", "ACROSS_ONSET", "BONE_CLEARANCE", "CONTACT_REACH", "CREASE_GAP", "FOLD_HALVINGS", "FREE_REACH", "GIVE_ONSET",
-           "KEEP_OUT_PASSES", "MAX_TANGENT_SCALE", "MEMBRANE_RATE", "MEMBRANE_STEPS", "ORDER_STEP",
+           "KEEP_OUT_PASSES", "LAYER_REACH", "LAYER_STEP", "MAX_TANGENT_SCALE", "MEMBRANE_RATE", "MEMBRANE_STEPS", "ORDER_STEP",
            "PRESSURE_ACROSS", "RELEASE_FROM", "RELEASE_TO", "RESTORE_CLEAR",
            "SECANT_COLUMNS", "SECANT_ROWS", "SLOPE_RANGE", "TWIST_ONSET", "WALL_WIDTH",
            "_Side", "_cm", "_run", "_segment_distance", "_unit", "_volume"]

@@ -2,9 +2,14 @@
 
 Along every line of the skin, each side's rows are put in order along the plane's normal (a
 row nearer the joint no further from the plane than the rows beyond it, the rows at the joint
-between the two sides; the least step ORDER_STEP wall widths), and the skin at the wall in
-order along the plane too (nearer the joint across the bend as it comes nearer the joint
-along the limb): the inner side squeezed against the wall otherwise folds over itself.
+between the two sides), and the skin at the wall in order along the plane too (nearer the
+joint across the bend as it comes nearer the joint along the limb): the inner side squeezed
+against the wall otherwise folds over itself.
+
+Along the normal the least step from row to row is a hair (ORDER_STEP wall widths), but for
+the skin of the joint itself, within LAYER_REACH widths of the plane at rest: there the skin
+turns over from one side of the crease to the other, and the rows at that fold are layers of
+skin with a thickness, LAYER_STEP widths apart.
 """
 from __future__ import annotations
 
@@ -12,7 +17,22 @@ import numpy as np
 
 from .pressure import PRESSURE_ACROSS
 
-ORDER_STEP = 1e-3  # the least step along the plane's normal between rows put in order, in wall widths
+ORDER_STEP = 1e-3  # the least step between rows put in order, along the normal and across the bend, in wall widths
+# the least step along the plane's normal between the rows of the joint's own skin, within
+# LAYER_REACH wall widths of the plane at rest, in wall widths (going over linearly to
+# ORDER_STEP at LAYER_REACH).  At the fold of a twisted crease the rows on the wall turn over
+# into the joint's rows, and with a hair of a step the fold's edge lay on its next row, at the
+# same distance from the wall to a hundredth of a millimetre, so that a tenth of a millimetre of
+# the slide crossed them: the elliptic bench limb bent 60-150 degrees about six axes and twisted
+# +-30/60/90 (144 poses) crossed itself in 14 pairs over 5 poses, and in none with these.  The
+# same step for every row of a side (some 30 on the bench limb at Resolution 2, 59 at
+# Resolution 8) adds up past the room the wall leaves: 0.04 crossed the elliptic limb in 99
+# pairs at 150 degrees, and 0.03 the limb of 64 points at Resolution 8 at 160.  Reaches of 4-6
+# widths clear the 144 poses; 3 leaves 4 pairs, and 6 makes a bent joint follow a twist less
+# evenly (the elliptic limb bent 120 degrees about a slant axis, turned a degree at a time:
+# largest move 4.9 times the median, 4.3 with the hair's step alone, 4.6 with 4)
+LAYER_STEP = 0.02
+LAYER_REACH = 4.0
 # the order across the bend takes in skin over this much more than a wall width from its wall
 # (0 from ORDER_RAMP + 1 widths out, all of it from 1), and the rows the plane step has moved by
 # up to ORDER_ONSET of a wall width hold the rows nearer the joint in order as far as it moved
@@ -34,11 +54,13 @@ class Order:
     """The Elbow's order step (a mixin of Elbow)."""
 
     @staticmethod
-    def _order_steps(sig, rest, step):
+    def _order_steps(sig, rest, step, layer=0.0, reach=0.0):
         """The order each side keeps along the plane's normal, from its rest distances rest
-        (R, M + 1) from the rest plane: the least step from row to row is `step`, or the rest
-        step where that is smaller (or the rows stood out of order at rest, as they may by a
-        joint bent at rest), so the rest pose is already in order.  The side's rows are its
+        (R, M + 1) from the rest plane: the least step from row to row is `step`, or `layer`
+        between rows that stood at the plane at rest, going over linearly to `step` where the
+        nearer of the two stood `reach` from it, or the rest step where that is smaller (or
+        the rows stood out of order at rest, as they may by a joint bent at rest), so the
+        rest pose is already in order.  The side's rows are its
         parent side, its rows at the joint, then its child side; returns the end of the
         parent sequence (the rows at the joint close it) with its cumulative steps, the start
         of the child sequence (from the rows at the joint) with its steps summed to its far
@@ -47,8 +69,12 @@ class Order:
         cs = len(sig) - int(np.count_nonzero(sig <= 0))
 
         def ramp(d):
+            least = step
+            if reach > 0.0:
+                near = np.minimum(np.abs(d[:-1]), np.abs(d[1:]))
+                least = step + (layer - step) * np.clip(1.0 - near * (1.0 / reach), 0.0, 1.0)
             return np.concatenate([np.zeros((1, d.shape[1])),
-                                   np.cumsum(np.minimum(step, np.diff(d, axis=0)), axis=0)])
+                                   np.cumsum(np.minimum(least, np.diff(d, axis=0)), axis=0)])
         kc = ramp(rest[cs:])
         return (pe, ramp(rest[:pe])), (cs, kc[-1] - kc), ramp(rest)
 

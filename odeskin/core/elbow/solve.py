@@ -8,7 +8,7 @@ from .. import beam, transforms as tf
 from .common import _cm, _run, _segment_distance, _unit, _volume
 from .keepout import KeepOut
 from .membrane import Membrane, close_steps, twist_steps
-from .order import ORDER_STEP, Order
+from .order import LAYER_REACH, LAYER_STEP, ORDER_STEP, Order
 from .pressure import SECANT_COLUMNS, SECANT_ROWS, Pressure
 from .tangents import Tangents
 from .twist import Twist, crease_shares, creased
@@ -163,7 +163,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
             out_sides.append(_Side(as_index(rows), np.where(two, 1.0, sig)[:, None],
                                    two if np.any(two) else None, wall_w, width, clearance))
             out_sides[-1].order = self._order_steps(sig, np.concatenate([dd, dd[:, :1]], axis=1),
-                                                    ORDER_STEP * width)
+                                                    ORDER_STEP * width, LAYER_STEP * width, LAYER_REACH * width)
             out_sides[-1].close_steps = close_steps(radii[i] / spacing)
             out_sides[-1].twist_steps = twist_steps(radii[i] / spacing)
         segs = [as_index(np.arange(r0, r1 + 1)) for (r0, r1) in self.seg]
