@@ -38,6 +38,14 @@ def pose_of(m, h, bend_deg, axis_deg=0.0, twist_deg=0.0):
     return pose
 
 
+def similarity(scale=1.0):
+    """An armature object's transform in the scene: turned, moved and scaled by `scale`."""
+    G = np.eye(4)
+    G[:3, :3] = tf.exp_rotation(np.array([0.3, -0.2, 0.5])) * scale
+    G[:3, 3] = (0.4, -1.0, 2.0)
+    return G
+
+
 def elbow(rings, h, t, m, sub=2):
     return Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), sub)
 
@@ -338,9 +346,7 @@ def test_a_scaled_armature_scales_a_pressed_crease(scale):
     unscaled skin moved by that similarity."""
     ev = elbow(*make_limb(ellipse=1.8))
     m, h = ev.rig.rest_pose, ev.rig.heads
-    G = np.eye(4)
-    G[:3, :3] = tf.exp_rotation(np.array([0.3, -0.2, 0.5])) * scale
-    G[:3, 3] = (0.4, -1.0, 2.0)
+    G = similarity(scale)
     pose = pose_of(m, h, 120.0, 31.0)
     a, b = ev.evaluate(pose), ev.evaluate(G @ pose)
     assert np.abs(tf.apply(G, a) - b).max() <= 1e-9 * ev.rig.size * max(scale, 1.0)
@@ -354,9 +360,7 @@ def test_a_scaled_armature_scales_the_force_field_with_its_pressure(scale):
     120 degrees about a slant axis presses its crease, so the pressure is a good part of F."""
     ev = elbow(*make_limb(ellipse=1.8))
     m, h = ev.rig.rest_pose, ev.rig.heads
-    G = np.eye(4)
-    G[:3, :3] = tf.exp_rotation(np.array([0.3, -0.2, 0.5])) * scale
-    G[:3, 3] = (0.4, -1.0, 2.0)
+    G = similarity(scale)
     pose = pose_of(m, h, 120.0, 31.0)
     ev.evaluate(pose)
     assert np.all(ev._elbow.pressure > 0.0)  # the joint is pressed
