@@ -209,9 +209,7 @@ class Evaluator:
             p[rows] = (E.pressure[idx] * rig.D_bind)[:, None] * E.weight
             # along the posed unit normals, as the solve presses (pressure.py: _response); the
             # force transforms carry a scaled armature's scale, which the pressure has already
-            N = tf.rotate(R, E.normal)
-            N /= np.maximum(np.linalg.norm(N, axis=-1, keepdims=True), 1e-300)
-            F = F + p[:, :, None] * N
+            F = F + p[:, :, None] * elbow._unit(tf.rotate(R, E.normal))
         return F
 
     def row_forces(self, pose) -> np.ndarray:
