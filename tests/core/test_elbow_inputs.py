@@ -80,8 +80,8 @@ def test_a_limb_lying_any_way_at_rest_poses_to_the_same_skin_turned(g, axis, ben
     twist, is the skin of the upright limb moved by G, to 1e-6 of its size (the contact's
     reach, its wall and the order along it are found in the limb's own frame, not along the
     scene's axes)."""
-    one = elbow(*make_limb(ellipse=ellipse))
     rings, h, t, m = make_limb(ellipse=ellipse)
+    one = elbow(rings, h, t, m)
     G = np.eye(4)
     G[:3, :3] = tf.exp_rotation(np.asarray(g, float))
     G[:3, 3] = (0.4, -1.0, 2.0)
@@ -96,9 +96,9 @@ def test_a_single_precision_skin_is_single_precision_and_the_double_one_rounded(
     """The add-on evaluates in float32 (half the work for the mesh it writes): the skin comes
     back as float32, the double-precision skin rounded to float32's precision (1e-6 of the
     limb, a fraction of a millimetre), at a pose that presses the crease."""
-    rings, h, t, m = make_limb(ellipse=1.8)
-    one = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
-    single = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2, dtype=np.float32)
+    one = elbow(*make_limb(ellipse=1.8))
+    single = Evaluator(one.rig, 2, dtype=np.float32)
+    m, h = one.rig.rest_pose, one.rig.heads
     pose = pose_of(m, h, 120.0, 31.0, 40.0)
     a, b = one.evaluate(pose), single.evaluate(pose)
     assert b.dtype == np.float32
