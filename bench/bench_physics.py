@@ -156,7 +156,7 @@ def sample_case(name):
                 rest_deg=limb.get("rest_deg", 0.0))
 
 
-def run_case(case, angles=ANGLES, contact=True, order=2, step_deg=5.0, log=None):
+def run_case(case, angles=ANGLES, contact=True, order=2, step_deg=5.0, log=None, on_angle=None):
     model = fem.limb_model(case["rings"], case["heads"], case["tails"], case["bone"], case["poisson"],
                            order=order, core_rows=case.get("core_rows"))
     h, t = case["heads"], case["tails"]
@@ -165,7 +165,10 @@ def run_case(case, angles=ANGLES, contact=True, order=2, step_deg=5.0, log=None)
     t0 = time.perf_counter()
     xs, reps = fem.bend_series(model, case["pose_at"], angles, case["bone"], da / np.linalg.norm(da),
                                db / np.linalg.norm(db), contact=contact, step_deg=step_deg, log=log,
-                               start=case.get("rest_deg", 0.0))
+                               start=case.get("rest_deg", 0.0),
+                               on_angle=None if on_angle is None else
+                               (lambda xs, reps: on_angle(model, np.stack([x[model.mesh.surface] for x in xs]),
+                                                          reps, time.perf_counter() - t0)))
     dt = time.perf_counter() - t0
     surf = np.stack([x[model.mesh.surface] for x in xs])
     return model, surf, reps, dt
@@ -244,13 +247,17 @@ def solve_level(out, M, K, order=2):
 def solve_and_cache(case, out):
     """Solve a case at ANGLES and cache its surfaces in out/fem/<name>.npz."""
     log(f"{case['label']}")
-    m_, surf, reps, dt = run_case(case, log=log)
+
+    def write(m_, surf, reps, dt):  # after each angle: a long solve keeps the angles it reached
+        np.savez_compressed(out / "fem" / f"{case['name']}.npz", angles=np.array(ANGLES[:len(reps)]),
+                            surface=surf, rest=case["rings"], residual=np.array([r.residual for r in reps]),
+                            poisson=case["poisson"], penalty=penalty_log(reps), time=dt,
+                            nodes=len(m_.mesh.X), order=2, rest_deg=case.get("rest_deg", 0.0))
+
+    m_, surf, reps, dt = run_case(case, log=log, on_angle=write)
     res = [r.residual for r in reps]
     pen = [r.penetration for r in reps]
-    np.savez_compressed(out / "fem" / f"{case['name']}.npz", angles=np.array(ANGLES), surface=surf,
-                        rest=case["rings"], residual=np.array(res), poisson=case["poisson"],
-                        penalty=penalty_log(reps), time=dt, nodes=len(m_.mesh.X), order=2,
-                        rest_deg=case.get("rest_deg", 0.0))
+    write(m_, surf, reps, dt)
     log(f"  {len(m_.mesh.X)} nodes, {len(m_.mesh.tets)} tetrahedra, {dt:.0f} s; residual "
         + " ".join(f"{r:.1e}" for r in res) + f"; deepest contact crossing {1000 * max(pen):.2f} mm")
     case["time"] = dt

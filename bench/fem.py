@@ -572,7 +572,8 @@ def load_steps(model, pose_at, joint_bone, x, done, target, step_deg):
 
 
 def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, child_dir,
-                contact=True, step_deg=5.0, tol=1e-8, log=None, penalty_tol=1e-4, max_growth=4, start=0.0):
+                contact=True, step_deg=5.0, tol=1e-8, log=None, penalty_tol=1e-4, max_growth=4, start=0.0,
+                halvings=4, max_iter=30, on_angle=None):
     """Equilibria at the bend angles `angles` (degrees, increasing), reached by load steps of
     at most `step_deg`; pose_at(deg) gives the bone matrices rest -> pose, Mrel (nb, 4, 4).
     With contact, each angle's equilibrium is continued in the penalty (x10 at a time, from
@@ -581,24 +582,49 @@ def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, 
     between angles go on from the base penalty's solution.  Returns the positions at each
     angle and the report of its last solve; with contact, each report has a `penalty` list.
     `start`: the angle at which pose_at gives the rest (a joint whose angle is counted between
-    its bones, from straight, and that rests bent)."""
+    its bones, from straight, and that rests bent).  `on_angle(out, reports)` is called after
+    each angle (a long solve's progress kept as it goes)."""
     mesh, solid = model.mesh, model.solid
     fixed = model.core_bone >= 0
     x = mesh.X.copy()
     done = float(start)  # the rest pose's angle
     out, reports = [], []
     state = [x]
+
+    def step(a0, a1, depth=0):
+        """One load step from the state at a0 to a1; a step whose Newton does not converge
+        is taken again from a0 as two of half the angle (a contact or a buckling flesh fold
+        turning on within the step), at most `halvings` times."""
+        ((_, Mt, guess, xf),) = load_steps(model, pose_at, joint_bone, state, a0, a1, abs(a1 - a0) + 1e-9)
+        cont = None
+        if contact:
+            Jp, nrm = bisector(Mt, model.joint, parent_dir, child_dir, joint_bone)
+            cont = Contact(model.contact_nodes, model.contact_sigma, Jp, nrm, model.kappa,
+                           eps=0.005 * solid.h)
+        try:
+            xs, rep = solve(solid, guess, fixed, xf[fixed], cont, tol=tol, max_iter=max_iter)
+        except FloatingPointError:  # the predictor inverts an element: too long a step
+            xs, rep = None, None
+        if rep is None or rep.residual > tol:
+            if depth < halvings:
+                if log:
+                    log(f"    {a1:6.1f} deg: not converged"
+                        + (f" ({rep.iterations} Newton iterations, residual {rep.residual:.1e})" if rep else "")
+                        + f"; two steps of {abs(a1 - a0) / 2:.3g} degrees")
+                mid = 0.5 * (a0 + a1)
+                step(a0, mid, depth + 1)
+                return step(mid, a1, depth + 1)
+            if rep is None:
+                raise FloatingPointError(f"the load step to {a1:.2f} degrees inverts an element")
+        state[0] = xs
+        if log:
+            log(f"    {a1:6.1f} deg: {rep.iterations} Newton iterations, residual {rep.residual:.1e}")
+        return xs, rep, cont, xf
+
     for target in angles:
-        for a1, Mt, guess, xf in load_steps(model, pose_at, joint_bone, state, done, target, step_deg):
-            cont = None
-            if contact:
-                Jp, nrm = bisector(Mt, model.joint, parent_dir, child_dir, joint_bone)
-                cont = Contact(model.contact_nodes, model.contact_sigma, Jp, nrm, model.kappa,
-                               eps=0.005 * solid.h)
-            x, rep = solve(solid, guess, fixed, xf[fixed], cont, tol=tol)
-            state[0] = x
-            if log:
-                log(f"    {a1:6.1f} deg: {rep.iterations} Newton iterations, residual {rep.residual:.1e}")
+        n = max(1, int(np.ceil(abs(target - done) / step_deg - 1e-9)))  # (either way from the rest)
+        for k in range(1, n + 1):
+            x, rep, cont, xf = step(done + (target - done) * (k - 1) / n, done + (target - done) * k / n)
         done = target
         xo = x
         if contact:
@@ -621,4 +647,6 @@ def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, 
                     break
         out.append(xo.copy())
         reports.append(rep)
+        if on_angle is not None:
+            on_angle(out, reports)
     return out, reports
