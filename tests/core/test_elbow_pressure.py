@@ -5,6 +5,7 @@ degrees).  Where the contact bends the volume's response, a few more steps (fals
 between tried pressures that bracket the band, or else along the chord of the last two, never
 shallower than half the free response's slope and never more than doubling p) bring it there.
 The expectations are written from that rule, not read back from the module."""
+import numpy as np
 import pytest
 
 from odeskin.core.elbow.pressure import Pressure
@@ -75,3 +76,24 @@ def test_a_volume_over_the_band_is_brought_down_to_its_upper_edge():
     volume, _ = linear(0.5, 0.5)
     q = refine(1.5, [(0.0, 0.5), (1.4, 1.2)], 0.5, TARGET, volume)  # 1.25 at 1.5, over
     assert volume(q) == pytest.approx(HI, rel=1e-12)
+
+
+@pytest.mark.parametrize("sub", [2, 4, 8])
+def test_the_pressure_is_found_on_a_fixed_budget_of_rows_however_fine_the_skin(sub):
+    """The secant evaluates the joint's volume several times a frame.  For scrubbing to stay
+    as fast at Resolution 8 as at 4, it works on at most 24 of the joint patch's rows (the
+    volume is a smooth integral along the patch, so 24 rows spread over it measure it), both
+    key rows among them and none skipped twice as far as the others.  A patch of fewer rows
+    is measured on all of them."""
+    from tests.core.test_elbow_inputs import elbow, make_limb, pose_of
+    ev = elbow(*make_limb(), sub=sub)
+    ev.evaluate(pose_of(ev.rig.rest_pose, ev.rig.heads, 90.0))
+    E = ev._elbow
+    d = E._data[1]
+    for i, (r0, r1) in enumerate(E.seg):
+        n = r1 - r0 + 1
+        rows = np.arange(n)[d["subs"][i]]
+        assert len(rows) == min(n, 24)
+        assert rows[0] == 0 and rows[-1] == n - 1
+        gaps = np.diff(rows)
+        assert gaps.min() >= 1 and gaps.max() <= 2 * gaps.min() + 1
