@@ -197,6 +197,23 @@ def test_a_bent_joint_twisted_as_a_forearm_turns_does_not_cross_itself(ellipse, 
     assert crossed == []
 
 
+FEW_RINGS = elbow(*make_limb(n_rings=17, n_points=64), 2)  # rings 125 mm apart, points 15 mm
+
+
+@pytest.mark.parametrize("bend", [60.0, 90.0, 120.0])
+def test_a_limb_of_few_rings_and_many_points_twisted_as_a_forearm_turns_does_not_cross_itself(bend):
+    """The same forearm turn on a limb sliced into few rings of many points: its rows, far
+    apart along the limb and closely spaced round it, run along the direction across the bend
+    where a twisted crease turns round the limb's sides, and the order across the bend,
+    moving each of their vertices as far as its own line needs, folded a row within itself
+    (16 pairs bent 60 degrees and twisted -90, 3 bent 90).  Bent about four axes, twisted
+    +-45 and +-90 degrees."""
+    m, h = FEW_RINGS.rig.rest_pose, FEW_RINGS.rig.heads
+    crossed = [(axis, t) for axis in (0.0, 45.0, 90.0, 135.0) for t in (-90.0, -45.0, 45.0, 90.0)
+               if contact.grid_crossings(FEW_RINGS.evaluate(pose_of(m, h, bend, axis, t)))]
+    assert crossed == []
+
+
 def test_an_elliptic_joint_closed_to_120_degrees_and_twisted_to_90_does_not_cross_itself():
     """Further round on an elliptic limb: closed to 120 degrees and twisted by 60 or 90 degrees
     either way, about four axes.  The sections' long axes turn against each other, and the

@@ -515,3 +515,60 @@ def test_skin_on_the_ramp_beside_a_row_out_of_contact_is_still_taken_into_the_or
     before = X[0, 4].copy()
     Order._order_across(X, f, 0)
     np.testing.assert_allclose(before - X[0, 4], 0.5 * (0.005 + LEAST), rtol=0, atol=1e-12)
+
+
+def _ring_along_e(M=16, radius=0.1, phase=0.0):
+    """One row: a ring of M points in the plane of E and the third direction (the last the
+    first again), from the angle `phase`, so that on its two sides the row runs along E."""
+    a = phase + 2 * np.pi * np.arange(M + 1) / M
+    Y = np.zeros((3, 1, M + 1))
+    Y[0, 0] = radius * np.cos(a)
+    Y[1, 0] = radius * np.sin(a)
+    return Y
+
+
+def _segments(Y):
+    return np.diff(Y[:, 0], axis=1)  # (3, M): segment m -> m + 1, the last back to the first
+
+
+@pytest.mark.parametrize("k, phase", [(4, 0.0), (12, 0.0), (0, np.pi / 2)])
+def test_the_order_across_does_not_turn_a_row_back_on_itself(k, phase):
+    """Where the row runs along E, one vertex asked to move across the bend by more than its
+    segment's length would pass its neighbour and fold the row: at k = 4 the row runs along
+    -E, so the move takes the vertex past the next one; at k = 12 along +E, past the one
+    before.  Scaled down, every segment still points the way it did (the row has not turned
+    back on itself), each move stays towards the joint (negative) and no larger than asked,
+    and the vertex still moves."""
+    from odeskin.core.elbow.order import _unturned
+    Y = _ring_along_e(phase=phase)  # phase pi / 2: the ring's seam, vertex 0, where it runs along -E
+    M = Y.shape[2] - 1
+    move = np.zeros((1, M + 1))
+    seg = np.linalg.norm(_segments(Y)[:, k])
+    move[0, k] = -3.0 * seg
+    if k == 0:
+        move[0, M] = move[0, 0]  # the seam's vertex, twice
+    asked = move.copy()
+    _unturned(Y, E, move)
+    after = Y + E[:, None, None] * move
+    before_s, after_s = _segments(Y), _segments(after)
+    assert np.all(np.einsum("im,im->m", before_s, after_s) > 0.0)
+    assert np.all(move <= 0.0) and np.all(move >= asked)
+    assert move[0, k] < -0.5 * seg  # held back, not cancelled
+    assert move[0, M] == move[0, 0]  # the ring stays closed
+
+
+def test_the_order_across_leaves_moves_that_turn_no_row_alone():
+    """Moves that keep every segment pointing its way, a whole row moved as one or a vertex
+    moved where the row runs across E, are left exactly as asked."""
+    from odeskin.core.elbow.order import _unturned
+    Y = _ring_along_e()
+    M = Y.shape[2] - 1
+    whole = np.full((1, M + 1), -0.5)  # the row moved as one: no segment changes
+    asked = whole.copy()
+    _unturned(Y, E, whole)
+    assert np.array_equal(whole, asked)
+    across = np.zeros((1, M + 1))
+    across[0, 0] = across[0, M] = -0.05  # at a = 0 the row runs along the third direction
+    asked = across.copy()
+    _unturned(Y, E, across)
+    assert np.array_equal(across, asked)

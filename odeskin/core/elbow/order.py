@@ -48,6 +48,19 @@ LAYER_REACH = 4.0
 # 0.025 / 0.05 / 0.1 width left jumps of 4.5 / 1.2 / 1.2 mm and 18 / 19 pairs at 0.05 / 0.1
 ORDER_RAMP = 0.1
 ORDER_ONSET = 0.05
+# a row of skin is a strip of the sheet: the order across the bend may slide it across, but not
+# turn it back along itself.  Where a row runs along e (a twisted crease's rows, where they turn
+# round the sides of the limb), two neighbours moved by different amounts pass each other along
+# the row, and the row folds within itself: the bench limb of 17 rings of 64 points at Resolution
+# 2, bent 60 degrees and twisted 90, crossed itself in 16 pairs within one row after this step.
+# Both ends of a segment that would turn back are moved less, so that it keeps ROW_KEEP of its
+# length along itself, over ROW_PASSES passes (a vertex takes the less of its two segments'
+# shares).  Over 9 limbs of 17-33 rings, 24-64 points and Resolution 2-8, round and elliptic,
+# bent 30-150 degrees about four axes and twisted +-45/90 (1440 poses), the crossing pairs went
+# from 1290 to 972, no limb's total rising (17 x 64 at Resolution 2: 144 -> 8); on a subset a keep
+# of 0.1 / 0.3 / 0.6 left 565 / 565 / 638 pairs (652 before), 8 passes 636 / 630
+ROW_KEEP = 0.3
+ROW_PASSES = 3
 
 
 class Order:
@@ -178,7 +191,9 @@ class Order:
                 np.minimum(bound, qk[r] + mv + (1.0 - hr[r]) * lift, out=bound)
             if not move.any():
                 continue
-            Y += e[:, None, None] * (f["fade"][i] * bent * move)
+            move *= f["fade"][i] * bent
+            _unturned(Y, e, move)
+            Y += e[:, None, None] * move
             changed = True
         if changed and not isinstance(s.rows, slice):
             X[:, s.rows] = whole
@@ -217,3 +232,26 @@ class Order:
             if not isinstance(s.rows, slice):
                 X[:, s.rows] = whole
         return True
+
+
+def _unturned(Y, e, move):
+    """The moves `move` (rows, M + 1) along the unit e of the rows Y (3, rows, M + 1), closed
+    rings (the last column the first again), scaled down in place where they would turn a
+    segment of a row back on itself: a segment s whose ends move by m0 and m1 becomes
+    s + e (m1 - m0), which keeps ROW_KEEP of its length along s while
+    (e . s)(m1 - m0) >= -(1 - ROW_KEEP) |s|^2.  Where that fails, both ends' moves are scaled
+    by the share that meets it, a vertex by the less of its two segments' shares."""
+    Yc = Y[:, :, :-1]
+    s = np.roll(Yc, -1, axis=2) - Yc  # (3, rows, M): each row's segment m -> m + 1
+    ss = np.einsum("irm,irm->rm", s, s)
+    es = np.einsum("i,irm->rm", e, s)
+    m = move[:, :-1]
+    for _ in range(ROW_PASSES):
+        turn = es * (np.roll(m, -1, axis=1) - m)
+        bad = turn < -(1.0 - ROW_KEEP) * ss
+        if not bad.any():
+            break
+        share = np.ones_like(turn)
+        share[bad] = (1.0 - ROW_KEEP) * ss[bad] / -turn[bad]
+        m *= np.minimum(share, np.roll(share, 1, axis=1))
+    move[:, -1] = move[:, 0]
