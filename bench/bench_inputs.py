@@ -69,6 +69,31 @@ def jumps_table():
             print(f"| {name} | {b} | " + " | ".join(cells) + " |", flush=True)
 
 
+# limbs sliced into few rings and many points, and finer meshes, bent and turned as a forearm turns
+TURN_LIMBS = [(17, 24, 2), (17, 32, 2), (17, 32, 4), (17, 64, 2), (17, 64, 4), (17, 64, 8), (25, 32, 2),
+              (33, 32, 2), (33, 64, 4)]
+TURN_BENDS = (30, 60, 90, 120, 150)
+
+
+def forearm_table():
+    print("\n### A forearm's turn on limbs of any ring count: the bench limb sliced into 17-33 rings of "
+          "24-64 points at Resolution 2-8, bent about 4 axes 45 degrees apart and twisted -90 / -45 / 45 / "
+          "90 degrees; crossing pairs summed over those 16 poses (how many of them cross)\n")
+    print("| rings x points | resolution | section | " + " | ".join(f"{b} deg" for b in TURN_BENDS)
+          + " | all |")
+    print("|---|---|---|" + "---|" * (len(TURN_BENDS) + 1))
+    for nr, npt, sub in TURN_LIMBS:
+        for ell in (1.0, 1.8):
+            ev = elbow(*make_limb(n_rings=nr, n_points=npt, ellipse=ell), sub)
+            cells, total = [], 0
+            for b in TURN_BENDS:
+                c = [crossings(ev, b, a, t) for a in (0, 45, 90, 135) for t in (-90, -45, 45, 90)]
+                cells.append(f"{sum(c)} ({sum(1 for x in c if x)})")
+                total += sum(c)
+            print(f"| {nr} x {npt} | {sub} | {'round' if ell == 1.0 else 'elliptic'} | " + " | ".join(cells)
+                  + f" | {total} |", flush=True)
+
+
 def main():
     print("## The default joint over the space of inputs\n")
     print("### Bend axis: the bench limb (two 1 m bones, radius 150 mm), round or elliptic (1.8), bent about "
@@ -134,6 +159,7 @@ def main():
             c = big.evaluate(pose_of(big.rig.rest_pose, big.rig.heads, b, 31.0, 40.0))
             worst = max(worst, float(np.abs(c / s - a).max() / one.rig.size))
         print(f"| {s:g} | {worst:.1e} |", flush=True)
+    forearm_table()
     jumps_table()
 
 

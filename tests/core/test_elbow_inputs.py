@@ -546,7 +546,7 @@ def test_a_fine_twisted_joint_moves_continuously(bend, twist):
 
 
 @pytest.mark.parametrize("bend, twist", [
-    pytest.param(60.0, 90.0, marks=pytest.mark.xfail(strict=True, reason="3 pairs are left in the crease")),
+    pytest.param(60.0, 90.0, marks=pytest.mark.xfail(strict=True, reason="a pair is left in the crease")),
     pytest.param(90.0, 90.0, marks=pytest.mark.xfail(strict=True, reason="a pair is left in the crease")),
     (60.0, -90.0), (90.0, -90.0), (60.0, 270.0), (90.0, 270.0)])
 def test_a_fine_twisted_joint_does_not_cross_itself(bend, twist):
