@@ -496,13 +496,15 @@ def main(argv=None):
     for n, d in [("bench limb (finest)", finest)] + [(n, _load(out / "fem" / f"{n}.npz")) for n in samples]:
         pen = d["penalty"]
         last = [s[~np.isnan(s[:, 0])][-1, 2] for s in pen]
-        srows.append([n, f"{int(d['nodes'])}", f"{float(d['time']):.0f}", f"{np.max(d['residual']):.1e}",
-                      f"{1000 * max(last):.4f}"])
+        srows.append([n, ", ".join(f"{int(a)}" for a in d["angles"]), f"{int(d['nodes'])}",
+                      f"{float(d['time']):.0f}", f"{np.max(d['residual']):.1e}", f"{1000 * max(last):.4f}"])
     lines += ["## Solves (30, 60, 90, 120 degrees; 5 degree load steps)", "",
               "The MakeHuman joints' angles are between their bones, from straight (the arm rests bent 49 "
               "degrees, the leg 7, out of the plane it bends in: its load path runs in turns from rest); the "
-              "other samples' are turns from rest.", "",
-              markdown(["case", "nodes", "time, s", "largest residual (force / mu h^2)",
+              "other samples' are turns from rest.  A load step whose Newton solve does not converge in 30 "
+              "iterations is taken again as two of half the angle, up to four times; a case is cached at "
+              "each angle it reaches (the time is to its last).", "",
+              markdown(["case", "angles reached, deg", "nodes", "time, s", "largest residual (force / mu h^2)",
                         "deepest contact crossing left, mm"], srows), ""]
     (out / "physics.md").write_text("\n".join(lines))
     print("\n".join(lines))

@@ -44,6 +44,8 @@ JOINTS = [  # (the README's label, how its section in quality.md starts)
     ("finger's middle joint", "### Joint quality, fingers sample"),
     ("horse front leg's knee (carpus)", "### Joint quality, horse_front_leg sample"),
     ("horse rear leg's hock", "### Joint quality, horse_rear_leg sample"),
+    ("MakeHuman elbow (its Rings from Mesh skin; the angle between its bones; the solid's reference "
+     "reaches 90)", "### Joint quality, MakeHuman elbow"),
     ("MakeHuman knee (its Rings from Mesh skin; the angle between its bones)", "### Joint quality, MakeHuman knee"),
 ]
 
