@@ -594,7 +594,8 @@ def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, 
     def step(a0, a1, depth=0):
         """One load step from the state at a0 to a1; a step whose Newton does not converge
         is taken again from a0 as two of half the angle (a contact or a buckling flesh fold
-        turning on within the step), at most `halvings` times."""
+        turning on within the step), at most `halvings` times, and past that the series stops
+        with a RuntimeError."""
         ((_, Mt, guess, xf),) = load_steps(model, pose_at, joint_bone, state, a0, a1, abs(a1 - a0) + 1e-9)
         cont = None
         if contact:
@@ -614,8 +615,10 @@ def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, 
                 mid = 0.5 * (a0 + a1)
                 step(a0, mid, depth + 1)
                 return step(mid, a1, depth + 1)
-            if rep is None:
-                raise FloatingPointError(f"the load step to {a1:.2f} degrees inverts an element")
+            # a reference whose own error is not known decides nothing: stop, keeping the
+            # angles reached (on_angle), rather than go on from a state out of equilibrium
+            raise RuntimeError(f"the load step to {a1:.3f} degrees did not converge in {halvings} halvings"
+                               + (f" (residual {rep.residual:.1e})" if rep else " (it inverts an element)"))
         state[0] = xs
         if log:
             log(f"    {a1:6.1f} deg: {rep.iterations} Newton iterations, residual {rep.residual:.1e}")

@@ -126,17 +126,20 @@ def test_dolfinx_solves_the_same_bend(order):
 
 
 def test_a_load_step_newton_cannot_finish_is_taken_again_in_halves():
-    """One 60 degree step is too long for a few Newton iterations.  Without halving the solve
-    stops unconverged; with it the step is retaken from its start as shorter ones, and the
+    """One 60 degree step is too long for a few Newton iterations.  Without halving the series
+    stops there (a state out of equilibrium is not a reference); with it the step is retaken
+    from its start as shorter ones, and the
     limb reaches the equilibrium that 5 degree steps reach (an elastic solid without contact
     has one here, whatever the path)."""
     rings, heads, tails, pose_at = _bench_limb(M=16, K=9)
     model = fem.limb_model(rings, heads, tails, 1, order=1)
     z = np.array([0.0, 0.0, 1.0])
     seen = []
-    _, stuck = fem.bend_series(model, pose_at, [60], 1, z, z, contact=False, step_deg=60.0,
-                               max_iter=4, halvings=0)
-    assert stuck[0].residual > 1e-8
+    with pytest.raises(RuntimeError, match="did not converge"):
+        fem.bend_series(model, pose_at, [30, 60], 1, z, z, contact=False, step_deg=60.0, max_iter=4,
+                        halvings=0, on_angle=lambda xs, rs: seen.append(len(xs)))
+    assert seen == [1]  # 30 degrees reached and kept; it stopped on the way to 60
+    seen.clear()
     log = []
     halved, reps = fem.bend_series(model, pose_at, [30, 60], 1, z, z, contact=False, step_deg=60.0,
                                    max_iter=4, halvings=6, log=log.append,
