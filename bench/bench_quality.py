@@ -271,6 +271,10 @@ def quality(limb, reach=None):
     fem_ref, fem_rest = fem_reference(limb.get("name", ""))
     posing = limb.get("pose") or (lambda deg, tw=0.0: set_pose(arm, names, deg, tw, bone=bone, sign=sign))
     toward = bend_toward(arm, names, bone, posing)
+    # back to the rest pose for the rest clearances: bend_toward leaves the joint at a bend of
+    # 0, which a joint counted from straight that rests bent (the MakeHuman elbow, 49 degrees)
+    # does not rest at; measured there, its straightened bones poked out of the rest skin
+    set_pose(arm, names, bone=bone)
     inner_skin = inner_side(rest, rig.heads, rig.tails, toward)
     inner_fem = inner_side(fem_rest, rig.heads, rig.tails, toward) if fem_rest is not None else None
     labels = list(objs) + [COR]
