@@ -254,10 +254,9 @@ def solve_and_cache(case, out):
                             poisson=case["poisson"], penalty=penalty_log(reps), time=dt,
                             nodes=len(m_.mesh.X), order=2, rest_deg=case.get("rest_deg", 0.0))
 
-    m_, surf, reps, dt = run_case(case, log=log, on_angle=write)
+    m_, surf, reps, dt = run_case(case, log=log, on_angle=write)  # written at its last angle
     res = [r.residual for r in reps]
     pen = [r.penetration for r in reps]
-    write(m_, surf, reps, dt)
     log(f"  {len(m_.mesh.X)} nodes, {len(m_.mesh.tets)} tetrahedra, {dt:.0f} s; residual "
         + " ".join(f"{r:.1e}" for r in res) + f"; deepest contact crossing {1000 * max(pen):.2f} mm")
     case["time"] = dt

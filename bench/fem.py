@@ -552,23 +552,33 @@ class PenaltyStep:
     penetration: float     # deepest crossing of the contact plane left, m
 
 
+def step_angles(done, target, step_deg):
+    """The load steps' (start, end) angles from `done` to `target` degrees, at most step_deg
+    each (either way from the rest)."""
+    n = max(1, int(np.ceil(abs(target - done) / step_deg - 1e-9)))
+    return [(done + (target - done) * (k - 1) / n, done + (target - done) * k / n) for k in range(1, n + 1)]
+
+
+def load_step(model, pose_at, joint_bone, x, a0, a1):
+    """One load step from a0 to a1 degrees, from the positions x at a0: the bone matrices at
+    a1, the predictor (each node moved by the blend of the two sides' increments) and the
+    cores' positions."""
+    cb = np.maximum(model.core_bone, 0)
+    Mp, Mt = np.asarray(pose_at(a0), float), np.asarray(pose_at(a1), float)
+    inc_a = Mt[joint_bone - 1] @ np.linalg.inv(Mp[joint_bone - 1])
+    inc_b = Mt[joint_bone] @ np.linalg.inv(Mp[joint_bone])
+    w = model.blend[:, None]
+    guess = (1 - w) * apply(inc_a, x) + w * apply(inc_b, x)
+    xf = np.einsum("nij,nj->ni", Mt[cb, :3, :3], model.mesh.X) + Mt[cb, :3, 3]
+    return Mt, guess, xf
+
+
 def load_steps(model, pose_at, joint_bone, x, done, target, step_deg):
     """The load steps from `done` to `target` degrees, at most step_deg each: per step its
-    angle, bone matrices, the predictor (each node moved by the blend of the two sides'
-    increments from x[0]) and the cores' positions.  The caller puts each step's solution in
-    x[0] (a one-item list) before the next."""
-    cb = np.maximum(model.core_bone, 0)
-    n = max(1, int(np.ceil(abs(target - done) / step_deg - 1e-9)))  # (either way from the rest)
-    for k in range(1, n + 1):
-        a0 = done + (target - done) * (k - 1) / n
-        a1 = done + (target - done) * k / n
-        Mp, Mt = np.asarray(pose_at(a0), float), np.asarray(pose_at(a1), float)
-        inc_a = Mt[joint_bone - 1] @ np.linalg.inv(Mp[joint_bone - 1])
-        inc_b = Mt[joint_bone] @ np.linalg.inv(Mp[joint_bone])
-        w = model.blend[:, None]
-        guess = (1 - w) * apply(inc_a, x[0]) + w * apply(inc_b, x[0])
-        xf = np.einsum("nij,nj->ni", Mt[cb, :3, :3], model.mesh.X) + Mt[cb, :3, 3]
-        yield a1, Mt, guess, xf
+    angle and load_step's bone matrices, predictor (from x[0]) and cores' positions.  The
+    caller puts each step's solution in x[0] (a one-item list) before the next."""
+    for a0, a1 in step_angles(done, target, step_deg):
+        yield (a1,) + load_step(model, pose_at, joint_bone, x[0], a0, a1)
 
 
 def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, child_dir,
@@ -596,7 +606,7 @@ def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, 
         is taken again from a0 as two of half the angle (a contact or a buckling flesh fold
         turning on within the step), at most `halvings` times, and past that the series stops
         with a RuntimeError."""
-        ((_, Mt, guess, xf),) = load_steps(model, pose_at, joint_bone, state, a0, a1, abs(a1 - a0) + 1e-9)
+        Mt, guess, xf = load_step(model, pose_at, joint_bone, state[0], a0, a1)
         cont = None
         if contact:
             Jp, nrm = bisector(Mt, model.joint, parent_dir, child_dir, joint_bone)
@@ -625,9 +635,8 @@ def bend_series(model: LimbModel, pose_at, angles, joint_bone: int, parent_dir, 
         return xs, rep, cont, xf
 
     for target in angles:
-        n = max(1, int(np.ceil(abs(target - done) / step_deg - 1e-9)))  # (either way from the rest)
-        for k in range(1, n + 1):
-            x, rep, cont, xf = step(done + (target - done) * (k - 1) / n, done + (target - done) * k / n)
+        for a0, a1 in step_angles(done, target, step_deg):
+            x, rep, cont, xf = step(a0, a1)
         done = target
         xo = x
         if contact:

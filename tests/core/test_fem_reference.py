@@ -128,9 +128,8 @@ def test_dolfinx_solves_the_same_bend(order):
 def test_a_load_step_newton_cannot_finish_is_taken_again_in_halves():
     """One 60 degree step is too long for a few Newton iterations.  Without halving the series
     stops there (a state out of equilibrium is not a reference); with it the step is retaken
-    from its start as shorter ones, and the
-    limb reaches the equilibrium that 5 degree steps reach (an elastic solid without contact
-    has one here, whatever the path)."""
+    from its start as shorter ones, and the limb reaches the equilibrium that 5 degree steps
+    reach (an elastic solid without contact has one here, whatever the path)."""
     rings, heads, tails, pose_at = _bench_limb(M=16, K=9)
     model = fem.limb_model(rings, heads, tails, 1, order=1)
     z = np.array([0.0, 0.0, 1.0])
