@@ -77,6 +77,8 @@ def _live(skin) -> _Live:
     if hit is not None and hit.key == key:
         if hit.ev.crease_room != s.crease_room:
             hit.ev.crease_room = s.crease_room
+        if hit.ev.thinning != s.thinning:
+            hit.ev.thinning = s.thinning
         return hit
     arrays = adapter.load(skin)
     if arrays is None:
@@ -89,6 +91,7 @@ def _live(skin) -> _Live:
     if len(chain) != len(ev.rig.rest_pose):
         raise InputError("the stored bone chain does not match the rig data: bind again")
     ev.crease_room = s.crease_room
+    ev.thinning = s.thinning
     live = _evaluators[skin.name] = _Live(key, ev, chain)
     return live
 

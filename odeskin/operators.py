@@ -65,6 +65,9 @@ class ODESKIN_OT_bind(bpy.types.Operator):
     crease_room: FloatProperty(name="Crease Room", min=0.0, default=0.0, subtype="DISTANCE", unit="LENGTH",
                                description="Elbow: the least width of the soft wall in a crease, in metres "
                                            "(0 = half the skin's ring spacing)")
+    thinning: FloatProperty(name="Thinning", min=0.0, max=0.5, default=0.0,
+                            description="Elbow: the flesh's Poisson's ratio, by which skin stretched round "
+                                        "the outside of a bend draws in (0 = off)")
     subdivisions: IntProperty(name="Resolution", min=1, max=512, default=4,
                               description="Skin rings per cross-section interval")
     skin: StringProperty(name="Skin Object", description="Name of the output mesh object (default: <curve>.skin)")
@@ -99,7 +102,7 @@ class ODESKIN_OT_bind(bpy.types.Operator):
                 p.more_pose_shapes.append((ob, int(frame)))
         for name in ("root_bone", "tip_bone", "bones", "model", "formulation", "pose_shape_key",
                      "pose_frame", "extrapolation_limit", "blend_width", "joint_reach", "crease_room",
-                     "subdivisions"):
+                     "thinning", "subdivisions"):
             if self.properties.is_property_set(name):
                 setattr(p, name, getattr(self, name))
         return p

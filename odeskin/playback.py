@@ -50,7 +50,9 @@ def signature(skin) -> str:
     except InputError:
         D = float("nan")
     h.update(repr((s.bind_id, s.subdivisions, bool(s.use_caps), round(D, 12), round(s.crease_room, 9),
-                   s.bound_chain, s.armature.name if s.armature else "")).encode())
+                   s.bound_chain, s.armature.name if s.armature else "")
+                  # a setting added later counts where it is set, so older compiles stay current
+                  + ((round(s.thinning, 9),) if s.thinning else ())).encode())
     return h.hexdigest()[:16]
 
 

@@ -47,7 +47,8 @@ STIFFNESS_ITEMS = [
 SETTINGS = ("armature", "root_bone", "tip_bone", "bones", "curve", "model", "formulation", "pose_shape_curve",
             "pose_shape_key", "pose_frame", "extrapolation_limit", "stiffness_mode",
             "youngs_modulus", "thickness", "poisson_ratio", "rigidity", "subdivisions",
-            "blend_width", "joint_reach", "crease_room", "use_caps", "live", "single_pass", "show_forces")
+            "blend_width", "joint_reach", "crease_room", "thinning", "use_caps", "live", "single_pass",
+            "show_forces")
 
 
 def _is_armature(self, obj):
@@ -172,6 +173,12 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
                                            "sides of a crease apart (0 = half the skin's ring spacing). "
                                            "Drive Mesh sets it to the driven mesh's edge length on the "
                                            "limb, so that mesh's faces have room to follow the crease")
+    thinning: FloatProperty(name="Thinning", default=0.0, min=0.0, max=0.5, update=_live_update,
+                            description="Elbow: the flesh's Poisson's ratio. Skin stretched round the "
+                                        "outside of a bend draws in by its stretch to the minus this "
+                                        "(0 = off; 0.45, the physical reference's, thins the outer "
+                                        "elbow as the solid does, and the joint then keeps the volume "
+                                        "the solid keeps there, less than its rest)")
     use_caps: BoolProperty(name="End Caps", default=False,
                            description="Close both ends of the skin with a polygon",
                            update=_live_update)

@@ -55,6 +55,7 @@ def _settings_ui(layout, s, bound):
     col.prop(s, "joint_reach" if elbow else "blend_width")
     if elbow:
         col.prop(s, "crease_room")
+        col.prop(s, "thinning")
     col.separator()
     col.prop(s, "stiffness_mode")
     row = col.row(align=True)

@@ -67,6 +67,17 @@ class Evaluator:
         if self._elbow is not None:
             self._elbow.room = max(float(value), 0.0)
 
+    @property
+    def thinning(self) -> float:
+        """Elbow: the flesh's Poisson's ratio, by which skin stretched round the outside of a
+        bent joint draws in (0: off; odeskin.core.elbow.thinning)."""
+        return self._elbow.thinning if self._elbow is not None else 0.0
+
+    @thinning.setter
+    def thinning(self, value: float) -> None:
+        if self._elbow is not None:
+            self._elbow.thinning = min(max(float(value), 0.0), 0.5)
+
     def rigid_ends(self):
         """Where the skin rides on its first bone and on its last: the rest centres of the
         rows where an Elbow's first joint patch starts and its last one ends (its key rings,

@@ -184,7 +184,7 @@ def test_playback_compiled_before_a_compile_is_refused_with_a_message(limb):
     assert "not compiled yet" in skin.odeskin.status
 
 
-@pytest.mark.parametrize("change", ["crease_room", "subdivisions", "rebuild"])
+@pytest.mark.parametrize("change", ["crease_room", "thinning", "subdivisions", "rebuild"])
 def test_a_changed_setting_or_rebind_marks_the_compile_stale(limb, change):
     *_, skin = limb
     comp = _mod("compiled")
@@ -193,8 +193,8 @@ def test_a_changed_setting_or_rebind_marks_the_compile_stale(limb, change):
     arm = skin.odeskin.armature
     _pose_local(arm, arm.pose.bones[1].name, cc.from_swing_twist(0.3, 1.2, 0.2))
     before = scenes.skin_vertices(skin)
-    if change == "crease_room":
-        skin.odeskin.crease_room = 0.02
+    if change in ("crease_room", "thinning"):
+        setattr(skin.odeskin, change, 0.02 if change == "crease_room" else 0.45)
         bpy.context.view_layer.update()  # a live setting leaves the compiled skin as it plays
         assert np.array_equal(scenes.skin_vertices(skin), before)
     elif change == "subdivisions":

@@ -116,6 +116,26 @@ def test_crease_room_from_bind_or_set_later_widens_the_crease_live(limb):
     assert np.abs(scenes.skin_vertices(skin) - plain).max() <= 1e-5 * 2.3
 
 
+def test_thinning_from_bind_or_set_later_draws_the_outer_skin_in_live(limb):
+    """Thinning, a bind argument and a live setting: the skin follows the core's skin with
+    that Poisson's ratio at once, without binding again, and 0 gives the skin it had back."""
+    arm, curve, names = limb
+    skin = scenes.bind(*limb, thinning=0.45)
+    s = skin.odeskin
+    assert s.thinning == pytest.approx(0.45)
+    D_bind = flexural_rigidity(s.youngs_modulus, s.thickness, s.poisson_ratio)
+    bpy.context.scene.frame_set(10)
+    thin = scenes.skin_vertices(skin)
+    ev = _core(arm, curve, names, D_bind)
+    pose = _pose(arm, names)
+    plain = ev.evaluate(pose).reshape(-1, 3)
+    ev.thinning = 0.45
+    assert np.abs(thin - ev.evaluate(pose).reshape(-1, 3)).max() <= 1e-5 * 2.3
+    assert np.abs(thin - plain).max() > 1e-3  # the stretched skin drew in
+    s.thinning = 0.0
+    assert np.abs(scenes.skin_vertices(skin) - plain).max() <= 1e-5 * 2.3
+
+
 def test_parenting_survives_rebuild(limb):
     arm, curve, names = limb
     skin = scenes.bind(*limb)

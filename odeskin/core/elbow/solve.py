@@ -1,5 +1,6 @@
 """The Elbow's constants and its per-frame solve, the steps in order: the joints' patches,
-their twist, the pressure, the plane step, the bones' keep-out, the order, the membrane."""
+their twist, the pressure, the thinning, the plane step, the bones' keep-out, the order, the
+membrane."""
 from __future__ import annotations
 
 import numpy as np
@@ -11,11 +12,12 @@ from .membrane import Membrane, close_steps, twist_steps
 from .order import LAYER_REACH, LAYER_STEP, ORDER_STEP, Order
 from .pressure import SECANT_COLUMNS, SECANT_ROWS, Pressure
 from .tangents import Tangents
+from .thinning import Thinning, column_lengths
 from .twist import Twist, crease_shares, creased
 from .wall import CONTACT_REACH, CREASE_GAP, FREE_REACH, WALL_WIDTH, Wall, _Side
 
 
-class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
+class Elbow(Tangents, Twist, Pressure, Thinning, Wall, KeepOut, Order, Membrane):
     """Per-evaluator constants of the elbow formulation and its per-frame solve.
 
     Only the active rows (the joints' patches and the contact rows) are solved, pressed and
@@ -54,6 +56,7 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         self.pressure = np.zeros(len(jp))  # the last frame's pressure per joint (p / D)
         self.weight = np.ones((len(self.jslots), rig.rest_rings.shape[1]))  # and its weight per joint slot
         self.room = 0.0  # the soft wall's least width (m): room for a coarser mesh the skin drives
+        self.thinning = 0.0  # the flesh's Poisson's ratio for the thinning (0: off; see thinning.py)
         self.general = False  # force the general (pose-shape) path, for checking the fast one
         b = np.stack([L.patch_parent[jp], L.patch_child[jp]], axis=1)  # each joint's two bones
         self._jbones = b
@@ -206,7 +209,10 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         jpos = np.cumsum([0] + [r1 - r0 for (r0, r1) in self.seg])  # joint rows per joint
         d = dict(A=slice(int(A[0]), int(A[-1]) + 1) if np.all(np.diff(A) == 1) else A,
                  sides=out_sides, segs=segs, spans=spans, twist_w=twist_w, twist_u=twist_u, subs=subs, seg_sides=seg_sides, volume=volume, cols=cols, radius=np.array(radii),
-                 n_act=len(A), jspan=list(zip(jpos[:-1], jpos[1:])))
+                 n_act=len(A), jspan=list(zip(jpos[:-1], jpos[1:])),
+                 # the thinning's rest column lengths and its shape along each patch
+                 thin_rest=[np.maximum(column_lengths(XrA[:, sl]), 1e-300) for sl in segs],
+                 thin_shape=[np.sin(np.pi * u) ** 2 for u in twist_u])
         # the rigid rows: each run of rows that one transform carries, into the output or the
         # active rows; and for a model without a pose shape the joint patches' bases
         kind = np.where(rowj >= 0, -1 - rowj, L.patch_parent[S.row_patch])  # bone, or -1 - joint
@@ -358,6 +364,10 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
             XA = _cm(X0[A])
         lscale = np.cbrt(vscale)
         X1s = self._response(Fm, d, lscale, across)  # p is then the same for a scaled armature
+        # a twisted joint's patch by its swing, and its response to the pressure, before the
+        # twist: the thinning's stretch of the lines along the limb is the swing's
+        swing = {i: (XA[:, d["segs"][i]].copy(), X1s[i].copy()) for i in twisted.nonzero()[0]
+                 if self.thinning > 0.0}
         for i in twisted.nonzero()[0]:
             sl = d["segs"][i]
             X = XA[:, sl]
@@ -372,7 +382,10 @@ class Elbow(Tangents, Twist, Pressure, Wall, KeepOut, Order, Membrane):
         f = dict(sides=d["sides"], J=J, n=n, bones=bones, scale=lscale, fade=fade, Mrel=Mrel,
                  stretch=stretch, across=across, twist=np.abs(tau) * creased(bend))
         target = d["volume"] * vscale
-        self.pressure = self._pressure(XA, X1s, d, J, n, lscale, fade, target) * lscale * d["radius"]
+        p = self._pressure(XA, X1s, d, J, n, lscale, fade, target)
+        self.pressure = p * lscale * d["radius"]
+        if self.thinning > 0.0:
+            self._thin(XA, d, self._stretches(XA, swing, p, d, lscale), fade)
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)
         self._order(XA, f)

@@ -1,0 +1,156 @@
+"""The Elbow's thinning (odeskin.core.elbow.thinning): skin stretched round the outside of a
+bent joint draws in by its stretch to the minus the flesh's Poisson's ratio."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from odeskin.core import Evaluator, Rig, transforms as tf
+from tests.kit import contact, limbs
+
+NU = 0.45  # the physical reference's Poisson's ratio
+FEM = Path(__file__).resolve().parents[2] / "bench" / "results" / "fem" / "limb_all.npz"
+
+
+def bench_limb(thinning=NU, D=1.0, sub=2, scale=1.0):
+    rings, h, t, m = limbs.tube([1.0, 1.0], n_rings=33, n_points=32, radius=0.15, bulge=0.3)
+    S = np.diag([scale, scale, scale, 1.0])
+    rings, h, t = rings * scale, h * scale, t * scale
+    m = np.einsum("ij,njk->nik", S, m)
+    ev = Evaluator(Rig(rings, h, t, m, D_bind=D, formulation="ELBOW"), sub)
+    ev.thinning = thinning
+    return ev, h, m
+
+
+def bent(m, h, deg, axis=(1.0, 0.0, 0.0), twist=0.0):
+    P = limbs.bend_pose(m, h, [0.0, np.radians(deg)], axis=axis)
+    if twist:
+        T = np.eye(4)
+        T[:3, :3] = tf.exp_rotation(np.array([0.0, np.radians(twist), 0.0]))  # about the bone (its Y)
+        P[1] = P[1] @ T
+    return P
+
+
+def outer_corner(X, P, m):
+    """The outer skin's distance from the joint (0, 0, 1) in the plane bisecting the bend:
+    each line of the skin crossed with the plane nearest the joint, the crossings within 15
+    degrees of the direction away from the bend averaged."""
+    J = np.array([0.0, 0.0, 1.0])
+    up = np.array([0.0, 0.0, 1.0])
+    down = (P[1] @ np.linalg.inv(m[1]))[:3, :3] @ up  # the child bone's direction
+    n = (up + down) / np.linalg.norm(up + down)
+    out = (up - down) / np.linalg.norm(up - down)
+    r = []
+    for k in range(X.shape[1]):
+        c = X[:, k]
+        s = (c - J) @ n
+        i = np.flatnonzero(np.sign(s[:-1]) != np.sign(s[1:]))
+        pts = [c[j] + s[j] / (s[j] - s[j + 1]) * (c[j + 1] - c[j]) for j in i]
+        p = min(pts, key=lambda q: np.linalg.norm(q - J)) - J
+        if p @ out >= np.cos(np.radians(15.0)) * np.linalg.norm(p):
+            r.append(np.linalg.norm(p))
+    return float(np.mean(r))
+
+
+def test_thinning_leaves_the_rest_and_a_pure_twist_alone():
+    """At rest nothing is stretched, and a twist winds the lines along the limb into helices
+    without stretching the flesh: the skin is the one without the thinning, at rest and
+    twisted 90 and 180 degrees about the child bone's own axis."""
+    ev, h, m = bench_limb()
+    off, _, _ = bench_limb(thinning=0.0)
+    assert np.abs(ev.evaluate(m) - off.evaluate(m)).max() <= 1e-12
+    for tw in (90.0, 180.0):
+        P = bent(m, h, 0.0, twist=tw)
+        assert np.abs(ev.evaluate(P) - off.evaluate(P)).max() <= 1e-12 * 2.0, tw
+
+
+@pytest.mark.parametrize("deg, axis", [(45.0, (1.0, 0.0, 0.0)), (60.0, (1.0, 0.6, 0.0)), (75.0, (0.0, 0.0, 1.0))])
+def test_the_outer_lines_draw_in_by_their_stretch_to_the_minus_poissons_ratio(deg, axis):
+    """On the outside of the bend, away from the crease's contact: each vertex of a line
+    stretched by lambda over the joint's patch (its posed length over its rest length between
+    the rows next to the key rows, measured on the skin without the thinning) lies at
+    lambda^(-nu sin^2(pi u)) of its distance from its row's centroid, u along the patch, to
+    within the membrane's slide afterwards (under a millimetre, where the law moves the skin
+    up to 20 mm: a sin profile, or the stretch measured on the rest of the patch, misses by
+    several)."""
+    axis = np.asarray(axis) / np.linalg.norm(axis)
+    if abs(axis[2]) > 0.9:  # a bend about Z: the bone's own axis is Y at rest, the limb's is Z
+        axis = np.array([0.0, 1.0, 0.0])
+    ev, h, m = bench_limb()
+    off, _, _ = bench_limb(thinning=0.0)
+    P = bent(m, h, deg, axis=tuple(axis))
+    X, X0, R = ev.evaluate(P), off.evaluate(P), off.evaluate(m)
+    r0, r1 = off._elbow.seg[0]
+    u = np.append(off.sampling.row_u[r0:r1], 1.0)
+    seg, rest = X0[r0:r1 + 1], R[r0:r1 + 1]
+
+    def length(Y):
+        return np.linalg.norm(np.diff(Y[1:-1], axis=0), axis=2).sum(axis=0)
+
+    lam = length(seg) / length(rest)
+    outer = lam > 1.0 + 0.5 * (lam.max() - 1.0)  # the lines well round the outside
+    assert outer.sum() >= 4
+    c = seg.mean(axis=1, keepdims=True)
+    want = c + (seg - c) * (lam[None, :, None] ** (-NU * np.sin(np.pi * u)[:, None, None] ** 2))
+    got = X[r0:r1 + 1]
+    assert np.abs(got[:, outer] - want[:, outer]).max() <= 1e-3
+    assert np.abs(got[:, outer] - seg[:, outer]).max() > 5e-3  # and it does draw them in
+
+
+def test_thinning_brings_the_outer_corner_to_the_solids():
+    """Against the physical reference (bench/fem.py, Poisson's ratio 0.45, the bench limb):
+    in the plane bisecting the joint the solid's outer skin lies 94 / 91 / 97 mm from the
+    joint at 60 / 90 / 120 degrees.  Without the thinning the skin bulges there by a further
+    29-36 mm, the hose the outer elbow must not be; with it, within 10 mm."""
+    d = np.load(FEM)
+    fem = {int(a): s for a, s in zip(d["angles"], d["surface"])}
+    ev, h, m = bench_limb()
+    off, _, _ = bench_limb(thinning=0.0)
+    for deg in (60, 90, 120):
+        P = bent(m, h, deg)
+        want = outer_corner(np.asarray(fem[deg]), P, m)
+        assert abs(outer_corner(off.evaluate(P), P, m) - want) > 0.025, deg
+        assert abs(outer_corner(ev.evaluate(P), P, m) - want) < 0.010, deg
+
+
+@pytest.mark.parametrize("scale", [0.01, 100.0])
+def test_a_thinned_limb_scaled_poses_to_the_same_skin_scaled(scale):
+    """The stretch is a ratio of lengths: a limb modelled at any size thins alike, and so
+    does a limb whose armature is scaled (a uniform scale stretches no line)."""
+    one, h, m = bench_limb()
+    big, hs, ms = bench_limb(scale=scale)
+    S = np.diag([scale, scale, scale, 1.0])
+    for deg, tw in ((90.0, 0.0), (120.0, 40.0)):
+        P = bent(m, h, deg, axis=(1.0, 0.6, 0.0), twist=tw)
+        X = one.evaluate(P)
+        Y = big.evaluate(bent(ms, hs, deg, axis=(1.0, 0.6, 0.0), twist=tw)) / scale
+        assert np.abs(X - Y).max() <= 1e-6 * 2.0, (deg, tw)
+        Z = one.evaluate(np.einsum("ij,njk->nik", S, P)) / scale
+        assert np.abs(X - Z).max() <= 1e-6 * 2.0, (deg, tw)
+
+
+def test_a_thinned_skin_is_the_same_by_the_per_joint_basis_and_the_full_solve():
+    """The linear model's per-joint basis and the full solve (every pose-shape model's path)
+    thin alike: bent, twisted, and on a scaled armature, and a rig bound with another
+    rigidity gives the same skin to 150 degrees."""
+    fast, h, m = bench_limb()
+    full, _, _ = bench_limb()
+    full._elbow.general = True
+    other, _, _ = bench_limb(D=0.0916)
+    S = np.diag([1.3, 1.3, 1.3, 1.0])
+    for deg, tw, sc in ((60.0, 0.0, 1.0), (90.0, 70.0, 1.0), (120.0, -90.0, 1.0), (90.0, 30.0, 1.3)):
+        P = bent(m, h, deg, axis=(1.0, 0.3, 0.0), twist=tw)
+        P = np.einsum("ij,njk->nik", S, P) if sc != 1.0 else P
+        a, b = fast.evaluate(P), full.evaluate(P)
+        assert np.abs(a - b).max() <= 1e-9 * 2.0 * sc, (deg, tw, sc)
+    for deg in (30, 90, 120, 150):
+        P = bent(m, h, deg)
+        assert np.abs(fast.evaluate(P) - other.evaluate(P)).max() <= 1e-9 * 2.0, deg
+
+
+@pytest.mark.parametrize("deg", [30, 60, 90, 120])
+def test_a_thinned_joint_does_not_cross_itself(deg):
+    for axis in ((1.0, 0.0, 0.0), (1.0, 0.6, 0.0)):
+        for tw in (0.0, 90.0):
+            ev, h, m = bench_limb()
+            assert contact.grid_crossings(ev.evaluate(bent(m, h, deg, axis=axis, twist=tw))) == 0, (axis, tw)
