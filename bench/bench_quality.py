@@ -122,6 +122,8 @@ def armature_twins(rest, ev, Mp, flip, arm, names, W):
 
 
 DEFAULT = "odeskin elbow (default)"
+THINNING = 0.45  # the physical reference's Poisson's ratio, for the Elbow with its flesh thinning
+THIN = f"odeskin elbow, Thinning {THINNING}"
 
 
 def bone_motion(arm, names):
@@ -255,6 +257,12 @@ def quality(limb, reach=None):
         assert res == {"FINISHED"}, res
         objs[label] = bpy.data.objects[f"q_{form}"]
         objs[label].hide_render = False
+        if form == "ELBOW":  # and the Elbow with its flesh thinning at the reference's Poisson's ratio
+            kw = dict(kw, thinning=THINNING)
+            res = bpy.ops.odeskin.bind(armature=arm.name, bones=",".join(names), curve=curve.name,
+                                       skin="q_ELBOW_thin", subdivisions=SUB, model="LINEAR", formulation=form, **kw)
+            assert res == {"FINISHED"}, res
+            objs[THIN] = bpy.data.objects["q_ELBOW_thin"]
     ev = live.evaluator(objs[DEFAULT])
     rig = ev.rig
     set_pose(arm, names, bone=bone)
@@ -337,6 +345,10 @@ def physics_table(physics):
         if default is not None:
             rows.append(["odeskin's default / the best of the others"]
                         + [f"{default[a][part] / best[a]:.2f}" for a in cols])
+        thin = physics.get(THIN)
+        if thin is not None:
+            rows.append([f"{THIN} / the best of the others"]
+                        + [f"{thin[a][part] / best[a]:.2f}" for a in cols])
         out.append(f"#### RMS surface distance to the physical (FEM) reference, {title}, mm\n\n"
                    + markdown(["deformer"] + [f"{a} deg bend" for a in cols], rows))
     return "\n\n".join(out)
@@ -817,7 +829,7 @@ def side_by_side(objs, arm, names, out, limb, bends=(90, 120)):
         fem_ob = grid_mesh("fem_panel", limb["fem"][bends[0]], limb["n_rows"], Mp, limb["flip"])
         extra["FEM reference (neo-Hookean solid)"] = fem_ob
     panels_all = dict(objs, **extra)
-    keep = [DEFAULT, "odeskin joint frame", "Armature LBS, automatic weights",
+    keep = [DEFAULT] + ([THIN] if THIN in panels_all else []) + ["odeskin joint frame", "Armature LBS, automatic weights",
             "Armature DQS, automatic weights", COR] + (["FEM reference (neo-Hookean solid)"] if fem_ob else [])
     for o in panels_all.values():
         o.color = skin_color
@@ -844,6 +856,7 @@ def side_by_side(objs, arm, names, out, limb, bends=(90, 120)):
             for kk, o in panels_all.items():
                 o.hide_render = kk != k
             r.stamp_note_text = (k.replace("Armature ", "").replace(", automatic weights", " (auto weights)")
+                                 .replace("odeskin elbow, Thinning", "elbow, Thinning")
                                  .replace("Centers of Rotation", "CoR").replace(" (neo-Hookean solid)", ""))
             path = out / f"panel_{len(panels)}.png"
             r.filepath = str(path)
