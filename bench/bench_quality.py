@@ -323,8 +323,60 @@ def quality(limb, reach=None):
             f"limb length {sum(arm.data.bones[n].length for n in names):.2f} m")
     limb["physics"] = physics
     limb["fem_clear"] = fem_clear
-    limb.update(cor=cor, flip=flip, n_rows=ev.n_rows, fem=fem_ref)
+    limb.update(cor=cor, flip=flip, n_rows=ev.n_rows, fem=fem_ref, fem_rest=fem_rest)
     return objs, table, poses, rest_dev, arm, names, info
+
+
+SPACE_REACH = (1.25, 2.5)  # the planes across the bones, in joint radii from the joint (the key rings, and twice)
+
+
+def volume_in_space(objs, arm, names, limb):
+    """The bench limb's volume in space between two planes across the bones, each the same
+    distance from the joint (the default's key rings, 1.25 joint radii, and twice that), over
+    its rest volume there, for every deformer and the physical reference: what the flesh
+    keeps round the joint, whichever material lies in it (the solid's flesh slides along the
+    limb, through the planes)."""
+    fem = limb.get("fem")
+    if not fem:
+        return None
+    rest = {k: grid(o) for k, o in objs.items()}
+    rest[COR] = rest[DEFAULT]
+    fem_rest = limb["fem_rest"]
+    J, up = np.array([0.0, 0.0, LENGTHS[0]]), np.array([0.0, 0.0, 1.0])
+    res = {k: {} for k in list(objs) + [COR, "FEM reference (neo-Hookean solid)"]}
+    for reach in SPACE_REACH:
+        S = reach * RADIUS
+        z = rest[DEFAULT].mean(axis=1)[:, 2]
+        zf = fem_rest.mean(axis=1)[:, 2]
+        assert np.isclose(np.abs(z - J[2]), S).sum() == 2  # rows on both planes: the rest slab is exact
+        v0 = {k: metrics.closed_volume(g[np.abs(z - J[2]) <= S + 1e-9]) for k, g in rest.items()}
+        v0["FEM reference (neo-Hookean solid)"] = metrics.closed_volume(fem_rest[np.abs(zf - J[2]) <= S + 1e-9])
+        for b in FEM_ANGLES:
+            if b not in fem:
+                continue
+            set_pose(arm, names, b)
+            mw = np.array(arm.matrix_world)
+            pb = arm.pose.bones[names[1]]
+            down = mw[:3, :3] @ np.array(pb.tail - pb.head)  # the child bone's posed direction
+            down /= np.linalg.norm(down)
+            planes = [(-up, S - up @ J), (down, S + down @ J)]
+            grids = {k: grid(o) for k, o in objs.items()}
+            grids[COR] = limb["cor"].deform(bone_motion(arm, names)).reshape(rest[DEFAULT].shape)
+            grids["FEM reference (neo-Hookean solid)"] = np.asarray(fem[b])
+            for k, g in grids.items():
+                res[k][(reach, b)] = metrics.volume_between_planes(g, planes) / v0[k]
+    set_pose(arm, names)
+    return res
+
+
+def volume_in_space_table(res):
+    if res is None:
+        return "(no FEM reference cached: run bench/bench_physics.py)"
+    cols = sorted(next(iter(res.values())))
+    return ("#### Volume in space round the joint, between two planes across the bones the same distance from it, "
+            "over rest (the solid's flesh slides through them along the limb)\n\n"
+            + markdown(["deformer"] + [f"{b} deg, planes {r:g} radii out" for r, b in cols],
+                       [[k] + [f"{v[c] * 100:.1f} %" for c in cols] for k, v in res.items()]))
 
 
 def physics_table(physics):
@@ -892,6 +944,7 @@ def main(argv=None):
     pics = side_by_side(objs, arm, names, out, limb)
     print("\n### Joint quality, two-bone limb (" + info + ")\n")
     print(physics_table(limb["physics"]) + "\n")
+    print(volume_in_space_table(volume_in_space(objs, arm, names, limb)) + "\n")
     print(quality_tables(table, poses, rest_dev, limb["fem_clear"]))
     sample_tables = {}
     for sample in SAMPLE_JOINTS:

@@ -18,9 +18,11 @@ bisecting the joint lies 113 mm from the joint in the solid and 143 mm without t
 (124 mm with it at nu = 0.45; the rest radius is 150 mm).  Straight beam kinematics predict the solid's:
 the soft flesh between the bones' cores bends over about two radii, so its outer line
 stretches by 1 + R theta / 2R, and contracts across by that to the -0.45.  What leaves the
-patch goes along the limb: the solid itself keeps, in the space between the planes across
-the bones at the patch's key rows, only the share of the patch's rest volume this step
-leaves (bench/results/physics.md), and makes it up beyond them.
+patch goes along the limb: between two planes across the bones at the key rings the solid
+keeps 91.5 / 91.2 % of its rest volume there at 90 / 120 degrees, this step 90.8 / 87.9 % and
+the skin without it 99.1 / 96.1 % (bench/results/quality.md, volume in space); the solid makes
+the rest up beyond the key rings, where this skin rides its bones, so the limb as a whole
+keeps a little less than the solid's.
 """
 from __future__ import annotations
 
