@@ -191,14 +191,28 @@ def common_difference(a, b):
     return float(np.sqrt(np.mean(d ** 2))), float(d.max()), d.size
 
 
-def hock_level(case, M):
+HOCK_JOINT_ROWS = 6  # the finer hock level halves the ring spacing this many rows each side of the joint
+
+
+def hock_level(case, M, joint_rows=False):
     """The hock's rings at a coarser level: 16 points (every other point, every other ring
-    and the last), or 24 points (periodic cubic through each ring, every ring).  Returns the
-    rings and their row and point parameters (row index and fraction round the original)."""
+    and the last), or 24 points (periodic cubic through each ring, every ring); or, with
+    `joint_rows`, the sample's 32 points with a ring inserted halfway between each two within
+    HOCK_JOINT_ROWS rows of the bent joint (a cubic along each line of the skin): there the
+    flesh folds, over the five rows that have no core.  Returns the rings and their row and
+    point parameters (row index and fraction round the original), and the rows' cores."""
     from scipy.interpolate import CubicSpline
     rings = np.asarray(case["rings"], float)
     K, M0 = rings.shape[:2]
     core = fem.default_core_rows(rings, case["heads"])  # the sample's own cores, kept at every level
+    if joint_rows:
+        j = fem._limb_line(rings, case["heads"])[3][case["bone"] - 1]  # the bent joint's row
+        half = np.arange(max(j - HOCK_JOINT_ROWS, 0), min(j + HOCK_JOINT_ROWS, K - 1)) + 0.5
+        rows = np.sort(np.concatenate([np.arange(K, dtype=float), half]))
+        out = CubicSpline(np.arange(K, dtype=float), rings, axis=0)(rows)
+        out[rows == np.round(rows)] = rings  # the sample's own rings, exactly
+        lo, hi = np.floor(rows).astype(int), np.ceil(rows).astype(int)
+        return out, rows, np.arange(M0) / M0, core[lo] & core[hi]
     if M == M0:
         return rings, np.arange(K, dtype=float), np.arange(M0) / M0, core
     if M == M0 // 2:  # every other ring, and the last, the joints' rings and where the cores start
@@ -285,17 +299,17 @@ def crosscheck(M=24, K=49, angles=(30, 60)):
     return dict(rows=rows, nodes=len(model.mesh.X), ours=t1 - t0, theirs=t2 - t1)
 
 
-def hock_level_path(out, M):
-    return out / "fem" / "levels" / f"horse_rear_leg_{M}.npz"
+def hock_level_path(out, M, joint_rows=False):
+    return out / "fem" / "levels" / f"horse_rear_leg_{M}{'_joint_rows' if joint_rows else ''}.npz"
 
 
-def solve_hock_level(out, M):
+def solve_hock_level(out, M, joint_rows=False):
     case = sample_case("horse_rear_leg")
-    rings, rp, pp, core = hock_level(case, M)
+    rings, rp, pp, core = hock_level(case, M, joint_rows)
     c = dict(case, rings=rings, core_rows=core)
     log(f"hock, {rings.shape[1]} points x {rings.shape[0]} rings")
     m_, surf, reps, dt = run_case(c, log=log)
-    path = hock_level_path(out, M)
+    path = hock_level_path(out, M, joint_rows)
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, angles=np.array(ANGLES), surface=surf, rest=rings, rows=rp, points=pp,
                         residual=np.array([r.residual for r in reps]), time=dt, nodes=len(m_.mesh.X),
@@ -370,6 +384,8 @@ def main(argv=None):
     ap.add_argument("--level", type=int, default=0,
                     help="solve and cache one refinement level of the bench limb (16, 24 or 32 points), and stop")
     ap.add_argument("--hock-level", type=int, default=0, help="solve and cache the hock at 16 or 24 points, and stop")
+    ap.add_argument("--hock-joint-rows", action="store_true",
+                    help="solve and cache the hock at 32 points with the joint's rings halved, and stop")
     ap.add_argument("--crosscheck", action="store_true", help="run the DOLFINx cross-check and cache it, and stop")
     ap.add_argument("--order", type=int, default=2, help="with --level: 1 for linear tetrahedra")
     ap.add_argument("--no-solve", action="store_true", help="the tables from what is cached, solving nothing")
@@ -382,8 +398,8 @@ def main(argv=None):
     if args.level:
         solve_level(out, args.level, dict(LEVELS)[args.level], args.order)
         return
-    if args.hock_level:
-        solve_hock_level(out, args.hock_level)
+    if args.hock_level or args.hock_joint_rows:
+        solve_hock_level(out, args.hock_level or 32, args.hock_joint_rows)
         return
     if args.crosscheck:
         r = crosscheck()

@@ -13,11 +13,9 @@ centroid of its row, to lambda^(-nu s(u)) of its distance, with
 s(u) = sin^2(pi u) along the patch: 1 at the joint and 0, with zero slope, at the key rows,
 where the skin rides its bones rigidly.
 
-Measured against the reference (the bench limb bent 90 degrees): the outer skin at the plane
-bisecting the joint lies 113 mm from the joint in the solid and 143 mm without this step
-(124 mm with it at nu = 0.45; the rest radius is 150 mm).  Straight beam kinematics predict the solid's:
-the soft flesh between the bones' cores bends over about two radii, so its outer line
-stretches by 1 + R theta / 2R, and contracts across by that to the -0.45.  What leaves the
+Measured against the reference (the bench limb bent 90 degrees): the outer skin in the plane
+bisecting the joint lies 91 mm from the joint in the solid, 127 mm without this step and 97 mm
+with it at nu = 0.45 (the rest radius is 150 mm; tests/core/test_elbow_thinning.py).  What leaves the
 patch goes along the limb: between two planes across the bones at the key rings the solid
 keeps 91.5 / 91.2 % of its rest volume there at 90 / 120 degrees, this step 90.8 / 87.9 % and
 the skin without it 99.1 / 96.1 % (bench/results/quality.md, volume in space); the solid makes
