@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from odeskin.core import Evaluator, Rig, transforms as tf
-from tests.kit import contact, limbs
+from tests.kit import contact, limbs, metrics
 
 NU = 0.45  # the physical reference's Poisson's ratio
 FEM = Path(__file__).resolve().parents[2] / "bench" / "results" / "fem" / "limb_all.npz"
@@ -154,3 +154,41 @@ def test_a_thinned_joint_does_not_cross_itself(deg):
         for tw in (0.0, 90.0):
             ev, h, m = bench_limb()
             assert contact.grid_crossings(ev.evaluate(bent(m, h, deg, axis=axis, twist=tw))) == 0, (axis, tw)
+
+
+def test_what_the_patch_gives_up_goes_along_the_limb_and_the_limb_keeps_its_volume():
+    """The solid keeps less volume round a bent joint than at rest, in space (its flesh slides
+    along the limb through any plane across a bone) and makes it up further along: between
+    planes across the bones at the key rings (187.5 mm from the joint) it keeps 93.6 / 91.5 /
+    91.2 % at 60 / 90 / 120 degrees, while the whole limb keeps 99.7 / 99.5 / 99.2 %.  Thinned,
+    the skin keeps within 1.5 points of the solid's between the planes at 60 and 90 degrees
+    (3.3 under it at 120), the skin without the thinning 5-8 points over it, and the whole limb
+    keeps what the unthinned skin keeps (to 0.2 % of it): the volume the patch gave up is in the bands beyond its key rings, which swell by a
+    few per cent and end, rigid again, three key-ring distances from the joint."""
+    d = np.load(FEM)
+    fem = {int(a): s for a, s in zip(d["angles"], d["surface"])}
+    ev, h, m = bench_limb()
+    off, _, _ = bench_limb(thinning=0.0)
+    R = off.evaluate(m)
+    z = R.mean(axis=1)[:, 2]
+    zf = d["rest"].mean(axis=1)[:, 2]
+    S = 0.1875
+    slab, slab_f = metrics.closed_volume(R[np.abs(z - 1.0) <= S + 1e-9]), \
+        metrics.closed_volume(d["rest"][np.abs(zf - 1.0) <= S + 1e-9])
+    up = np.array([0.0, 0.0, 1.0])
+    far = np.abs(z - 1.0) > 3 * S + 1e-9
+    for deg in (60, 90, 120):
+        P = bent(m, h, deg)
+        down = (P[1] @ np.linalg.inv(m[1]))[:3, :3] @ up
+        planes = [(-up, S - 1.0), (down, S + down @ up)]
+        X, X0 = ev.evaluate(P), off.evaluate(P)
+        solid = metrics.volume_between_planes(np.asarray(fem[deg]), planes) / slab_f
+        thin = metrics.volume_between_planes(X, planes) / slab - solid
+        unthinned = metrics.volume_between_planes(X0, planes) / slab - solid
+        assert abs(thin) < (0.015 if deg < 120 else 0.035) and unthinned > 0.045 and abs(thin) < unthinned, deg
+        assert abs(metrics.closed_volume(X) - metrics.closed_volume(X0)) < 2e-3 * metrics.closed_volume(R), deg
+        assert np.abs(X[far] - X0[far]).max() <= 1e-12, deg  # rigid again past the bands
+        grow = np.linalg.norm(X - X.mean(axis=1, keepdims=True), axis=2) / \
+            np.linalg.norm(X0 - X0.mean(axis=1, keepdims=True), axis=2)
+        band = (np.abs(z - 1.0) > S + 1e-9) & ~far
+        assert 1.0 < grow[band].max() < 1.05, deg

@@ -212,7 +212,8 @@ class Elbow(Tangents, Twist, Pressure, Thinning, Wall, KeepOut, Order, Membrane)
                  n_act=len(A), jspan=list(zip(jpos[:-1], jpos[1:])),
                  # the thinning's rest column lengths and its shape along each patch
                  thin_rest=[np.maximum(column_lengths(XrA[:, sl]), 1e-300) for sl in segs],
-                 thin_shape=[np.sin(np.pi * u) ** 2 for u in twist_u])
+                 thin_shape=[np.sin(np.pi * u) ** 2 for u in twist_u],
+                 thin_band=self._bands(Xr, local))
         # the rigid rows: each run of rows that one transform carries, into the output or the
         # active rows; and for a model without a pose shape the joint patches' bases
         kind = np.where(rowj >= 0, -1 - rowj, L.patch_parent[S.row_patch])  # bone, or -1 - joint
@@ -385,7 +386,8 @@ class Elbow(Tangents, Twist, Pressure, Thinning, Wall, KeepOut, Order, Membrane)
         p = self._pressure(XA, X1s, d, J, n, lscale, fade, target)
         self.pressure = p * lscale * d["radius"]
         if self.thinning > 0.0:
-            self._thin(XA, d, self._stretches(XA, swing, p, d, lscale), fade)
+            lost = self._thin(XA, d, self._stretches(XA, swing, p, d, lscale), fade, J)
+            self._fill_bands(XA, d, lost, vscale)
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)
         self._order(XA, f)

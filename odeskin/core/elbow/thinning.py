@@ -1,4 +1,5 @@
-"""The thinning: flesh stretched round the outside of a bent joint draws in towards its bones.
+"""The thinning: flesh stretched round the outside of a bent joint draws in, and what it gives
+up goes along the limb.
 
 Bent, a joint's flesh is stretched along the limb round the outside of the bend and squeezed
 on its inside.  A solid stretched by lambda along a line contracts across it by
@@ -18,14 +19,21 @@ bisecting the joint lies 91 mm from the joint in the solid, 127 mm without this 
 with it at nu = 0.45 (the rest radius is 150 mm; tests/core/test_elbow_thinning.py).  What leaves the
 patch goes along the limb: between two planes across the bones at the key rings the solid
 keeps 91.5 / 91.2 % of its rest volume there at 90 / 120 degrees, this step 90.8 / 87.9 % and
-the skin without it 99.1 / 96.1 % (bench/results/quality.md, volume in space); the solid makes
-the rest up beyond the key rings, where this skin rides its bones, so the limb as a whole
-keeps a little less than the solid's.
+the skin without it 99.1 / 96.1 % (bench/results/quality.md, volume in space), and the solid
+makes it up further along, over the cores.  So the volume a joint's patch gave up goes to its
+bands: the rows beyond each key ring, out to BAND key-ring distances from the joint, each
+scaled about its centroid by 1 + a sin^2 (0 at the key ring and at the band's end, with zero
+slope), a the same for both of a joint's bands and found so that their prisms gain what the
+patch lost (a few per cent at 90 degrees).  The limb as a whole then keeps the volume the skin
+without the thinning keeps.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from .common import _volume
+
+BAND = 3.0  # the bands that take the patch's lost volume reach this many key-ring distances from the joint
 FLESH_POISSON = 0.45  # the physical reference's Poisson's ratio (Thinning's value to match it)
 
 
@@ -51,12 +59,13 @@ class Thinning:
             out.append(np.maximum(column_lengths(X) / (d["thin_rest"][i] * lscale[i]), 1.0))
         return out
 
-    def _thin(self, XA, d, stretch, fade):
+    def _thin(self, XA, d, stretch, fade, J):
         """Each joint's patch drawn in by its columns' stretch, in place, at the flesh's
         Poisson's ratio self.thinning: each row towards its own centroid (the flesh's core
         there; the nearest point of the two bones would jump from one bone to the other where
-        they are equally near)."""
+        they are equally near).  Returns the volume each joint's patch gave up (joints,)."""
         nu = self.thinning
+        lost = np.zeros(len(d["segs"]))
         for i, sl in enumerate(d["segs"]):
             lam = stretch[i]
             if nu <= 0.0 or fade[i] <= 0.0 or not (lam > 1.0).any():
@@ -64,4 +73,59 @@ class Thinning:
             X = XA[:, sl]
             k = np.exp(np.outer(-nu * fade[i] * d["thin_shape"][i], np.log(lam)))
             c = X[:, :, :-1].mean(axis=2, keepdims=True)
-            XA[:, sl] = c + (X - c) * k
+            Y = c + (X - c) * k
+            lost[i] = abs(_volume(X, J[i])) - abs(_volume(Y, J[i]))
+            XA[:, sl] = Y
+        return lost
+
+    def _bands(self, Xr, local):
+        """Each joint's bands: the rows that ride a bone rigidly beyond each of its key rings,
+        out to BAND times the key ring's distance from the joint and among the active rows
+        (the joint's contact reaches that far), as (their active rows, the profile sin^2 over
+        the band, the rows' rest ring area times their share of the length along the limb)."""
+        L, S = self.rig.layout, self.ev.sampling
+        jp = self.joint_patches
+        rigid = L.patch_parent[S.row_patch] == L.patch_child[S.row_patch]
+        c = Xr.mean(axis=1)
+        V = Xr - c[:, None]
+        area = 0.5 * np.linalg.norm(np.cross(V, np.roll(V, -1, axis=1)).sum(axis=1), axis=1)
+        out = []
+        for i in range(len(jp)):
+            J0 = self._joint[i]
+            r0, r1 = self.seg[i]
+            sides = []
+            for side, (key, d, rows) in enumerate(((r0, -self._dirs[i, 0], np.arange(r0 - 1, -1, -1)),
+                                                   (r1, self._dirs[i, 1], np.arange(r1 + 1, len(c))))):
+                S0 = float((c[key] - J0) @ d)
+                s = (c[rows] - J0) @ d
+                # on along the bone while the rows ride it rigidly (not into another joint)
+                n_run = np.argmax(~rigid[rows]) if (~rigid[rows]).any() else len(rows)
+                keep = np.arange(len(rows)) < n_run
+                keep &= s < BAND * S0
+                keep &= local[rows] >= 0  # rows the contact steps solve (all of them, as far out as the bands reach)
+                rows, s = rows[keep], s[keep]
+                if len(rows) == 0 or S0 <= 0.0:
+                    continue
+                t = (s - S0) / ((BAND - 1.0) * S0)
+                prof = np.sin(np.pi * t) ** 2
+                ds = np.abs(np.gradient(np.concatenate([[S0], s]))[1:]) if len(s) > 1 else np.array([s[0] - S0])
+                sides.append((local[rows], prof, area[rows] * ds))
+            out.append(sides)
+        return out
+
+    def _fill_bands(self, XA, d, lost, vscale):
+        """The volume each joint's patch gave up, given to its bands: each band row scaled
+        about its centroid by 1 + a prof, a the same for both bands of a joint, so that the
+        bands' prisms (ring area times length) gain what the patch lost."""
+        for i, sides in enumerate(d["thin_band"]):
+            if lost[i] <= 0.0 or not sides:
+                continue
+            qa = sum(float((p * p * aw).sum()) for _, p, aw in sides) * vscale[i]
+            qb = 2.0 * sum(float((p * aw).sum()) for _, p, aw in sides) * vscale[i]
+            if qb <= 0.0:
+                continue
+            a = 2.0 * lost[i] / (qb + np.sqrt(qb * qb + 4.0 * qa * lost[i]))  # qa a^2 + qb a = lost
+            for k, p, _ in sides:
+                Y = XA[:, k]
+                c = Y[:, :, :-1].mean(axis=2, keepdims=True)
+                XA[:, k] = c + (Y - c) * (1.0 + a * p)[None, :, None]
