@@ -192,3 +192,25 @@ def test_what_the_patch_gives_up_goes_along_the_limb_and_the_limb_keeps_its_volu
             np.linalg.norm(X0 - X0.mean(axis=1, keepdims=True), axis=2)
         band = (np.abs(z - 1.0) > S + 1e-9) & ~far
         assert 1.0 < grow[band].max() < 1.05, deg
+
+
+def test_with_thinning_the_skin_rides_rigidly_past_its_bands():
+    """Evaluator.rigid_ends, where a mesh the skin drives must fade into its own deformation:
+    with Thinning, past the bands beyond the key rings (out to three key-ring distances, the
+    rows at z = 0.4375 and 1.5625 m on the bench limb, whose key rings are at 0.8125 and
+    1.1875), the skin before the first moves not at all and past the second it moves with the
+    child bone; inside them the bands swell."""
+    ev, h, m = bench_limb()
+    root, tip = ev.rigid_ends()
+    assert root[2] == pytest.approx(1.0 - 3 * 0.1875, abs=0.04) and tip[2] == pytest.approx(1.0 + 3 * 0.1875, abs=0.04)
+    rest = ev.evaluate(m)
+    z = rest.mean(axis=1)[:, 2]
+    for deg, axis, tw in ((90.0, (1.0, 0.6, 0.0), 0.0), (120.0, (1.0, 0.0, 0.0), 40.0)):
+        P = bent(m, h, deg, axis=axis, twist=tw)
+        X = ev.evaluate(P)
+        assert np.abs(X[z <= root[2] + 1e-9] - rest[z <= root[2] + 1e-9]).max() <= 1e-12
+        T = P[1] @ np.linalg.inv(m[1])
+        moved = rest @ T[:3, :3].T + T[:3, 3]
+        assert np.abs(X[z >= tip[2] - 1e-9] - moved[z >= tip[2] - 1e-9]).max() <= 1e-9
+        inside = (z > root[2] + 1e-9) & (z < 1.0 - 0.1875 - 1e-9)
+        assert np.abs(X[inside] - rest[inside]).max() > 1e-3  # the parent's band swelled

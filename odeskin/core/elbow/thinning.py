@@ -82,7 +82,8 @@ class Thinning:
         """Each joint's bands: the rows that ride a bone rigidly beyond each of its key rings,
         out to BAND times the key ring's distance from the joint and among the active rows
         (the joint's contact reaches that far), as (their active rows, the profile sin^2 over
-        the band, the rows' rest ring area times their share of the length along the limb)."""
+        the band, the rows' rest ring area times their share of the length along the limb, the
+        rows), each band's rows outwards from its key ring."""
         L, S = self.rig.layout, self.ev.sampling
         jp = self.joint_patches
         rigid = L.patch_parent[S.row_patch] == L.patch_child[S.row_patch]
@@ -109,7 +110,7 @@ class Thinning:
                 t = (s - S0) / ((BAND - 1.0) * S0)
                 prof = np.sin(np.pi * t) ** 2
                 ds = np.abs(np.gradient(np.concatenate([[S0], s]))[1:]) if len(s) > 1 else np.array([s[0] - S0])
-                sides.append((local[rows], prof, area[rows] * ds))
+                sides.append((local[rows], prof, area[rows] * ds, rows))
             out.append(sides)
         return out
 
@@ -120,12 +121,12 @@ class Thinning:
         for i, sides in enumerate(d["thin_band"]):
             if lost[i] <= 0.0 or not sides:
                 continue
-            qa = sum(float((p * p * aw).sum()) for _, p, aw in sides) * vscale[i]
-            qb = 2.0 * sum(float((p * aw).sum()) for _, p, aw in sides) * vscale[i]
+            qa = sum(float((p * p * aw).sum()) for _, p, aw, _ in sides) * vscale[i]
+            qb = 2.0 * sum(float((p * aw).sum()) for _, p, aw, _ in sides) * vscale[i]
             if qb <= 0.0:
                 continue
             a = 2.0 * lost[i] / (qb + np.sqrt(qb * qb + 4.0 * qa * lost[i]))  # qa a^2 + qb a = lost
-            for k, p, _ in sides:
+            for k, p, _, _ in sides:
                 Y = XA[:, k]
                 c = Y[:, :, :-1].mean(axis=2, keepdims=True)
                 XA[:, k] = c + (Y - c) * (1.0 + a * p)[None, :, None]
