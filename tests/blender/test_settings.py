@@ -96,43 +96,25 @@ def test_stiffness_changed_after_bind_takes_effect(limb, change):
     assert np.abs(got - before).max() > 1e-4  # the sculpt changed with D
 
 
-def test_crease_room_from_bind_or_set_later_widens_the_crease_live(limb):
-    """Crease Room, a bind argument and a live setting: the skin follows the core's skin
-    with that room at once, without binding again, and 0 gives the skin its own wall back."""
+@pytest.mark.parametrize("name, value", [("crease_room", 0.08), ("thinning", 0.45)])
+def test_a_live_elbow_setting_from_bind_or_set_later_changes_the_skin_at_once(limb, name, value):
+    """Crease Room (the wider wall moves the crease) and Thinning (the stretched skin draws
+    in), bind arguments and live settings: the skin follows the core's skin with that value at
+    once, without binding again, and 0 gives the skin it had back."""
     arm, curve, names = limb
-    skin = scenes.bind(*limb, crease_room=0.08)
+    skin = scenes.bind(*limb, **{name: value})
     s = skin.odeskin
-    assert s.crease_room == pytest.approx(0.08)
+    assert getattr(s, name) == pytest.approx(value)
     D_bind = flexural_rigidity(s.youngs_modulus, s.thickness, s.poisson_ratio)
     bpy.context.scene.frame_set(10)
-    roomy = scenes.skin_vertices(skin)
+    changed = scenes.skin_vertices(skin)
     ev = _core(arm, curve, names, D_bind)
     pose = _pose(arm, names)
     plain = ev.evaluate(pose).reshape(-1, 3)
-    ev.crease_room = 0.08
-    assert np.abs(roomy - ev.evaluate(pose).reshape(-1, 3)).max() <= 1e-5 * 2.3
-    assert np.abs(roomy - plain).max() > 1e-3  # the wider wall moved the crease
-    s.crease_room = 0.0
-    assert np.abs(scenes.skin_vertices(skin) - plain).max() <= 1e-5 * 2.3
-
-
-def test_thinning_from_bind_or_set_later_draws_the_outer_skin_in_live(limb):
-    """Thinning, a bind argument and a live setting: the skin follows the core's skin with
-    that Poisson's ratio at once, without binding again, and 0 gives the skin it had back."""
-    arm, curve, names = limb
-    skin = scenes.bind(*limb, thinning=0.45)
-    s = skin.odeskin
-    assert s.thinning == pytest.approx(0.45)
-    D_bind = flexural_rigidity(s.youngs_modulus, s.thickness, s.poisson_ratio)
-    bpy.context.scene.frame_set(10)
-    thin = scenes.skin_vertices(skin)
-    ev = _core(arm, curve, names, D_bind)
-    pose = _pose(arm, names)
-    plain = ev.evaluate(pose).reshape(-1, 3)
-    ev.thinning = 0.45
-    assert np.abs(thin - ev.evaluate(pose).reshape(-1, 3)).max() <= 1e-5 * 2.3
-    assert np.abs(thin - plain).max() > 1e-3  # the stretched skin drew in
-    s.thinning = 0.0
+    setattr(ev, name, value)
+    assert np.abs(changed - ev.evaluate(pose).reshape(-1, 3)).max() <= 1e-5 * 2.3
+    assert np.abs(changed - plain).max() > 1e-3
+    setattr(s, name, 0.0)
     assert np.abs(scenes.skin_vertices(skin) - plain).max() <= 1e-5 * 2.3
 
 
