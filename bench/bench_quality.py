@@ -23,6 +23,7 @@ from common import (HUMAN_JOINTS, ROOT, SAMPLE_JOINTS, human_limb, Evaluator, Ri
                     falloff_weights, fresh, grid_mesh, make_armature, make_curve, markdown,
                     world_vertices)
 from odeskin.core import grid as skin_grid, transforms as tf
+from odeskin.core.elbow.thinning import FLESH_POISSON as THINNING  # the reference's, for the Thinning row
 from tests.kit import metrics
 from mathutils.bvhtree import BVHTree  # noqa: E402  (mathutils comes with bpy)
 
@@ -122,7 +123,6 @@ def armature_twins(rest, ev, Mp, flip, arm, names, W):
 
 
 DEFAULT = "odeskin elbow (default)"
-THINNING = 0.45  # the physical reference's Poisson's ratio, for the Elbow with its flesh thinning
 THIN = f"odeskin elbow, Thinning {THINNING}"
 
 

@@ -177,8 +177,8 @@ class ODESKIN_PG_rig(bpy.types.PropertyGroup):
                             description="Elbow: the flesh's Poisson's ratio. Skin stretched round the "
                                         "outside of a bend draws in by its stretch to the minus this "
                                         "(0 = off; 0.45, the physical reference's, thins the outer "
-                                        "elbow as the solid does, and the joint then keeps the volume "
-                                        "the solid keeps there, less than its rest)")
+                                        "elbow as the solid does; the volume the joint gives up goes "
+                                        "to the skin just beyond its key rings, as the solid's does)")
     use_caps: BoolProperty(name="End Caps", default=False,
                            description="Close both ends of the skin with a polygon",
                            update=_live_update)

@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 from odeskin.core import Evaluator, Rig, transforms as tf
+from odeskin.core.elbow.thinning import FLESH_POISSON as NU  # the physical reference's Poisson's ratio
 from tests.kit import contact, limbs, metrics
-
-NU = 0.45  # the physical reference's Poisson's ratio
 FEM = Path(__file__).resolve().parents[2] / "bench" / "results" / "fem" / "limb_all.npz"
 
 

@@ -367,8 +367,8 @@ class Elbow(Tangents, Twist, Pressure, Thinning, Wall, KeepOut, Order, Membrane)
         X1s = self._response(Fm, d, lscale, across)  # p is then the same for a scaled armature
         # a twisted joint's patch by its swing, and its response to the pressure, before the
         # twist: the thinning's stretch of the lines along the limb is the swing's
-        swing = {i: (XA[:, d["segs"][i]].copy(), X1s[i].copy()) for i in twisted.nonzero()[0]
-                 if self.thinning > 0.0}
+        swing = {i: (XA[:, d["segs"][i]].copy(), X1s[i].copy())
+                 for i in twisted.nonzero()[0]} if self.thinning > 0.0 else {}
         for i in twisted.nonzero()[0]:
             sl = d["segs"][i]
             X = XA[:, sl]

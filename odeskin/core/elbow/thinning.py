@@ -68,7 +68,7 @@ class Thinning:
         lost = np.zeros(len(d["segs"]))
         for i, sl in enumerate(d["segs"]):
             lam = stretch[i]
-            if nu <= 0.0 or fade[i] <= 0.0 or not (lam > 1.0).any():
+            if fade[i] <= 0.0 or not (lam > 1.0).any():
                 continue
             X = XA[:, sl]
             k = np.exp(np.outer(-nu * fade[i] * d["thin_shape"][i], np.log(lam)))
@@ -95,8 +95,8 @@ class Thinning:
             J0 = self._joint[i]
             r0, r1 = self.seg[i]
             sides = []
-            for side, (key, d, rows) in enumerate(((r0, -self._dirs[i, 0], np.arange(r0 - 1, -1, -1)),
-                                                   (r1, self._dirs[i, 1], np.arange(r1 + 1, len(c))))):
+            for key, d, rows in ((r0, -self._dirs[i, 0], np.arange(r0 - 1, -1, -1)),
+                                 (r1, self._dirs[i, 1], np.arange(r1 + 1, len(c)))):
                 S0 = float((c[key] - J0) @ d)
                 s = (c[rows] - J0) @ d
                 # on along the bone while the rows ride it rigidly (not into another joint)
