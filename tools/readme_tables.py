@@ -51,19 +51,22 @@ JOINTS = [  # (the README's label, how its section in quality.md starts)
 
 
 def joints() -> str:
-    """The default's whole-surface RMS distance to the FEM reference on each joint, beside the
-    best of Blender's deformers at each angle (bench/results/quality.md)."""
+    """The default's whole-surface RMS distance to the FEM reference on each joint, and the
+    Elbow's with Thinning, beside the best of Blender's deformers at each angle
+    (bench/results/quality.md)."""
     md = (RESULTS / "quality.md").read_text()
-    out = ["| joint | odeskin's default (Elbow) | best of Armature LBS, DQS and Centers of Rotation |",
-           "| --- | --- | --- |"]
+    out = ["| joint | odeskin's default (Elbow) | the Elbow with Thinning 0.45 | best of Armature LBS, DQS "
+           "and Centers of Rotation |", "| --- | --- | --- | --- |"]
     for label, start in JOINTS:
         section = md[md.index(start):]
         section = section[section.index("#### RMS surface distance to the physical (FEM) reference, whole surface"):]
         table = rows(section, "deformer")
         mine = next(r for r in table if r[0] == "odeskin elbow (default)")[1:]
+        thin = next(r for r in table if r[0] == "odeskin elbow, Thinning 0.45")[1:]
         others = [r[1:] for r in table if r[0].startswith(("Armature", "Centers of Rotation"))]
         best = [min(float(r[k]) for r in others) for k in range(len(mine))]
-        out.append(f"| {label} | " + " / ".join(mine) + " | " + " / ".join(f"{b:.2f}" for b in best) + " |")
+        out.append(f"| {label} | " + " / ".join(mine) + " | " + " / ".join(thin) + " | "
+                   + " / ".join(f"{b:.2f}" for b in best) + " |")
     return "\n".join(out)
 
 
