@@ -124,6 +124,7 @@ def armature_twins(rest, ev, Mp, flip, arm, names, W):
 
 DEFAULT = "odeskin elbow (default)"
 THIN = f"odeskin elbow, Thinning {THINNING}"
+FEM_LABEL = "FEM reference (neo-Hookean solid)"
 
 
 def bone_motion(arm, names):
@@ -343,14 +344,14 @@ def volume_in_space(objs, arm, names, limb):
     rest[COR] = rest[DEFAULT]
     fem_rest = limb["fem_rest"]
     J, up = np.array([0.0, 0.0, LENGTHS[0]]), np.array([0.0, 0.0, 1.0])
-    res = {k: {} for k in list(objs) + [COR, "FEM reference (neo-Hookean solid)"]}
+    res = {k: {} for k in list(objs) + [COR, FEM_LABEL]}
+    z = rest[DEFAULT].mean(axis=1)[:, 2]
+    zf = fem_rest.mean(axis=1)[:, 2]
     for reach in SPACE_REACH:
         S = reach * RADIUS
-        z = rest[DEFAULT].mean(axis=1)[:, 2]
-        zf = fem_rest.mean(axis=1)[:, 2]
         assert np.isclose(np.abs(z - J[2]), S).sum() == 2  # rows on both planes: the rest slab is exact
         v0 = {k: metrics.closed_volume(g[np.abs(z - J[2]) <= S + 1e-9]) for k, g in rest.items()}
-        v0["FEM reference (neo-Hookean solid)"] = metrics.closed_volume(fem_rest[np.abs(zf - J[2]) <= S + 1e-9])
+        v0[FEM_LABEL] = metrics.closed_volume(fem_rest[np.abs(zf - J[2]) <= S + 1e-9])
         for b in FEM_ANGLES:
             if b not in fem:
                 continue
@@ -362,7 +363,7 @@ def volume_in_space(objs, arm, names, limb):
             planes = [(-up, S - up @ J), (down, S + down @ J)]
             grids = {k: grid(o) for k, o in objs.items()}
             grids[COR] = limb["cor"].deform(bone_motion(arm, names)).reshape(rest[DEFAULT].shape)
-            grids["FEM reference (neo-Hookean solid)"] = np.asarray(fem[b])
+            grids[FEM_LABEL] = np.asarray(fem[b])
             for k, g in grids.items():
                 res[k][(reach, b)] = metrics.volume_between_planes(g, planes) / v0[k]
     set_pose(arm, names)
@@ -879,10 +880,10 @@ def side_by_side(objs, arm, names, out, limb, bends=(90, 120)):
     fem_ob = None
     if limb.get("fem"):
         fem_ob = grid_mesh("fem_panel", limb["fem"][bends[0]], limb["n_rows"], Mp, limb["flip"])
-        extra["FEM reference (neo-Hookean solid)"] = fem_ob
+        extra[FEM_LABEL] = fem_ob
     panels_all = dict(objs, **extra)
     keep = [DEFAULT] + ([THIN] if THIN in panels_all else []) + ["odeskin joint frame", "Armature LBS, automatic weights",
-            "Armature DQS, automatic weights", COR] + (["FEM reference (neo-Hookean solid)"] if fem_ob else [])
+            "Armature DQS, automatic weights", COR] + ([FEM_LABEL] if fem_ob else [])
     for o in panels_all.values():
         o.color = skin_color
     files = []
