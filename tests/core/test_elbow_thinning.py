@@ -213,3 +213,57 @@ def test_with_thinning_the_skin_rides_rigidly_past_its_bands():
         assert np.abs(X[z >= tip[2] - 1e-9] - moved[z >= tip[2] - 1e-9]).max() <= 1e-9
         inside = (z > root[2] + 1e-9) & (z < 1.0 - 0.1875 - 1e-9)
         assert np.abs(X[inside] - rest[inside]).max() > 1e-3  # the parent's band swelled
+
+
+def _bent_tube(r, R, phi, rows=181, M=96):
+    """Rings (3, rows, M + 1) (wrapped) of radius r round an arc of radius R through phi
+    radians in the x-z plane, and the rings' centres (3, rows, 1)."""
+    a = np.linspace(0.0, phi, rows)[:, None]
+    t = np.linspace(0.0, 2 * np.pi, M + 1)[None]
+    rho = R + r * np.cos(t)  # distance from the arc's axis (the y axis)
+    X = np.stack([rho * np.cos(a) - R, r * np.sin(t) * np.ones_like(a), rho * np.sin(a)])
+    c = np.stack([R * np.cos(a) - R, 0.0 * a, R * np.sin(a)])
+    return X, c
+
+
+def test_the_volume_a_patch_gives_up_is_swept_by_its_rows_and_counts_no_fold_negative():
+    """What the thinning takes from a joint's patch is measured as its rows sweep it: a
+    straight prism of regular M-gons is the polygon's area times its length; a tube bent round
+    an arc (radius R, the section's r < R) is Pappus's pi r^2 R phi; and a tube bent tighter
+    than its own radius (r > R: its inner side lies over itself, as a crease does before the
+    contact parts it) counts only where its rows advance, the integral of max(0, R + rho cos
+    t) rho over the section, where the closed volume (Pappus again) counts the fold negative."""
+    from odeskin.core.elbow.common import _volume
+    from odeskin.core.elbow.thinning import _swept_volume
+    M, r, L = 12, 0.3, 2.0
+    t = np.linspace(0.0, 2 * np.pi, M + 1)[None]
+    z = np.linspace(0.0, L, 9)[:, None]
+    X = np.stack([r * np.cos(t) * np.ones_like(z), r * np.sin(t) * np.ones_like(z), z * np.ones_like(t)])
+    assert _swept_volume(X, X[:, :, :-1].mean(axis=2, keepdims=True)) == pytest.approx(0.5 * M * r * r * np.sin(2 * np.pi / M) * L, rel=1e-12)
+    X, c = _bent_tube(0.15, 0.4, np.pi / 2)
+    assert _swept_volume(X, c) == pytest.approx(np.pi * 0.15 ** 2 * 0.4 * np.pi / 2, rel=2e-3)
+    r, R, phi = 0.15, 0.03, np.pi / 2
+    X, c = _bent_tube(r, R, phi)
+    rho, tt = np.meshgrid(np.linspace(0.0, r, 2001), np.linspace(0.0, 2 * np.pi, 2001), indexing="ij")
+    f = np.maximum(R + rho * np.cos(tt), 0.0) * rho
+    swept = phi * np.trapezoid(np.trapezoid(f, tt[0], axis=1), rho[:, 0])
+    assert _swept_volume(X, c) == pytest.approx(swept, rel=5e-3)
+    closed = abs(_volume(X, np.zeros(3)))
+    assert closed == pytest.approx(np.pi * r * r * R * phi, rel=5e-3) and closed < 0.8 * swept
+
+
+@pytest.mark.parametrize("room", [0.0, 0.014])
+def test_a_thinned_forearm_laid_on_its_upper_arm_keeps_the_arms_volume(room):
+    """The MakeHuman arm bent 135 and 150 degrees between its bones, thinned, with no crease
+    room or the 14 mm the driven body needs: the whole arm keeps its volume to within 5 %, as
+    it does unthinned.  Its patch's crease side lies over itself before the contact parts it,
+    and measured by the closed volume what the rows drawn in there give up seemed a gain: the
+    bands were given a third of what the patch lost, and the arm kept 94.2 % at 150 with the
+    room."""
+    from tests.kit import makehuman as mh
+    ev, elbow = mh.sliced_arm()
+    ev._elbow.room = room
+    ev.thinning = NU
+    rest = metrics.closed_volume(ev.evaluate(ev.rig.rest_pose))
+    for deg in (135, 150):
+        assert metrics.closed_volume(ev.evaluate(elbow(deg))) >= 0.95 * rest, deg

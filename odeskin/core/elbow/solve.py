@@ -386,7 +386,7 @@ class Elbow(Tangents, Twist, Pressure, Thinning, Wall, KeepOut, Order, Membrane)
         p = self._pressure(XA, X1s, d, J, n, lscale, fade, target)
         self.pressure = p * lscale * d["radius"]
         if self.thinning > 0.0:
-            lost = self._thin(XA, d, self._stretches(XA, swing, p, d, lscale), fade, J)
+            lost = self._thin(XA, d, self._stretches(XA, swing, p, d, lscale), fade)
             self._fill_bands(XA, d, lost, vscale)
         self._press(XA, f)
         self._keep_out(XA, Mrel, f)

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import _volume
 
 BAND = 3.0  # the bands that take the patch's lost volume reach this many key-ring distances from the joint
 FLESH_POISSON = 0.45  # the physical reference's Poisson's ratio (Thinning's value to match it)
@@ -43,6 +42,36 @@ def column_lengths(X):
     before it with its swing only)."""
     D = np.diff(X[:, 1:-1], axis=1)
     return np.sqrt((D * D).sum(axis=0)).sum(axis=0)
+
+
+def _positive_mean(f0, f1):
+    """The mean over a triangle of the positive part of a function linear from f0 at its apex
+    to f1 along its far edge (the area at distance s of the way out grows as s)."""
+    mean = (f0 + 2.0 * f1) / 3.0
+    s = f0 / np.where(f0 != f1, f0 - f1, 1.0)  # where it crosses 0, of the way out
+    part = s * s * f0 / 3.0  # the integral of 2 s f from the apex to there
+    return np.where(f0 >= 0.0, np.where(f1 >= 0.0, mean, part), np.where(f1 > 0.0, mean - part, 0.0))
+
+
+def _swept_volume(X, c):
+    """The volume of the tube X (3, rows, M + 1) (wrapped) swept by its rows: each row's
+    ring cut into wedges from its centroid c (3, rows, 1), each wedge's area times the tube's
+    length there (the row's share, half at the two end rows): the mean over the wedge of the
+    spacing along the centroid line's direction, linear from the centroid's to its edge's, and
+    none where it is negative.
+    On a bent patch it is the closed volume (Pappus, wedge by wedge); but where the patch's
+    crease side lies over itself, before the contact steps part it, it counts nothing, where
+    the closed volume counts that part negative and a row drawn in there would seem to gain."""
+    C = c[:, :, 0]
+    t = np.gradient(C, axis=1)
+    t /= np.maximum(np.sqrt((t * t).sum(axis=0)), 1e-300)
+    sc = (np.gradient(C, axis=1) * t).sum(axis=0)  # (rows,)
+    sv = (np.gradient(X, axis=1) * t[:, :, None]).sum(axis=0)  # (rows, M + 1)
+    se = 0.5 * (sv[:, :-1] + sv[:, 1:])
+    V = X - c
+    a = 0.5 * np.sqrt((np.cross(V[:, :, :-1], V[:, :, 1:], axis=0) ** 2).sum(axis=0))
+    h = a * _positive_mean(np.broadcast_to(sc[:, None], se.shape), se)
+    return float(h[1:-1].sum() + 0.5 * (h[0].sum() + h[-1].sum()))  # the end rows' half lengths
 
 
 class Thinning:
@@ -59,11 +88,12 @@ class Thinning:
             out.append(np.maximum(column_lengths(X) / (d["thin_rest"][i] * lscale[i]), 1.0))
         return out
 
-    def _thin(self, XA, d, stretch, fade, J):
+    def _thin(self, XA, d, stretch, fade):
         """Each joint's patch drawn in by its columns' stretch, in place, at the flesh's
         Poisson's ratio self.thinning: each row towards its own centroid (the flesh's core
         there; the nearest point of the two bones would jump from one bone to the other where
-        they are equally near).  Returns the volume each joint's patch gave up (joints,)."""
+        they are equally near).  Returns the volume each joint's patch gave up (joints,), as
+        its rows swept it (_swept_volume)."""
         nu = self.thinning
         lost = np.zeros(len(d["segs"]))
         for i, sl in enumerate(d["segs"]):
@@ -74,7 +104,7 @@ class Thinning:
             k = np.exp(np.outer(-nu * fade[i] * d["thin_shape"][i], np.log(lam)))
             c = X[:, :, :-1].mean(axis=2, keepdims=True)
             Y = c + (X - c) * k
-            lost[i] = abs(_volume(X, J[i])) - abs(_volume(Y, J[i]))
+            lost[i] = _swept_volume(X, c) - _swept_volume(Y, c)
             XA[:, sl] = Y
         return lost
 
