@@ -6,10 +6,12 @@ on its inside.  A solid stretched by lambda along a line contracts across it by
 lambda^-nu, nu its Poisson's ratio (FLESH_POISSON: soft tissue is nearly incompressible;
 0.45 is the physical reference's, bench/fem.py).  Each line of the skin along the limb (a
 column) over a joint's patch gives its stretch lambda, its length over its rest length
-between the rows next to the patch's key rows, measured before the joint's twist: a twist winds the lines into
-helices, a shear that leaves the flesh as thick as it was.  lambda is taken at 1 where a line
-is shortened: there the flesh meets the other side of the crease, the contact holds it, and
-it goes along the limb rather than out.  Each vertex of the patch then moves towards the
+between the rows next to the patch's key rows, measured before the joint's twist: a twist
+winds the lines into helices, a shear that leaves the flesh as thick as it was.  A line's
+length counts only as far as it runs along the limb (column_lengths): where a line folds back
+in a crease it is pressed on the other side, not stretched.  lambda is taken at 1 where a
+line is shortened: there the flesh meets the other side of the crease, the contact holds it,
+and it goes along the limb rather than out.  Each vertex of the patch then moves towards the
 centroid of its row, to lambda^(-nu s(u)) of its distance, with
 s(u) = sin^2(pi u) along the patch: 1 at the joint and 0, with zero slope, at the key rows,
 where the skin rides its bones rigidly.
@@ -24,7 +26,9 @@ makes it up further along, over the cores.  So the volume a joint's patch gave u
 bands: the rows beyond each key ring, out to BAND key-ring distances from the joint, each
 scaled about its centroid by 1 + a sin^2 (0 at the key ring and at the band's end, with zero
 slope), a the same for both of a joint's bands and found so that their prisms gain what the
-patch lost (a few per cent at 90 degrees).  The limb as a whole then keeps the volume the skin
+patch lost (a few per cent at 90 degrees), as its rows swept it (_swept_volume: a crease
+lying over itself before the contact parts it counts nothing, where a closed volume would
+count it negative and hide what the rows drawn in there gave up).  The limb as a whole then keeps the volume the skin
 without the thinning keeps.
 """
 from __future__ import annotations
@@ -34,14 +38,28 @@ import numpy as np
 
 BAND = 3.0  # the bands that take the patch's lost volume reach this many key-ring distances from the joint
 FLESH_POISSON = 0.45  # the physical reference's Poisson's ratio (Thinning's value to match it)
+# a segment of a line along the limb counts in full towards its stretch while it turns less
+# than this from the limb's direction (60 degrees), less beyond, nothing across or back
+FOLD_TURN = np.pi / 3
+FOLD_COS = float(np.cos(FOLD_TURN))
 
 
 def column_lengths(X):
     """Each column's length (M + 1,) along the rows of X (3, rows, M + 1) but its two end
     rows (the key rows, which ride their bones: the child's with its twist, the patch's rows
-    before it with its swing only)."""
-    D = np.diff(X[:, 1:-1], axis=1)
-    return np.sqrt((D * D).sum(axis=0)).sum(axis=0)
+    before it with its swing only), as far as it runs along the limb: each segment counts in
+    full while it runs within FOLD_TURN of the direction of the line through the rows'
+    centroids, less as it turns across it (linearly in the cosine, to nothing at a right
+    angle), and nothing where it runs back.  A line folded back in a crease is pressed on the
+    other side there, not stretched, and the contact holds its flesh."""
+    Y = X[:, 1:-1]
+    C = Y[:, :, :-1].mean(axis=2)
+    D = np.diff(Y, axis=1)
+    t = np.diff(C, axis=1)
+    t /= np.maximum(np.sqrt((t * t).sum(axis=0)), 1e-300)
+    L = np.sqrt((D * D).sum(axis=0))
+    cos = (D * t[:, :, None]).sum(axis=0) / np.maximum(L, 1e-300)
+    return (L * np.clip(cos / FOLD_COS, 0.0, 1.0)).sum(axis=0)
 
 
 def _positive_mean(f0, f1):
