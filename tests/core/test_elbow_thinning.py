@@ -98,9 +98,9 @@ def test_the_outer_lines_draw_in_by_their_stretch_to_the_minus_poissons_ratio(de
 
 def test_thinning_brings_the_outer_corner_to_the_solids():
     """Against the physical reference (bench/fem.py, Poisson's ratio 0.45, the bench limb):
-    in the plane bisecting the joint the solid's outer skin lies 94 / 91 / 97 mm from the
+    in the plane bisecting the joint the solid's outer skin lies 92 / 90 / 94 mm from the
     joint at 60 / 90 / 120 degrees.  Without the thinning the skin bulges there by a further
-    29-36 mm, the hose the outer elbow must not be; with it, within 10 mm."""
+    30-37 mm, the hose the outer elbow must not be; with it, within 10 mm."""
     d = np.load(FEM)
     fem = {int(a): s for a, s in zip(d["angles"], d["surface"])}
     ev, h, m = bench_limb()

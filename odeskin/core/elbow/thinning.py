@@ -17,7 +17,7 @@ s(u) = sin^2(pi u) along the patch: 1 at the joint and 0, with zero slope, at th
 where the skin rides its bones rigidly.
 
 Measured against the reference (the bench limb bent 90 degrees): the outer skin in the plane
-bisecting the joint lies 91 mm from the joint in the solid, 127 mm without this step and 97 mm
+bisecting the joint lies 90 mm from the joint in the solid, 126 mm without this step and 95 mm
 with it at nu = 0.45 (the rest radius is 150 mm; tests/core/test_elbow_thinning.py).  What leaves the
 patch goes along the limb: between two planes across the bones at the key rings the solid
 keeps 91.5 / 91.2 % of its rest volume there at 90 / 120 degrees, this step 90.8 / 87.9 % and
