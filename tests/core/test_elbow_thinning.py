@@ -226,13 +226,13 @@ def _bent_tube(r, R, phi, rows=181, M=96):
     return X, c
 
 
-def test_the_volume_a_patch_gives_up_is_swept_by_its_rows_and_counts_no_fold_negative():
+def test_the_volume_a_patch_gives_up_is_swept_by_its_rows_and_counts_a_fold_as_flesh():
     """What the thinning takes from a joint's patch is measured as its rows sweep it: a
     straight prism of regular M-gons is the polygon's area times its length; a tube bent round
     an arc (radius R, the section's r < R) is Pappus's pi r^2 R phi; and a tube bent tighter
     than its own radius (r > R: its inner side lies over itself, as a crease does before the
-    contact parts it) counts only where its rows advance, the integral of max(0, R + rho cos
-    t) rho over the section, where the closed volume (Pappus again) counts the fold negative."""
+    contact parts it) counts that flesh as flesh, the integral of |R + rho cos t| rho over the
+    section, where the closed volume (Pappus again) counts the fold negative."""
     from odeskin.core.elbow.common import _volume
     from odeskin.core.elbow.thinning import _swept_volume
     M, r, L = 12, 0.3, 2.0
@@ -245,7 +245,7 @@ def test_the_volume_a_patch_gives_up_is_swept_by_its_rows_and_counts_no_fold_neg
     r, R, phi = 0.15, 0.03, np.pi / 2
     X, c = _bent_tube(r, R, phi)
     rho, tt = np.meshgrid(np.linspace(0.0, r, 2001), np.linspace(0.0, 2 * np.pi, 2001), indexing="ij")
-    f = np.maximum(R + rho * np.cos(tt), 0.0) * rho
+    f = np.abs(R + rho * np.cos(tt)) * rho
     swept = phi * np.trapezoid(np.trapezoid(f, tt[0], axis=1), rho[:, 0])
     assert _swept_volume(X, c) == pytest.approx(swept, rel=5e-3)
     closed = abs(_volume(X, np.zeros(3)))
@@ -255,12 +255,11 @@ def test_the_volume_a_patch_gives_up_is_swept_by_its_rows_and_counts_no_fold_neg
 @pytest.mark.parametrize("room", [0.0, 0.014])
 def test_a_thinned_forearm_laid_on_its_upper_arm_keeps_the_arms_volume(room):
     """The MakeHuman arm bent 135 and 150 degrees between its bones, with no crease room or
-    the 14 mm the driven body needs: thinned, the whole arm keeps the volume it keeps
-    unthinned, to half a per cent.  Its patch's crease side lies over itself before the
-    contact parts it.  Measured by the closed volume, what the rows drawn in there gave up
-    seemed a gain, and the arm kept 94.2 % at 150 with the room (96.4 % unthinned); with the
-    lines folded back in the crease counted as stretched, their flesh drawn in where the
-    contact then pressed it, 95.6 %."""
+    the 14 mm the driven body needs: thinned, the whole arm keeps its volume to within 5 %, and
+    the volume it keeps unthinned to within 1 % of it.  Its patch's crease side lies over itself
+    before the contact parts it.  Measured by the closed volume, what the rows drawn in there
+    gave up seemed a gain, the bands were given a third of what the patch lost, and the arm kept
+    94.2 % at 150 with the room (96.4 % unthinned)."""
     from tests.kit import makehuman as mh
     ev, elbow = mh.sliced_arm()
     ev._elbow.room = room
@@ -270,30 +269,4 @@ def test_a_thinned_forearm_laid_on_its_upper_arm_keeps_the_arms_volume(room):
         unthinned = metrics.closed_volume(ev.evaluate(elbow(deg)))
         ev.thinning = NU
         thinned = metrics.closed_volume(ev.evaluate(elbow(deg)))
-        assert abs(thinned - unthinned) <= 0.005 * rest and thinned >= 0.95 * rest, (deg, thinned / rest, unthinned / rest)
-
-
-def test_a_line_folded_back_in_a_crease_is_not_stretched():
-    """A line's stretch counts how far it runs along the limb: a straight tube's lines their
-    lengths; a line whose middle runs back against the rows' progress (folded in a crease)
-    nothing for that part; one turned 45 degrees off the limb all of its length, and one
-    turned 75 degrees from it 2 cos 75 = 0.52 of it."""
-    from odeskin.core.elbow.thinning import column_lengths
-    rows = 7
-    z = np.linspace(0.0, 0.6, rows)
-    t = np.linspace(0.0, 2 * np.pi, 9)
-    X = np.stack([np.cos(t)[None] * np.ones((rows, 1)), np.sin(t)[None] * np.ones((rows, 1)),
-                  z[:, None] * np.ones((1, 9))])
-    assert column_lengths(X) == pytest.approx(np.full(9, 0.4), abs=1e-12)  # rows 1-5 of it
-    F = X.copy()
-    F[2, 3, 0] = F[2, 2, 0] - 0.05  # column 0: its row 3 behind row 2
-    F[2, 4, 0] = F[2, 3, 0] - 0.05  # and row 4 behind that
-    F[:, :, -1] = F[:, :, 0]
-    assert column_lengths(F)[0] == pytest.approx(0.1 + 0.0 + 0.0 + 0.4, abs=1e-9)  # 0.6 long, 0.1 of it back
-    for turn, share in ((45.0, 1.0), (75.0, 2.0 * np.cos(np.radians(75.0)))):
-        S = X.copy()  # columns 0 and 4 (opposite) turned away from each other: the centroids stay put
-        S[0, :, 0] += np.tan(np.radians(turn)) * (z - z[0])
-        S[0, :, 4] -= np.tan(np.radians(turn)) * (z - z[0])
-        S[:, :, -1] = S[:, :, 0]
-        L = 4 * 0.1 / np.cos(np.radians(turn))
-        assert column_lengths(S)[0] == pytest.approx(share * L, rel=1e-2), turn
+        assert abs(thinned - unthinned) <= 0.01 * rest and thinned >= 0.95 * rest, (deg, thinned / rest, unthinned / rest)

@@ -7,10 +7,8 @@ lambda^-nu, nu its Poisson's ratio (FLESH_POISSON: soft tissue is nearly incompr
 0.45 is the physical reference's, bench/fem.py).  Each line of the skin along the limb (a
 column) over a joint's patch gives its stretch lambda, its length over its rest length
 between the rows next to the patch's key rows, measured before the joint's twist: a twist
-winds the lines into helices, a shear that leaves the flesh as thick as it was.  A line's
-length counts only as far as it runs along the limb (column_lengths): where a line folds back
-in a crease it is pressed on the other side, not stretched.  lambda is taken at 1 where a
-line is shortened: there the flesh meets the other side of the crease, the contact holds it,
+winds the lines into helices, a shear that leaves the flesh as thick as it was.  lambda is
+taken at 1 where a line is shortened: there the flesh meets the other side of the crease, the contact holds it,
 and it goes along the limb rather than out.  Each vertex of the patch then moves towards the
 centroid of its row, to lambda^(-nu s(u)) of its distance, with
 s(u) = sin^2(pi u) along the patch: 1 at the joint and 0, with zero slope, at the key rows,
@@ -26,9 +24,9 @@ makes it up further along, over the cores.  So the volume a joint's patch gave u
 bands: the rows beyond each key ring, out to BAND key-ring distances from the joint, each
 scaled about its centroid by 1 + a sin^2 (0 at the key ring and at the band's end, with zero
 slope), a the same for both of a joint's bands and found so that their prisms gain what the
-patch lost (a few per cent at 90 degrees), as its rows swept it (_swept_volume: a crease
-lying over itself before the contact parts it counts nothing, where a closed volume would
-count it negative and hide what the rows drawn in there gave up).  The limb as a whole then keeps the volume the skin
+patch lost (a few per cent at 90 degrees), as its rows swept it (_swept_volume: the flesh of a crease lying over
+itself before the contact parts it counts as flesh, where a closed volume would count it
+negative and hide what the rows drawn in there gave up).  The limb as a whole then keeps the volume the skin
 without the thinning keeps.
 """
 from __future__ import annotations
@@ -38,48 +36,35 @@ import numpy as np
 
 BAND = 3.0  # the bands that take the patch's lost volume reach this many key-ring distances from the joint
 FLESH_POISSON = 0.45  # the physical reference's Poisson's ratio (Thinning's value to match it)
-# a segment of a line along the limb counts in full towards its stretch while it turns less
-# than this from the limb's direction (60 degrees), less beyond, nothing across or back
-FOLD_TURN = np.pi / 3
-FOLD_COS = float(np.cos(FOLD_TURN))
 
 
 def column_lengths(X):
     """Each column's length (M + 1,) along the rows of X (3, rows, M + 1) but its two end
     rows (the key rows, which ride their bones: the child's with its twist, the patch's rows
-    before it with its swing only), as far as it runs along the limb: each segment counts in
-    full while it runs within FOLD_TURN of the direction of the line through the rows'
-    centroids, less as it turns across it (linearly in the cosine, to nothing at a right
-    angle), and nothing where it runs back.  A line folded back in a crease is pressed on the
-    other side there, not stretched, and the contact holds its flesh."""
-    Y = X[:, 1:-1]
-    C = Y[:, :, :-1].mean(axis=2)
-    D = np.diff(Y, axis=1)
-    t = np.diff(C, axis=1)
-    t /= np.maximum(np.sqrt((t * t).sum(axis=0)), 1e-300)
-    L = np.sqrt((D * D).sum(axis=0))
-    cos = (D * t[:, :, None]).sum(axis=0) / np.maximum(L, 1e-300)
-    return (L * np.clip(cos / FOLD_COS, 0.0, 1.0)).sum(axis=0)
+    before it with its swing only)."""
+    D = np.diff(X[:, 1:-1], axis=1)
+    return np.sqrt((D * D).sum(axis=0)).sum(axis=0)
 
 
-def _positive_mean(f0, f1):
-    """The mean over a triangle of the positive part of a function linear from f0 at its apex
-    to f1 along its far edge (the area at distance s of the way out grows as s)."""
+def _abs_mean(f0, f1):
+    """The mean over a triangle of the size of a function linear from f0 at its apex to f1
+    along its far edge (the area at distance s of the way out grows as s)."""
     mean = (f0 + 2.0 * f1) / 3.0
     s = f0 / np.where(f0 != f1, f0 - f1, 1.0)  # where it crosses 0, of the way out
     part = s * s * f0 / 3.0  # the integral of 2 s f from the apex to there
-    return np.where(f0 >= 0.0, np.where(f1 >= 0.0, mean, part), np.where(f1 > 0.0, mean - part, 0.0))
+    crosses = (f0 > 0.0) != (f1 > 0.0)
+    return np.where(crosses, np.abs(mean - 2.0 * part), np.abs(mean))
 
 
 def _swept_volume(X, c):
-    """The volume of the tube X (3, rows, M + 1) (wrapped) swept by its rows: each row's
-    ring cut into wedges from its centroid c (3, rows, 1), each wedge's area times the tube's
-    length there (the row's share, half at the two end rows): the mean over the wedge of the
-    spacing along the centroid line's direction, linear from the centroid's to its edge's, and
-    none where it is negative.
-    On a bent patch it is the closed volume (Pappus, wedge by wedge); but where the patch's
-    crease side lies over itself, before the contact steps part it, it counts nothing, where
-    the closed volume counts that part negative and a row drawn in there would seem to gain."""
+    """The volume of flesh in the tube X (3, rows, M + 1) (wrapped) as its rows sweep it:
+    each row's ring cut into wedges from its centroid c (3, rows, 1), each wedge's area times
+    the tube's length there (the row's share, half at the two end rows): the mean over the
+    wedge of the size of the spacing along the centroid line's direction, linear from the
+    centroid's to its edge's.  On a bent patch it is the closed volume (Pappus, wedge by
+    wedge); but where the patch's crease side lies over itself, before the contact steps part
+    it, it counts that flesh as flesh, where the closed volume counts it negative: a row drawn
+    in there would seem to gain, and the flesh the contact gives back there would be missed."""
     C = c[:, :, 0]
     t = np.gradient(C, axis=1)
     t /= np.maximum(np.sqrt((t * t).sum(axis=0)), 1e-300)
@@ -88,7 +73,7 @@ def _swept_volume(X, c):
     se = 0.5 * (sv[:, :-1] + sv[:, 1:])
     V = X - c
     a = 0.5 * np.sqrt((np.cross(V[:, :, :-1], V[:, :, 1:], axis=0) ** 2).sum(axis=0))
-    h = a * _positive_mean(np.broadcast_to(sc[:, None], se.shape), se)
+    h = a * _abs_mean(np.broadcast_to(sc[:, None], se.shape), se)
     return float(h[1:-1].sum() + 0.5 * (h[0].sum() + h[-1].sum()))  # the end rows' half lengths
 
 
