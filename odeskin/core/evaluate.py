@@ -83,7 +83,8 @@ class Evaluator:
         rows where an Elbow's first joint patch starts and its last one ends (its key rings,
         Joint Reach radii either side of the joint); None at an end where that patch reaches
         the skin's first (or last) row, and for the other formulations, whose patches run
-        mid-bone to mid-bone; with Thinning, where the bands beyond those key rings end.  (A
+        mid-bone to mid-bone; with Thinning, where the bands beyond those key rings end (or
+        the key ring, where the band runs to the skin's end).  (A
         mesh the skin drives blends into its own deformation there:
         where both follow one bone they agree, while across a joint's patch the skin's
         crease and the mesh's own do not, and a blend of the two folds.)"""
@@ -96,9 +97,13 @@ class Evaluator:
             bands = E._data[1]["thin_band"]
             first = [b for b in bands[0] if b[3][0] < r0]
             last = [b for b in bands[-1] if b[3][0] > r1]
-            r0 = int(first[0][3][-1]) - 1 if first else r0  # the first row past the band
-            r1 = int(last[0][3][-1]) + 1 if last else r1
-            r0, r1 = max(r0, 0), min(r1, len(centres) - 1)  # a band to the skin's end: none
+            past0 = int(first[0][3][-1]) - 1 if first else r0  # the first row past the band
+            past1 = int(last[0][3][-1]) + 1 if last else r1
+            # a band that runs to the skin's end leaves no rigid row past it: the mesh then
+            # blends over the band, a few per cent fuller than the bone carries it, not over
+            # the crease (a finger's, whose bands reach its knuckle and its tip)
+            r0 = past0 if past0 > 0 else r0
+            r1 = past1 if past1 < len(centres) - 1 else r1
         return (centres[r0] if r0 > 0 else None), (centres[r1] if r1 < len(centres) - 1 else None)
 
     @property

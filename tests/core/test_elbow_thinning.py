@@ -270,3 +270,30 @@ def test_a_thinned_forearm_laid_on_its_upper_arm_keeps_the_arms_volume(room):
         ev.thinning = NU
         thinned = metrics.closed_volume(ev.evaluate(elbow(deg)))
         assert abs(thinned - unthinned) <= 0.01 * rest and thinned >= 0.95 * rest, (deg, thinned / rest, unthinned / rest)
+
+
+def test_a_band_cut_short_by_the_skins_end_swells_no_more_than_a_band_may():
+    """A child bone shorter than the bands reach (0.25 m, the key ring 0.1875 m from the joint
+    and the bands three times that): its band ends at the skin's end, whose row rides the bone
+    as it was, and between them it swells by at most BAND_SWELL of its radius, where the
+    patch's loss spread over so few rows would have been a lump (the MakeHuman little finger
+    closed into a fist: a fifth of its radius, and the fingertip pressed on its own knuckle)."""
+    from odeskin.core.elbow.thinning import BAND_SWELL
+    rings, h, t, m = limbs.tube([1.0, 0.25], n_rings=27, n_points=32, radius=0.15)
+    for nu in (0.0, NU):
+        ev = Evaluator(Rig(rings, h, t, m, D_bind=1.0, formulation="ELBOW"), 2)
+        ev.thinning = nu
+        rest = ev.evaluate(m)
+        P = bent(m, h, 90.0)
+        X = ev.evaluate(P)
+        if nu == 0.0:
+            X0 = X
+            continue
+        z = rest.mean(axis=1)[:, 2]
+        T = P[1] @ np.linalg.inv(m[1])
+        moved = rest @ T[:3, :3].T + T[:3, 3]
+        assert np.abs(X[-1] - moved[-1]).max() <= 1e-9  # the skin's end, as it was
+        band = z > 1.0 + 0.1875 + 1e-9
+        grow = np.linalg.norm(X - X.mean(axis=1, keepdims=True), axis=2) / \
+            np.linalg.norm(X0 - X0.mean(axis=1, keepdims=True), axis=2)
+        assert 1.01 < grow[band].max() <= 1.0 + BAND_SWELL + 1e-9, grow[band].max()

@@ -36,6 +36,12 @@ import numpy as np
 
 BAND = 3.0  # the bands that take the patch's lost volume reach this many key-ring distances from the joint
 FLESH_POISSON = 0.45  # the physical reference's Poisson's ratio (Thinning's value to match it)
+# the most a band swells, over its rows' radii: on the reference's limb the bands take what the
+# patch gives up by 1-5 % (bent 30-150 degrees); bands cut short by the next joint or the
+# skin's end (a finger's, between its knuckles) would otherwise take it as a lump, a fifth of
+# the radius on the MakeHuman little finger closed into a fist, and what they cannot hold is
+# given up
+BAND_SWELL = 0.05
 
 
 def column_lengths(X):
@@ -132,15 +138,19 @@ class Thinning:
                                  (r1, self._dirs[i, 1], np.arange(r1 + 1, len(c)))):
                 S0 = float((c[key] - J0) @ d)
                 s = (c[rows] - J0) @ d
-                # on along the bone while the rows ride it rigidly (not into another joint)
+                # on along the bone while the rows ride it rigidly, to BAND key-ring distances
+                # or, nearer, the next joint's patch or the skin's end, which stay as they were
                 n_run = np.argmax(~rigid[rows]) if (~rigid[rows]).any() else len(rows)
-                keep = np.arange(len(rows)) < n_run
-                keep &= s < BAND * S0
-                keep &= local[rows] >= 0  # rows the contact steps solve (all of them, as far out as the bands reach)
-                rows, s = rows[keep], s[keep]
                 if len(rows) == 0 or S0 <= 0.0:
                     continue
-                t = (s - S0) / ((BAND - 1.0) * S0)
+                stop = s[n_run] if n_run < len(rows) else s[-1]
+                end = min(BAND * S0, float(stop))
+                keep = (np.arange(len(rows)) < n_run) & (s < end)
+                keep &= local[rows] >= 0  # rows the contact steps solve (all of them, as far out as the bands reach)
+                rows, s = rows[keep], s[keep]
+                if len(rows) == 0 or end <= S0:
+                    continue
+                t = (s - S0) / (end - S0)
                 prof = np.sin(np.pi * t) ** 2
                 ds = np.abs(np.gradient(np.concatenate([[S0], s]))[1:]) if len(s) > 1 else np.array([s[0] - S0])
                 sides.append((local[rows], prof, area[rows] * ds, rows))
@@ -159,6 +169,7 @@ class Thinning:
             if qb <= 0.0:
                 continue
             a = 2.0 * lost[i] / (qb + np.sqrt(qb * qb + 4.0 * qa * lost[i]))  # qa a^2 + qb a = lost
+            a = min(a, BAND_SWELL)
             for k, p, _, _ in sides:
                 Y = XA[:, k]
                 c = Y[:, :, :-1].mean(axis=2, keepdims=True)
