@@ -419,7 +419,7 @@ def _write(context, t: _Target, arm, rest, W, names, specs, B, keep):
             continue
         kb = obj.shape_key_add(name=_key_name(skin, child, tag), from_mix=False)
         kb.relative_key = ref
-        kb.slider_min, kb.slider_max = (0.0 if points is None else -1.0), 1.0
+        kb.slider_min, kb.slider_max = 0.0, 1.0  # every weight within [0, 1] (core.compiled.hinge_mode)
         adapter.write_block(kb, rest + B[k])
         fc = kb.driver_add("value")
         drv = fc.driver

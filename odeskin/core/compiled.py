@@ -253,6 +253,11 @@ def hinge_mode(basis: Basis, shapes: np.ndarray, tolerance: float):
         return None
     sign = 1.0 if c[np.argmax(np.abs(c))] > 0 else -1.0
     c, mode = c * sign / big, mode * sign * big
+    if float(c.min()) < -1e-3:
+        # a weight below 0 at some ring: Blender plays it, but glTF importers read a morph
+        # target's weight within [0, 1] (Blender's own clamps it to its key's 0..1 slider), and
+        # the imported body would lose that shape; the ring shapes' hats stay within [0, 1]
+        return None
     resid = np.linalg.norm((D - np.outer(c, mode)).reshape(n, -1, 3), axis=2)
     if float(resid.max()) > tolerance:
         return None

@@ -259,3 +259,19 @@ def test_a_key_that_moves_nothing_much_at_the_sampled_poses_is_negligible():
     small = cc.negligible(W, B, 3.5e-4)
     assert small.tolist() == [True, True, False, False]
     assert not cc.negligible(W, B, 1e-5).any()
+
+
+def test_a_hinge_whose_shape_turns_over_as_it_closes_keeps_its_hats():
+    """A crease that bulges one way at small angles and the other way closed (the ring shapes
+    s_i U with s_i changing sign): one shape would be weighted below 0 at some rings, which
+    Blender plays but glTF importers read as 0 (Blender's own clamps a morph weight to its
+    key's 0..1 slider): no mode, the hats stay, every weight within [0, 1]."""
+    U = np.random.default_rng(5).normal(size=(50, 3))
+    s = np.linspace(-0.3, 1.0, len(HINGE))
+    shapes = s[:, None, None] * U
+    assert cc.hinge_mode(HINGE, shapes, tolerance=1e-9) is None
+    mode, _ = cc.hinge_mode(HINGE, np.abs(s)[:, None, None] * U, tolerance=1e-9)
+    assert min(mode.values) >= 0.0
+    ch = cc.swing_twist_channels(cc.from_swing_twist(0.4, np.linspace(0, math.radians(120), 9), 0.0))
+    W = HINGE.weights(ch)
+    assert W.min() >= 0.0 and W.max() <= 1.0

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import example, given, settings, strategies as st
 
 from odeskin.core import Rig, Evaluator, transforms as tf
+from odeskin.core.elbow.thinning import FLESH_POISSON
 from tests.kit import contact, limbs, metrics
 
 
@@ -200,17 +201,31 @@ def test_a_bent_joint_twisted_as_a_forearm_turns_does_not_cross_itself(ellipse, 
 FEW_RINGS = elbow(*make_limb(n_rings=17, n_points=64), 2)  # rings 125 mm apart, points 15 mm
 
 
-@pytest.mark.parametrize("bend", [60.0, 90.0, 120.0])
-def test_a_limb_of_few_rings_and_many_points_twisted_as_a_forearm_turns_does_not_cross_itself(bend):
+# the membrane's sheet at its edge: bent 60 degrees and twisted 90, the slide moves the
+# pressed vertices of the row beside the key row 19-32 mm and their free neighbours not at all,
+# and two of that row's quads face inward (with Thinning off too, and for -90); thinned, one
+# pair of them crosses, at each of the four axes
+SHEET_EDGE = "the membrane's slide folds the edge of a twisted sheet on few rings: a pair thinned"
+
+
+@pytest.mark.parametrize("bend, thinning", [
+    (60.0, 0.0), (90.0, 0.0), (120.0, 0.0),
+    pytest.param(60.0, FLESH_POISSON, marks=pytest.mark.xfail(strict=True, reason=SHEET_EDGE)),
+    (90.0, FLESH_POISSON), (120.0, FLESH_POISSON)])
+def test_a_limb_of_few_rings_and_many_points_twisted_as_a_forearm_turns_does_not_cross_itself(bend, thinning):
     """The same forearm turn on a limb sliced into few rings of many points: its rows, far
     apart along the limb and closely spaced round it, run along the direction across the bend
     where a twisted crease turns round the limb's sides, and the order across the bend,
     moving each of their vertices as far as its own line needs, folded a row within itself
     (16 pairs bent 60 degrees and twisted -90, 3 bent 90).  Bent about four axes, twisted
-    +-45 and +-90 degrees."""
+    +-45 and +-90 degrees, with Thinning off and at the reference's 0.45."""
     m, h = FEW_RINGS.rig.rest_pose, FEW_RINGS.rig.heads
-    crossed = [(axis, t) for axis in (0.0, 45.0, 90.0, 135.0) for t in (-90.0, -45.0, 45.0, 90.0)
-               if contact.grid_crossings(FEW_RINGS.evaluate(pose_of(m, h, bend, axis, t)))]
+    FEW_RINGS.thinning = thinning
+    try:
+        crossed = [(axis, t) for axis in (0.0, 45.0, 90.0, 135.0) for t in (-90.0, -45.0, 45.0, 90.0)
+                   if contact.grid_crossings(FEW_RINGS.evaluate(pose_of(m, h, bend, axis, t)))]
+    finally:
+        FEW_RINGS.thinning = 0.0
     assert crossed == []
 
 
