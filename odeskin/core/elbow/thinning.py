@@ -8,31 +8,31 @@ lambda^-nu, nu its Poisson's ratio (FLESH_POISSON: soft tissue is nearly incompr
 column) over a joint's patch gives its stretch lambda, its length over its rest length
 between the rows next to the patch's key rows, measured before the joint's twist: a twist
 winds the lines into helices, a shear that leaves the flesh as thick as it was.  lambda is
-taken at 1 where a line is shortened: there the flesh meets the other side of the crease, the contact holds it,
-and it goes along the limb rather than out.  Each vertex of the patch then moves towards the
-centroid of its row, to lambda^(-nu s(u)) of its distance, with
+taken at 1 where a line is shortened: there the flesh meets the other side of the crease,
+the contact holds it, and it goes along the limb rather than out.  Each vertex of the patch
+then moves towards the centroid of its row, to lambda^(-nu s(u)) of its distance, with
 s(u) = sin^2(pi u) along the patch: 1 at the joint and 0, with zero slope, at the key rows,
 where the skin rides its bones rigidly.
 
 Measured against the reference (the bench limb bent 90 degrees): the outer skin in the plane
 bisecting the joint lies 90 mm from the joint in the solid, 126 mm without this step and 95 mm
-with it at nu = 0.45 (the rest radius is 150 mm; tests/core/test_elbow_thinning.py).  What leaves the
-patch goes along the limb: between two planes across the bones at the key rings the solid
-keeps 91.5 / 91.2 % of its rest volume there at 90 / 120 degrees, this step 90.8 / 87.9 % and
-the skin without it 99.1 / 96.1 % (bench/results/quality.md, volume in space), and the solid
-makes it up further along, over the cores.  So the volume a joint's patch gave up goes to its
-bands: the rows beyond each key ring, out to BAND key-ring distances from the joint, each
-scaled about its centroid by 1 + a sin^2 (0 at the key ring and at the band's end, with zero
-slope), a the same for both of a joint's bands and found so that their prisms gain what the
-patch lost (a few per cent at 90 degrees), as its rows swept it (_swept_volume: the flesh of a crease lying over
-itself before the contact parts it counts as flesh, where a closed volume would count it
-negative and hide what the rows drawn in there gave up).  The limb as a whole then keeps the volume the skin
-without the thinning keeps.
+with it at nu = 0.45 (the rest radius is 150 mm; tests/core/test_elbow_thinning.py).  What
+leaves the patch goes along the limb: between two planes across the bones at the key rings the
+solid keeps 91.5 / 91.2 % of its rest volume there at 90 / 120 degrees, this step 90.8 / 87.9 %
+and the skin without it 99.1 / 96.1 % (bench/results/quality.md, volume in space), and the
+solid makes it up further along, over the cores.  So the volume a joint's patch gave up goes to
+its bands: the rows beyond each key ring, out to BAND key-ring distances from the joint (or to
+the next joint's patch or the skin's end, where those come first), each scaled about its
+centroid by 1 + a sin^2 (0 at the key ring and at the band's end, with zero slope), a the same
+for both of a joint's bands, at most BAND_SWELL, and found so that their prisms gain what the
+patch lost (a few per cent at 90 degrees) as its rows swept it (_swept_volume: the flesh of a
+crease lying over itself before the contact parts it counts as flesh, where a closed volume
+would count it negative and hide what the rows drawn in there gave up).  The limb as a whole
+then keeps the volume the skin without the thinning keeps.
 """
 from __future__ import annotations
 
 import numpy as np
-
 
 BAND = 3.0  # the bands that take the patch's lost volume reach this many key-ring distances from the joint
 FLESH_POISSON = 0.45  # the physical reference's Poisson's ratio (Thinning's value to match it)
