@@ -246,7 +246,10 @@ def test_the_volume_a_patch_gives_up_is_swept_by_its_rows_and_counts_a_fold_as_f
     X, c = _bent_tube(r, R, phi)
     rho, tt = np.meshgrid(np.linspace(0.0, r, 2001), np.linspace(0.0, 2 * np.pi, 2001), indexing="ij")
     f = np.abs(R + rho * np.cos(tt)) * rho
-    swept = phi * np.trapezoid(np.trapezoid(f, tt[0], axis=1), rho[:, 0])
+    def trap(y, x, axis=-1):  # the trapezoid rule (numpy 1.x has no np.trapezoid, 2.x no np.trapz)
+        y = np.moveaxis(y, axis, -1)
+        return (0.5 * (y[..., 1:] + y[..., :-1]) * np.diff(x)).sum(axis=-1)
+    swept = phi * trap(trap(f, tt[0], axis=1), rho[:, 0])
     assert _swept_volume(X, c) == pytest.approx(swept, rel=5e-3)
     closed = abs(_volume(X, np.zeros(3)))
     assert closed == pytest.approx(np.pi * r * r * R * phi, rel=5e-3) and closed < 0.8 * swept
