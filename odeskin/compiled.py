@@ -247,9 +247,14 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     # straight, and a fit that only saw every joint bent at once mixes their shapes up
     rest_share = np.random.default_rng(seed).random(R.shape[:2]) < AT_REST
     R[rest_share] = np.eye(3)
+    # each sample counts once, and the animation's own poses, the ones that play, together as
+    # much as all the others: the human sample's 30 frames were 0.22 mm RMS (1.65 mm at most)
+    # from the live skin fitted with every sample counted once, 0.17 (1.42) so
+    counts = np.ones(n)
     if t.anim is not None:  # the animation's own poses among the samples
         idx = np.linspace(0, len(t.anim) - 1, min(len(t.anim), n // 3)).round().astype(int)
         R[1:1 + len(idx)] = _rotations_from_channels(t.anim[idx])
+        counts[1:1 + len(idx)] = (n - len(idx)) / len(idx)
     R[0] = np.eye(3)
     # the mesh's other live skins follow the pose too (a hand's fingers move with the arm)
     others = [sk for sk in registry.all_skins() if sk not in t.skins and sk.odeskin.playback == "LIVE"
@@ -308,7 +313,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     # failure over every pose near it
     good = ~cc.failed_solves(P, Ls, OUTLIER)
     failed = int((~good).sum())
-    P, Ls, Ms, R = P[good], Ls[good], Ms[good], R[good]
+    P, Ls, Ms, R, counts = P[good], Ls[good], Ms[good], R[good], counts[good]
     deltas = cc.rest_delta(P, Ls, Ms)
     moved = np.flatnonzero(np.abs(deltas).max(axis=(0, 2)) > 1e-7)
     chans = np.stack([cc.swing_twist_channels(R[:, j]) for j in range(len(children))], axis=1)
@@ -318,7 +323,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     ridge, valid, plain = 0.0, 0.0, 0.0
     if len(moved):
         B[:, moved], ridge, valid, plain = cc.fit_validated(Wk, deltas[:, moved], Ms[:, moved],
-                                                            (P - Ls)[:, moved], seed=seed)
+                                                            (P - Ls)[:, moved], seed=seed, weights=counts)
     # a hinge whose ring shapes are one shape growing with the angle: one key for its range
     size = float(np.ptp(rest_all if t.character else rest, axis=0).max()) if len(rest) else 1.0
     specs, Wk, B = _fold(t, B, Wk, chans, FOLD_TOLERANCE * size)
@@ -381,7 +386,7 @@ def _key_name(skin, child, tag) -> str:
 def _fold(t: _Target, B, W, chans, tolerance):
     """The keys to write: per joint its hat basis's keys (their weights W at the samples, their
     shapes B), or for a hinge whose ring shapes are one shape to `tolerance` (core HingeMode)
-    that one key.  Returns (specs, W, B): per key (skin, child bone, tag, driver variables,
+    that one key (two where its weight turns below 0: HingeMode.parts).  Returns (specs, W, B): per key (skin, child bone, tag, driver variables,
     expression, F-curve points or None), the keys' weights at the samples (N, K') and their
     shapes (K', V, 3)."""
     specs, cols, shapes = [], [], []
@@ -391,9 +396,11 @@ def _fold(t: _Target, B, W, chans, tolerance):
         folded = cc.hinge_mode(b, B[k:k + n], tolerance)
         if folded is not None:
             mode, shape = folded
-            specs.append((skin, child, f"M{np.degrees(b.swing_limit):.0f}", ("w",), "w", mode.points()))
-            cols.append(mode.weights(chans[:, j]))
-            shapes.append(shape[None])
+            for part, sign in mode.parts():  # weights within [0, 1], as glTF reads them
+                tag = f"M{np.degrees(b.swing_limit):.0f}" + ("" if sign > 0 else "-")
+                specs.append((skin, child, tag, ("w",), "w", part.points()))
+                cols.append(part.weights(chans[:, j]))
+                shapes.append(sign * shape[None])
         else:
             for key, expr in zip(b.keys(), b.expressions()):
                 specs.append((skin, child, b.tag(key), b.variables(key[0]), expr, None))

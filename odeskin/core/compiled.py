@@ -236,6 +236,21 @@ class HingeMode:
         a, v = zip(*self.points())
         return np.interp(ch[:, 3], a, v)[:, None]
 
+    def parts(self) -> list[tuple["HingeMode", float]]:
+        """The mode as keys whose weights stay within [0, 1], each with the sign of its shape:
+        itself, or where some ring's weight is below 0, its positive part (the shape, weighted
+        max(0, c_i) at the rings) and its negative part (the shape turned over, max(0, -c_i)).
+        glTF importers read a morph target's weight within [0, 1] (Blender's own clamps it to
+        its key's 0..1 slider) and would lose a weight below 0.  Between rings the two
+        F-curves' difference is the mode's own (max(c, 0) - max(-c, 0) = c, and the
+        interpolation is linear), and only where c changes sign between two rings are both
+        not zero."""
+        if min(self.values) >= 0.0:
+            return [(self, 1.0)]
+        pos = HingeMode(self.rings, tuple(max(v, 0.0) for v in self.values))
+        neg = HingeMode(self.rings, tuple(max(-v, 0.0) for v in self.values))
+        return [(pos, 1.0), (neg, -1.0)]
+
 
 def hinge_mode(basis: Basis, shapes: np.ndarray, tolerance: float):
     """The HingeMode and its shape (V, 3) standing for a hinge's ring shapes (n, V, 3), if the
@@ -253,11 +268,6 @@ def hinge_mode(basis: Basis, shapes: np.ndarray, tolerance: float):
         return None
     sign = 1.0 if c[np.argmax(np.abs(c))] > 0 else -1.0
     c, mode = c * sign / big, mode * sign * big
-    if float(c.min()) < -1e-3:
-        # a weight below 0 at some ring: Blender plays it, but glTF importers read a morph
-        # target's weight within [0, 1] (Blender's own clamps it to its key's 0..1 slider), and
-        # the imported body would lose that shape; the ring shapes' hats stay within [0, 1]
-        return None
     resid = np.linalg.norm((D - np.outer(c, mode)).reshape(n, -1, 3), axis=2)
     if float(resid.max()) > tolerance:
         return None
@@ -300,50 +310,55 @@ def failed_solves(P: np.ndarray, L: np.ndarray, factor: float) -> np.ndarray:
     return bad
 
 
-def fit(W: np.ndarray, deltas: np.ndarray, ridge: float = 1e-6) -> np.ndarray:
+def fit(W: np.ndarray, deltas: np.ndarray, ridge: float = 1e-6, weights=None) -> np.ndarray:
     """Least squares shapes B (K, V, 3) with W B ~ deltas, W (N, K) the keys' weights at the
-    samples and deltas (N, V, 3); the ridge (relative to W's scale) keeps keys no sample
-    reaches at zero rather than undetermined."""
+    samples and deltas (N, V, 3), each sample counted `weights` (N,) times (once without); the
+    ridge (relative to W's scale) keeps keys no sample reaches at zero rather than
+    undetermined."""
     N, K = W.shape
     D = deltas.reshape(N, -1)
-    G = W.T @ W
+    Ww = W if weights is None else W * np.asarray(weights, float)[:, None]
+    G = Ww.T @ W
     lam = ridge * max(float(np.trace(G)) / max(K, 1), 1e-12)
-    B = np.linalg.solve(G + lam * np.eye(K), W.T @ D)
+    B = np.linalg.solve(G + lam * np.eye(K), Ww.T @ D)
     return B.reshape(K, *deltas.shape[1:])
 
 
 RIDGES = (1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0, 3.0, 10.0)
 
 
-def fit_validated(W, deltas, M, R, holdout: float = 0.2, seed: int = 0, kept=None):
+def fit_validated(W, deltas, M, R, holdout: float = 0.2, seed: int = 0, kept=None, weights=None):
     """fit() with the ridge chosen on poses it did not fit: a share `holdout` of the samples is
     kept back, each ridge of RIDGES fitted on the rest and scored by the posed-space RMS it
     leaves on the kept poses (M: the points' linear blend parts (N, V, 3, 3), R: their
     residuals P - L (N, V, 3)); no shapes at all is a candidate too, so a pose space the basis
     cannot follow is left to linear blending rather than made worse.  Returns (B, ridge,
     validation RMS, the same with no shapes); B is refitted on every sample.  `kept` (a boolean
-    mask of the samples) chooses the poses kept back instead of a random share."""
+    mask of the samples) chooses the poses kept back instead of a random share; `weights` (N,)
+    counts each sample that many times, in the fit and in the score."""
     N, K = W.shape
     if kept is None:
         rng = np.random.default_rng(seed)
         kept = np.zeros(N, bool)
         kept[rng.choice(np.arange(1, N), max(1, int(holdout * N)), replace=False)] = True
+    w = np.ones(N) if weights is None else np.asarray(weights, float)
     fitw = ~kept
-    Gf = W[fitw].T @ W[fitw]
-    Rf = W[fitw].T @ deltas[fitw].reshape(fitw.sum(), -1)
+    Wf = W[fitw] * w[fitw, None]
+    Gf = Wf.T @ W[fitw]
+    Rf = Wf.T @ deltas[fitw].reshape(fitw.sum(), -1)
     scale = max(float(np.trace(Gf)) / max(K, 1), 1e-12)
-    Wk, Mk, Rk = W[kept], M[kept], R[kept]
-    none = float(np.sqrt(np.mean(np.sum(Rk ** 2, axis=-1))))
+    Wk, Mk, Rk, wk = W[kept], M[kept], R[kept], w[kept] / w[kept].mean()
+    none = float(np.sqrt(np.mean(wk[:, None] * np.sum(Rk ** 2, axis=-1))))
     best = (np.inf, None)
     for r in RIDGES:
         B = np.linalg.solve(Gf + r * scale * np.eye(K), Rf).reshape(K, *deltas.shape[1:])
         e = Rk - np.einsum("nvij,nvj->nvi", Mk, np.einsum("nk,kvi->nvi", Wk, B))
-        rms = float(np.sqrt(np.mean(np.sum(e ** 2, axis=-1))))
+        rms = float(np.sqrt(np.mean(wk[:, None] * np.sum(e ** 2, axis=-1))))
         if rms < best[0]:
             best = (rms, r)
     if best[0] >= none:
         return np.zeros((K,) + deltas.shape[1:]), np.inf, none, none
-    return fit(W, deltas, best[1]), best[1], best[0], none
+    return fit(W, deltas, best[1], weights), best[1], best[0], none
 
 
 def negligible(W: np.ndarray, B: np.ndarray, tolerance: float) -> np.ndarray:

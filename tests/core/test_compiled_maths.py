@@ -261,17 +261,39 @@ def test_a_key_that_moves_nothing_much_at_the_sampled_poses_is_negligible():
     assert not cc.negligible(W, B, 1e-5).any()
 
 
-def test_a_hinge_whose_shape_turns_over_as_it_closes_keeps_its_hats():
-    """A crease that bulges one way at small angles and the other way closed (the ring shapes
-    s_i U with s_i changing sign): one shape would be weighted below 0 at some rings, which
-    Blender plays but glTF importers read as 0 (Blender's own clamps a morph weight to its
-    key's 0..1 slider): no mode, the hats stay, every weight within [0, 1]."""
-    U = np.random.default_rng(5).normal(size=(50, 3))
+@settings(max_examples=30, deadline=None)
+@given(w=st.floats(0.0, math.radians(120), allow_nan=False), seed=st.integers(0, 1000))
+def test_a_hinge_whose_shape_turns_over_as_it_closes_is_two_keys_weighted_within_0_and_1(w, seed):
+    """A crease that bulges one way at small angles and the other way closed (ring shapes
+    s_i U, s_i changing sign): one shape would be weighted below 0 at some rings, which Blender
+    plays but glTF importers read as 0 (Blender's own clamps a morph weight to its key's 0..1
+    slider).  The mode's parts are two keys, the shape and the shape turned over, each weighted
+    within [0, 1], and together they move every point as the hats' keys do, at every angle."""
+    U = np.random.default_rng(seed).normal(size=(50, 3))
     s = np.linspace(-0.3, 1.0, len(HINGE))
     shapes = s[:, None, None] * U
-    assert cc.hinge_mode(HINGE, shapes, tolerance=1e-9) is None
-    mode, _ = cc.hinge_mode(HINGE, np.abs(s)[:, None, None] * U, tolerance=1e-9)
-    assert min(mode.values) >= 0.0
-    ch = cc.swing_twist_channels(cc.from_swing_twist(0.4, np.linspace(0, math.radians(120), 9), 0.0))
-    W = HINGE.weights(ch)
-    assert W.min() >= 0.0 and W.max() <= 1.0
+    mode, shape = cc.hinge_mode(HINGE, shapes, tolerance=1e-9 * np.abs(shapes).max())
+    parts = mode.parts()
+    assert len(parts) == 2 and all(min(p.values) >= 0.0 and max(p.values) <= 1.0 for p, _ in parts)
+    ch = cc.swing_twist_channels(cc.from_swing_twist(0.4, w, 0.0)[None])
+    hats = np.einsum("nk,kvi->nvi", HINGE.weights(ch), shapes)
+    two = sum(p.weights(ch)[:, :, None, None] * sign * shape[None, None] for p, sign in parts)
+    assert np.abs(two[:, 0] - hats).max() <= 1e-5 * np.abs(shapes).max()
+    one, _ = cc.hinge_mode(HINGE, np.abs(s)[:, None, None] * U, tolerance=1e-9)
+    assert one.parts() == [(one, 1.0)]  # one that never turns over stays one key
+
+
+def test_a_sample_counted_k_times_fits_as_k_copies_of_it():
+    """fit() with weights: a sample counted 3 times gives the shapes that 3 copies of it give
+    (the compile counts the animation's own frames, the ones that play, as much together as
+    all its other samples)."""
+    rng = np.random.default_rng(11)
+    W = rng.random((40, 6))
+    D = rng.normal(size=(40, 9, 3))
+    w = np.ones(40)
+    w[:5] = 3.0
+    copies = np.concatenate([W] + [W[:5]] * 2), np.concatenate([D] + [D[:5]] * 2)
+    for ridge in (1e-6, 1e-2):
+        # the ridge is relative to W's scale, which the copies change as the counts do
+        assert np.allclose(cc.fit(W, D, ridge, weights=w), cc.fit(*copies, ridge), rtol=1e-9, atol=1e-12)
+    assert not np.allclose(cc.fit(W, D, 1e-6, weights=w), cc.fit(W, D, 1e-6), rtol=1e-6)
