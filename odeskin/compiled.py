@@ -249,7 +249,7 @@ def _compile_target(context, t: _Target, arm, samples, seed, say) -> dict:
     R[rest_share] = np.eye(3)
     # each sample counts once, and the animation's own poses, the ones that play, together as
     # much as all the others: the human sample's 30 frames were 0.22 mm RMS (1.65 mm at most)
-    # from the live skin fitted with every sample counted once, 0.17 (1.42) so
+    # from the live skin fitted with every sample counted once, 0.17 (1.42 at most) so
     counts = np.ones(n)
     if t.anim is not None:  # the animation's own poses among the samples
         idx = np.linspace(0, len(t.anim) - 1, min(len(t.anim), n // 3)).round().astype(int)
@@ -386,9 +386,9 @@ def _key_name(skin, child, tag) -> str:
 def _fold(t: _Target, B, W, chans, tolerance):
     """The keys to write: per joint its hat basis's keys (their weights W at the samples, their
     shapes B), or for a hinge whose ring shapes are one shape to `tolerance` (core HingeMode)
-    that one key (two where its weight turns below 0: HingeMode.parts).  Returns (specs, W, B): per key (skin, child bone, tag, driver variables,
-    expression, F-curve points or None), the keys' weights at the samples (N, K') and their
-    shapes (K', V, 3)."""
+    that one key (two where its weight turns below 0: HingeMode.parts).  Returns (specs, W,
+    B): per key (skin, child bone, tag, driver variables, expression, F-curve points or None),
+    the keys' weights at the samples (N, K') and their shapes (K', V, 3)."""
     specs, cols, shapes = [], [], []
     k = 0
     for j, ((skin, _p, child), b) in enumerate(zip(t.joints, t.bases)):
@@ -426,7 +426,7 @@ def _write(context, t: _Target, arm, rest, W, names, specs, B, keep):
             continue
         kb = obj.shape_key_add(name=_key_name(skin, child, tag), from_mix=False)
         kb.relative_key = ref
-        kb.slider_min, kb.slider_max = 0.0, 1.0  # every weight within [0, 1] (core.compiled.hinge_mode)
+        kb.slider_min, kb.slider_max = 0.0, 1.0  # every weight within [0, 1] (core HingeMode.parts)
         adapter.write_block(kb, rest + B[k])
         fc = kb.driver_add("value")
         drv = fc.driver
