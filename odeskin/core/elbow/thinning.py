@@ -71,10 +71,9 @@ def _swept_volume(X, c):
     wedge); but where the patch's crease side lies over itself, before the contact steps part
     it, it counts that flesh as flesh, where the closed volume counts it negative: a row drawn
     in there would seem to gain, and the flesh the contact gives back there would be missed."""
-    C = c[:, :, 0]
-    t = np.gradient(C, axis=1)
-    t /= np.maximum(np.sqrt((t * t).sum(axis=0)), 1e-300)
-    sc = (np.gradient(C, axis=1) * t).sum(axis=0)  # (rows,)
+    g = np.gradient(c[:, :, 0], axis=1)
+    sc = np.sqrt((g * g).sum(axis=0))  # (rows,): the centroid line's spacing, along itself
+    t = g / np.maximum(sc, 1e-300)
     sv = (np.gradient(X, axis=1) * t[:, :, None]).sum(axis=0)  # (rows, M + 1)
     se = 0.5 * (sv[:, :-1] + sv[:, 1:])
     V = X - c
@@ -137,12 +136,12 @@ class Thinning:
             for key, d, rows in ((r0, -self._dirs[i, 0], np.arange(r0 - 1, -1, -1)),
                                  (r1, self._dirs[i, 1], np.arange(r1 + 1, len(c)))):
                 S0 = float((c[key] - J0) @ d)
+                if len(rows) == 0 or S0 <= 0.0:
+                    continue
                 s = (c[rows] - J0) @ d
                 # on along the bone while the rows ride it rigidly, to BAND key-ring distances
                 # or, nearer, the next joint's patch or the skin's end, which stay as they were
                 n_run = np.argmax(~rigid[rows]) if (~rigid[rows]).any() else len(rows)
-                if len(rows) == 0 or S0 <= 0.0:
-                    continue
                 stop = s[n_run] if n_run < len(rows) else s[-1]
                 end = min(BAND * S0, float(stop))
                 keep = (np.arange(len(rows)) < n_run) & (s < end)
